@@ -1,0 +1,1 @@
+"""Experiment runner, paper reproductions, tables and plots (installed as ``vehid.experiments``)."""

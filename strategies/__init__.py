@@ -1,0 +1,1 @@
+"""Identification strategies, one module per method (installed as ``vehid.strategies``)."""

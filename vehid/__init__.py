@@ -1,0 +1,47 @@
+"""vehid: identify vehicles crossing multi-span continuous bridges from bridge accelerations."""
+
+from __future__ import annotations
+
+from .bridge import Bridge, ModalBasis, modal_frequencies
+from .cases import PaperCase, paper_bridge, paper_case
+from .noise import add_noise, noise_sigma
+from .objective import Objective
+from .parameters import ParameterSpace
+from .result import IdentificationResult
+from .scenario import Scenario
+from .solver import Response, simulate, simulate_batch
+from .strategy import (
+    Strategy,
+    available_strategies,
+    get_strategy,
+    identify,
+    register_strategy,
+)
+from .vehicle import Vehicle
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Bridge",
+    "IdentificationResult",
+    "ModalBasis",
+    "Objective",
+    "PaperCase",
+    "ParameterSpace",
+    "Response",
+    "Scenario",
+    "Strategy",
+    "Vehicle",
+    "__version__",
+    "add_noise",
+    "available_strategies",
+    "get_strategy",
+    "identify",
+    "modal_frequencies",
+    "noise_sigma",
+    "paper_bridge",
+    "paper_case",
+    "register_strategy",
+    "simulate",
+    "simulate_batch",
+]

@@ -1,0 +1,103 @@
+"""Input checks shared by the public API.
+
+Every check raises :class:`ValueError` whose message names the field, shows the offending value
+and says what was expected, so that a user can fix the call without reading the source.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "as_finite_array",
+    "check_int",
+    "check_number",
+]
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def check_number(
+    name: str,
+    value: Any,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    nonzero: bool = False,
+) -> float:
+    """Return ``value`` as a finite float or raise a ValueError naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Field name used in the message.
+    value : Any
+        Candidate value; bools are rejected.
+    positive, nonnegative, nonzero : bool
+        Extra constraints.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a real number, got {_show(value)}")
+    out = float(value)
+    if not np.isfinite(out):
+        raise ValueError(f"{name} must be finite, got {out!r}")
+    if positive and out <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {out!r}")
+    if nonnegative and out < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {out!r}")
+    if nonzero and out == 0.0:
+        raise ValueError(f"{name} must be non-zero, got {out!r}")
+    return out
+
+
+def check_int(name: str, value: Any, *, minimum: int | None = None) -> int:
+    """Return ``value`` as an int (no bools, no non-integral floats) with an optional minimum."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {_show(value)}")
+    out = int(value)
+    if minimum is not None and out < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {out}")
+    return out
+
+
+def as_finite_array(
+    name: str,
+    value: Any,
+    *,
+    ndim: int | None = None,
+    shape: Sequence[int | None] | None = None,
+    positive: bool = False,
+    nonnegative: bool = False,
+) -> NDArray[np.float64]:
+    """Convert ``value`` to a float64 array and check finiteness, shape and sign.
+
+    ``shape`` may contain ``None`` for a free axis.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an array of real numbers, got {_show(value)}") from exc
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(
+            want is None or have == want for have, want in zip(arr.shape, shape, strict=True)
+        )
+        if not ok:
+            want_txt = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+            raise ValueError(f"{name} must have shape {want_txt}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = arr[~np.isfinite(arr)].ravel()[0]
+        raise ValueError(f"{name} must contain only finite values, found {bad!r}")
+    if positive and arr.size and np.min(arr) <= 0.0:
+        raise ValueError(f"{name} must be > 0 everywhere, found {float(np.min(arr))!r}")
+    if nonnegative and arr.size and np.min(arr) < 0.0:
+        raise ValueError(f"{name} must be >= 0 everywhere, found {float(np.min(arr))!r}")
+    return arr

@@ -1,0 +1,205 @@
+"""The identification problem, expressed once: one residual, many views of it.
+
+Every strategy sees the problem only through an :class:`Objective`. It is the only caller of
+the forward model, so it counts forward simulations (``nfev``, one per candidate parameter
+vector simulated) and the time spent in them, whatever the library on top counts itself.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validation import as_finite_array, check_number
+from .parameters import ParameterSpace
+from .scenario import Scenario
+from .solver import simulate_batch
+
+__all__ = ["COST_FORMS", "Objective"]
+
+CostForm = Literal["eq30", "sse"]
+#: Supported cost forms: the paper's eq. (30) sum of per-station Euclidean norms, and the
+#: plain sum of squares (the Gaussian negative log-likelihood up to constants).
+COST_FORMS: tuple[str, ...] = ("eq30", "sse")
+
+
+class Objective:
+    """Misfit between measured station accelerations and the model of trial vehicles.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Bridge, motion, stations and time grid. Vehicle parameters in it, if any, are dropped:
+        the objective keeps only their number.
+    measured : array_like, shape (Q, n_steps + 1)
+        Measured accelerations at the scenario's stations, m/s².
+    space : ParameterSpace, optional
+        Search bounds; default the paper's initial domains for ``scenario.n_vehicles``.
+    cost_form : {"eq30", "sse"}
+        Which scalar :meth:`cost` returns (``eq30``: ``sum_i ||e_i||_2`` of eq. 30, the negative
+        of the paper's F; ``sse``: ``sum e²``).
+
+    Attributes
+    ----------
+    nfev : int
+        Forward simulations so far (one per candidate vector).
+    ncalls : int
+        Batched calls to the forward model so far.
+    model_time : float
+        Seconds spent inside the forward model.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        measured: Any,
+        space: ParameterSpace | None = None,
+        cost_form: CostForm = "eq30",
+    ) -> None:
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+        self.scenario = scenario.with_vehicles(scenario.n_vehicles)
+        shape = (scenario.n_stations, scenario.n_steps + 1)
+        meas = as_finite_array("measured", measured)
+        if meas.shape != shape:
+            raise ValueError(
+                f"measured must have shape {shape} (stations, time points), got {meas.shape}"
+            )
+        meas.setflags(write=False)
+        self.measured = meas
+        if space is None:
+            space = ParameterSpace.paper_initial(scenario.n_vehicles)
+        if not isinstance(space, ParameterSpace):
+            raise ValueError(f"space must be a ParameterSpace, got {type(space).__name__}")
+        if space.n_vehicles != scenario.n_vehicles:
+            raise ValueError(
+                f"space has {space.n_vehicles} vehicle(s) but the scenario has "
+                f"{scenario.n_vehicles}"
+            )
+        self.space = space
+        if cost_form not in COST_FORMS:
+            raise ValueError(f"cost_form must be one of {COST_FORMS}, got {cost_form!r}")
+        self.cost_form: CostForm = cost_form
+        self.reset_counters()
+
+    # ------------------------------------------------------------------ bookkeeping
+    def reset_counters(self) -> None:
+        """Zero ``nfev``, ``ncalls``, ``model_time`` and the best-so-far trace."""
+        self.nfev = 0
+        self.ncalls = 0
+        self.model_time = 0.0
+        self._best = np.inf
+        self._trace: list[tuple[int, float]] = []
+
+    @property
+    def trace(self) -> NDArray[np.float64]:
+        """Best cost so far after each batched call, shape (m, 2): (nfev, best cost)."""
+        if not self._trace:
+            return np.zeros((0, 2))
+        return np.array(self._trace, dtype=np.float64)
+
+    @property
+    def n_params(self) -> int:
+        return self.space.n_params
+
+    @property
+    def n_data(self) -> int:
+        """Number of measured values Q (n_steps + 1)."""
+        return int(self.measured.size)
+
+    def with_space(self, space: ParameterSpace) -> Objective:
+        """A new objective on the same data with other bounds (fresh counters)."""
+        return Objective(self.scenario, self.measured, space, self.cost_form)
+
+    # ------------------------------------------------------------------ model evaluations
+    def predict_batch(self, thetas: Any) -> NDArray[np.float64]:
+        """Model accelerations for a batch, shape (m, Q, n_steps + 1). Counts m evaluations."""
+        arr = self.space.check(thetas, "thetas")
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        phys = self.space.physical(arr)
+        t0 = time.perf_counter()
+        out = simulate_batch(self.scenario, phys)
+        self.model_time += time.perf_counter() - t0
+        self.nfev += arr.shape[0]
+        self.ncalls += 1
+        return out
+
+    def predict(self, theta: Any) -> NDArray[np.float64]:
+        """Model accelerations for one vector, shape (Q, n_steps + 1)."""
+        return self.predict_batch(self._one(theta))[0]
+
+    def residual_batch(self, thetas: Any) -> NDArray[np.float64]:
+        """Model minus measurement, flattened per candidate, shape (m, Q (n_steps + 1))."""
+        pred = self.predict_batch(thetas)
+        res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
+        self._record(self._cost_from_residual(res, self.cost_form))
+        return res
+
+    def residual(self, theta: Any) -> NDArray[np.float64]:
+        """Model minus measurement for one vector, shape (Q (n_steps + 1),)."""
+        return self.residual_batch(self._one(theta))[0]
+
+    def cost_batch(self, thetas: Any, form: CostForm | None = None) -> NDArray[np.float64]:
+        """Cost of each candidate, shape (m,); ``form`` overrides :attr:`cost_form`."""
+        form = self._form(form)
+        pred = self.predict_batch(thetas)
+        res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
+        cost = self._cost_from_residual(res, form)
+        if form == self.cost_form:
+            self._record(cost)
+        return cost
+
+    def cost(self, theta: Any, form: CostForm | None = None) -> float:
+        """Cost of one vector (to be minimised)."""
+        return float(self.cost_batch(self._one(theta), form)[0])
+
+    def log_likelihood_batch(self, thetas: Any, sigma: Any) -> NDArray[np.float64]:
+        """Gaussian log-likelihood of i.i.d. noise with standard deviation ``sigma`` (m/s²).
+
+        ``sigma`` is a scalar or an array of shape (m,) (one per candidate).
+        """
+        res = self.residual_batch(thetas)
+        sig = np.broadcast_to(as_finite_array("sigma", sigma, positive=True), res.shape[:1])
+        sse = np.einsum("ij,ij->i", res, res)
+        n = res.shape[1]
+        return -0.5 * sse / sig**2 - n * np.log(sig) - 0.5 * n * np.log(2.0 * np.pi)
+
+    def log_likelihood(self, theta: Any, sigma: float) -> float:
+        """Gaussian log-likelihood of one vector."""
+        check_number("sigma", sigma, positive=True)
+        return float(self.log_likelihood_batch(self._one(theta), sigma)[0])
+
+    # ------------------------------------------------------------------ helpers
+    def _one(self, theta: Any) -> NDArray[np.float64]:
+        arr = self.space.check(theta)
+        if arr.ndim != 1:
+            raise ValueError(f"theta must have shape ({self.n_params},), got {arr.shape}")
+        return arr[None, :]
+
+    def _form(self, form: CostForm | None) -> CostForm:
+        if form is None:
+            return self.cost_form
+        if form not in COST_FORMS:
+            raise ValueError(f"form must be one of {COST_FORMS}, got {form!r}")
+        return form
+
+    def _cost_from_residual(self, res: NDArray[np.float64], form: str) -> NDArray[np.float64]:
+        if form == "sse":
+            return np.einsum("ij,ij->i", res, res)
+        per_station = res.reshape(res.shape[0], self.scenario.n_stations, -1)
+        return np.sqrt(np.einsum("iqk,iqk->iq", per_station, per_station)).sum(axis=1)
+
+    def _record(self, cost: NDArray[np.float64]) -> None:
+        if cost.size:
+            self._best = min(self._best, float(np.min(cost)))
+        self._trace.append((self.nfev, self._best))
+
+    def __repr__(self) -> str:
+        return (
+            f"Objective(n_vehicles={self.scenario.n_vehicles}, stations={self.scenario.stations}, "
+            f"n_steps={self.scenario.n_steps}, cost_form={self.cost_form!r}, nfev={self.nfev})"
+        )

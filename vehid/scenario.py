@@ -1,0 +1,207 @@
+"""A crossing scenario: bridge, convoy, motion, measurement stations and time grid."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validation import check_int, check_number
+from .bridge import Bridge, ModalBasis, _check_stations
+from .vehicle import Vehicle, vehicles_to_vector
+
+__all__ = ["Scenario"]
+
+#: Standard gravity used unless a scenario says otherwise, m/s².
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything the forward model needs besides (possibly) the vehicle parameters.
+
+    Parameters
+    ----------
+    bridge : Bridge
+        The continuous beam.
+    vehicles : sequence of Vehicle or int
+        The convoy, leading vehicle first; or only the number of vehicles N when their
+        parameters are unknown (identification). ``simulate`` needs vehicles, ``simulate_batch``
+        only N.
+    speed : float
+        Entry speed v of the convoy, m/s, > 0.
+    spacing : float
+        Distance between consecutive vehicles, m, >= 0 (required > 0 for N > 1).
+    acceleration : float
+        Constant horizontal acceleration a of the convoy, m/s² (eq. 3). A deceleration must
+        still let the last vehicle leave the bridge.
+    stations : sequence of float
+        Measurement positions, m, strictly inside a span.
+    n_modes : int
+        Number of modified beam vibration functions n (>= 1).
+    n_steps : int
+        Number of time intervals over the crossing (>= 2); the grid has ``n_steps + 1`` points.
+    beta, gamma : float
+        Newmark parameters (default average acceleration, 1/4 and 1/2).
+    gravity : float
+        Gravitational acceleration g, m/s².
+
+    Notes
+    -----
+    Vehicle s (0-based) is at ``x_s(t) = v t + a t²/2 - s * spacing``. The time grid runs from
+    the leading vehicle entering at x = 0 (t = 0) to the last vehicle leaving at x = L (t = T).
+    """
+
+    bridge: Bridge
+    vehicles: tuple[Vehicle, ...] | int
+    speed: float
+    spacing: float = 0.0
+    acceleration: float = 0.0
+    stations: Any = field(default=(60.0,))
+    n_modes: int = 3
+    n_steps: int = 200
+    beta: float = 0.25
+    gamma: float = 0.5
+    gravity: float = GRAVITY
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.bridge, Bridge):
+            raise ValueError(f"bridge must be a vehid.Bridge, got {type(self.bridge).__name__}")
+        veh: Any = self.vehicles
+        if isinstance(veh, (int, np.integer)) and not isinstance(veh, bool):
+            check_int("vehicles", veh, minimum=1)
+            object.__setattr__(self, "vehicles", int(veh))
+        else:
+            if isinstance(veh, Vehicle):
+                veh = [veh]
+            try:
+                veh_t = tuple(veh)
+            except TypeError as exc:
+                raise ValueError(
+                    f"vehicles must be a list of vehid.Vehicle or a vehicle count, got {veh!r}"
+                ) from exc
+            if not veh_t:
+                raise ValueError("vehicles must contain at least one vehid.Vehicle, got []")
+            for i, v in enumerate(veh_t):
+                if not isinstance(v, Vehicle):
+                    raise ValueError(f"vehicles[{i}] must be a vehid.Vehicle, got {v!r}")
+            object.__setattr__(self, "vehicles", veh_t)
+        object.__setattr__(self, "speed", check_number("speed", self.speed, positive=True))
+        object.__setattr__(
+            self, "spacing", check_number("spacing", self.spacing, nonnegative=True)
+        )
+        if self.n_vehicles > 1 and self.spacing <= 0.0:
+            raise ValueError(
+                f"spacing must be > 0 for a convoy of {self.n_vehicles} vehicles, "
+                f"got {self.spacing!r}"
+            )
+        object.__setattr__(
+            self, "acceleration", check_number("acceleration", self.acceleration)
+        )
+        object.__setattr__(self, "stations", tuple(_check_stations(self.stations, self.bridge)))
+        object.__setattr__(self, "n_modes", check_int("n_modes", self.n_modes, minimum=1))
+        object.__setattr__(self, "n_steps", check_int("n_steps", self.n_steps, minimum=2))
+        object.__setattr__(self, "beta", check_number("beta", self.beta, positive=True))
+        object.__setattr__(self, "gamma", check_number("gamma", self.gamma, positive=True))
+        object.__setattr__(self, "gravity", check_number("gravity", self.gravity, nonnegative=True))
+        if self.acceleration < 0.0:
+            v2 = self.speed**2 + 2.0 * self.acceleration * self.travel
+            if v2 <= 0.0:
+                raise ValueError(
+                    f"acceleration {self.acceleration:g} m/s² stops the convoy before the last "
+                    f"vehicle leaves the bridge (speed {self.speed:g} m/s, travel "
+                    f"{self.travel:g} m); a must be > {-self.speed**2 / (2 * self.travel):g}"
+                )
+
+    # ------------------------------------------------------------------ derived quantities
+    @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles N."""
+        return self.vehicles if isinstance(self.vehicles, int) else len(self.vehicles)
+
+    @property
+    def n_stations(self) -> int:
+        """Number of measurement stations."""
+        return len(self.stations)
+
+    @property
+    def has_vehicles(self) -> bool:
+        """True when the vehicle parameters are known (not only their number)."""
+        return not isinstance(self.vehicles, int)
+
+    @property
+    def travel(self) -> float:
+        """Distance covered by the leading vehicle until the last one leaves, m."""
+        return self.bridge.length + (self.n_vehicles - 1) * self.spacing
+
+    @property
+    def duration(self) -> float:
+        """Crossing time T from the first vehicle entering to the last leaving, s."""
+        v, a, d = self.speed, self.acceleration, self.travel
+        if a == 0.0:
+            return d / v
+        return float((-v + np.sqrt(v * v + 2.0 * a * d)) / a)
+
+    @property
+    def dt(self) -> float:
+        """Time step T / n_steps, s."""
+        return self.duration / self.n_steps
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Time grid, shape (n_steps + 1,), s."""
+        return np.linspace(0.0, self.duration, self.n_steps + 1)
+
+    def positions(self, t: Any = None) -> NDArray[np.float64]:
+        """Vehicle positions x_s(t), shape (N, len(t)), m (default: the time grid)."""
+        t = self.time if t is None else np.asarray(t, dtype=np.float64)
+        s = np.arange(self.n_vehicles)[:, None]
+        return self.speed * t + 0.5 * self.acceleration * t**2 - s * self.spacing
+
+    def velocities(self, t: Any = None) -> NDArray[np.float64]:
+        """Convoy speed v(t) = v + a t, shape (len(t),), m/s."""
+        t = self.time if t is None else np.asarray(t, dtype=np.float64)
+        return self.speed + self.acceleration * t
+
+    def theta(self) -> NDArray[np.float64]:
+        """True parameter vector (M1, M2, c, k per vehicle), shape (4 N,)."""
+        if isinstance(self.vehicles, int):
+            raise ValueError("this scenario has no vehicle parameters (vehicles is a count)")
+        return vehicles_to_vector(self.vehicles)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        fields = {
+            name: getattr(self, name)
+            for name in (
+                "bridge", "vehicles", "speed", "spacing", "acceleration", "stations",
+                "n_modes", "n_steps", "beta", "gamma", "gravity",
+            )
+        }
+        unknown = set(changes) - set(fields)
+        if unknown:
+            raise ValueError(
+                f"unknown Scenario field(s) {sorted(unknown)}; allowed {sorted(fields)}"
+            )
+        fields.update(changes)
+        return Scenario(**fields)
+
+    def with_vehicles(self, vehicles: Sequence[Vehicle] | int) -> Scenario:
+        """The same scenario with other vehicles (or only a vehicle count)."""
+        return self.replace(vehicles=vehicles)
+
+    @cached_property
+    def basis(self) -> ModalBasis:
+        """The modified beam vibration functions used by this scenario."""
+        return self.bridge.modal_basis(self.n_modes)
+
+    @cached_property
+    def geometry(self) -> Any:
+        """Theta-independent arrays of the discretised coupled model (see ``vehid.solver``)."""
+        from .solver import build_geometry
+
+        return build_geometry(self)

@@ -1,0 +1,513 @@
+r"""The coupled vehicle–bridge solver: derivation, discretisation and the batched kernel.
+
+Derivation
+----------
+Unknowns. The deck deflection is :math:`y(x,t) = \sum_j q_j(t)\Phi_j(x)` (eq. 9) with the
+``n`` modified beam vibration functions of :mod:`vehid.bridge`. Vehicle ``s`` has an unsprung
+mass :math:`M_{s1}` that follows the deck (eq. 1), :math:`y_{s1} = \sum_j q_j\Phi_j(x_s)`, and
+a sprung mass :math:`M_{s2}` with its own displacement :math:`y_{s2}`, both measured from their
+static positions before the bridge. With :math:`x_s(t)` the position and :math:`v(t) = v + a t`
+the speed, the unsprung kinematics (eqs. 2–3) are
+
+.. math::
+
+    \dot y_{s1} &= \textstyle\sum_j (\dot q_j \Phi_j + v q_j \Phi'_j), \\
+    \ddot y_{s1} &= \textstyle\sum_j \bigl(\ddot q_j\Phi_j + 2v\dot q_j\Phi'_j
+                   + q_j (v^2\Phi''_j + a\Phi'_j)\bigr),
+
+all functions evaluated at :math:`x_s(t)`.
+
+Vehicle. The sprung mass obeys eq. (6),
+
+.. math:: M_{s2}\ddot y_{s2} + c_s(\dot y_{s2} - \dot y_{s1}) + k_s(y_{s2} - y_{s1}) = 0 ,
+
+and the contact force on the deck, positive downwards, is eq. (7),
+
+.. math:: f_{cs} = (M_{s1} + M_{s2}) g + M_{s1}\ddot y_{s1} + M_{s2}\ddot y_{s2}.
+
+Beam. Lagrange's equations with the generalised force :math:`f_i = -\sum_s f_{cs}\Phi_i(x_s)`
+(eq. 18) give
+
+.. math:: \sum_j m_{ij}\ddot q_j + \sum_j k_{ij} q_j = -\sum_s f_{cs}\,\Phi_i(x_s).
+
+Substituting :math:`f_{cs}` and :math:`\ddot y_{s1}` gives the paper's eqs. (21)–(24) **plus**
+the term :math:`-M_{s2}\ddot y_{s2}\Phi_i(x_s)` of eq. (19) that the printed eq. (25) drops.
+The honest system therefore has ``n + N`` unknowns :math:`z = (q_1..q_n, y_{12}..y_{N2})`:
+
+.. math::
+
+    \begin{bmatrix} m + \sum_s M_{s1}\Phi_s\Phi_s^T & M_{s2}\Phi_s \\ 0 & M_{s2}\end{bmatrix}
+    \ddot z +
+    \begin{bmatrix} \sum_s 2vM_{s1}\Phi_s\Phi_s'^T & 0 \\ -c_s\Phi_s^T & c_s\end{bmatrix}
+    \dot z +
+    \begin{bmatrix} k + \sum_s M_{s1}\Phi_s(v^2\Phi_s'' + a\Phi_s')^T & 0 \\
+                    -k_s\Phi_s^T - c_s v\Phi_s'^T & k_s\end{bmatrix} z =
+    \begin{bmatrix} -\sum_s (M_{s1}+M_{s2}) g\,\Phi_s \\ 0 \end{bmatrix},
+
+time-varying and non-symmetric (one block row per vehicle in the lower part). A vehicle off the
+bridge has :math:`\Phi_s = \Phi'_s = \Phi''_s = 0`: it leaves the beam alone, its unsprung
+mass rides the rigid road (:math:`y_{s1} = 0`) and its sprung mass keeps its own motion. This
+system is what :mod:`vehid.reference` integrates literally.
+
+Discretisation
+--------------
+Newmark-β with constant step h: for every unknown :math:`u_{k+1} = \tilde u + \beta h^2
+\ddot u_{k+1}` and :math:`\dot u_{k+1} = \tilde v + \gamma h \ddot u_{k+1}` with the predictors
+:math:`\tilde u = u_k + h\dot u_k + (1/2-\beta)h^2\ddot u_k` and :math:`\tilde v = \dot u_k +
+(1-\gamma)h\ddot u_k`; the equations of motion are enforced at :math:`t_{k+1}` with the matrices
+of :math:`t_{k+1}`. The initial accelerations solve the same equations at :math:`t_0` (h = 0).
+
+The fast kernel solves exactly these discrete equations, reorganised (Newmark commutes with a
+constant change of coordinates and with row operations at one instant, so the discrete solution
+is the same up to rounding):
+
+1. Modal coordinates :math:`q = \Psi\eta` with the Ritz eigenvectors
+   (:math:`\Psi^T m\Psi = I`, :math:`\Psi^T k\Psi = \Omega^2`), so the bare beam is diagonal;
+   :math:`\phi_s = \Psi^T\Phi(x_s)` etc.
+2. Each vehicle row is solved for its sprung acceleration,
+   :math:`\ddot y_{s2} = (b_s + d_s^T\ddot\eta)/D_s` with
+   :math:`D_s = M_{s2} + \gamma h c_s + \beta h^2 k_s`,
+   :math:`b_s = c_s(\dot{\tilde y}_{s1} - \tilde v_{s2}) + k_s(\tilde y_{s1} - \tilde u_{s2})`,
+   :math:`d_s = c_s(\gamma h\phi_s + v\beta h^2\phi'_s) + k_s\beta h^2\phi_s`.
+3. The contact force becomes affine in :math:`\ddot\eta`:
+   :math:`f_s = \alpha_s + p_s^T\ddot\eta` with
+   :math:`\alpha_s = (M_{s1}+M_{s2})g + M_{s1}\tilde h_s + M_{s2}b_s/D_s`,
+   :math:`p_s = M_{s1}g_s + (M_{s2}/D_s) d_s`,
+   :math:`g_s = \phi_s + 2v\gamma h\phi'_s + \beta h^2(v^2\phi''_s + a\phi'_s)` and
+   :math:`\tilde h_s = 2v\phi_s'^T\tilde v_\eta + (v^2\phi_s''+a\phi_s')^T\tilde u_\eta`.
+4. The beam equations become
+   :math:`(\mathrm{diag}(1+\beta h^2\Omega^2) + \sum_s\phi_s p_s^T)\ddot\eta =
+   -\Omega^2\tilde u_\eta - \sum_s\phi_s\alpha_s`, a diagonal matrix plus one rank-one term per
+   vehicle on the bridge, solved by the Woodbury identity with an (on-bridge N)² system.
+
+All theta-independent vectors (:math:`\phi_s, g_s, \dots` per step) are computed once per
+scenario (:func:`build_geometry`); per candidate and step the kernel does O(nN + N³) work.
+Station accelerations are eq. (26), :math:`\sum_j \ddot q_j\Phi_j(x)`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validation import as_finite_array
+from .scenario import Scenario
+from .vehicle import Vehicle
+
+__all__ = ["Geometry", "Response", "build_geometry", "simulate", "simulate_batch"]
+
+
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """Theta-independent arrays of a scenario's discretised coupled model.
+
+    Shapes: K = n_steps, N vehicles, n modes, Q stations. Vectors are in Ritz (η) coordinates.
+    """
+
+    t: NDArray[np.float64]  # (K+1,) s
+    h: NDArray[np.float64]  # (K+1,) step used to reach t_k (0 at k = 0), s
+    speed: NDArray[np.float64]  # (K+1,) m/s
+    x: NDArray[np.float64]  # (K+1, N) m
+    on: NDArray[np.bool_]  # (K+1, N)
+    omega2: NDArray[np.float64]  # (n,) rad²/s²
+    psi: NDArray[np.float64]  # (n, n) q = psi @ eta
+    dg: NDArray[np.float64]  # (K+1, n) 1 + beta h² Ω²
+    phi: NDArray[np.float64]  # (K+1, N, n) φ_s
+    dphi: NDArray[np.float64]  # (K+1, N, n) φ'_s
+    gvec: NDArray[np.float64]  # (K+1, N, n) g_s
+    e1: NDArray[np.float64]  # (K+1, N, n) 2 v φ'_s
+    e2: NDArray[np.float64]  # (K+1, N, n) v² φ''_s + a φ'_s
+    wvec: NDArray[np.float64]  # (K+1, N, n) γ h φ_s + v β h² φ'_s
+    vphi1: NDArray[np.float64]  # (K+1, N, n) v φ'_s
+    psi_s: NDArray[np.float64]  # (K+1, N, n) φ_s / dg
+    station_phi: NDArray[np.float64]  # (Q, n)
+    beta: float
+    gamma: float
+    gravity: float
+
+
+def build_geometry(scenario: Scenario) -> Geometry:
+    """Precompute the theta-independent per-step arrays of ``scenario``."""
+    basis = scenario.basis
+    w2, psi = basis.eigen
+    t = scenario.time
+    K1 = t.size
+    N, n = scenario.n_vehicles, scenario.n_modes
+    h = np.full(K1, scenario.dt)
+    h[0] = 0.0
+    v = scenario.velocities(t)
+    a = scenario.acceleration
+    x = scenario.positions(t).T  # (K+1, N)
+    L = scenario.bridge.length
+    on = (x >= 0.0) & (x <= L)
+    flat = x.ravel()
+    p0 = (basis.phi(flat, 0) @ psi).reshape(K1, N, n)
+    p1 = (basis.phi(flat, 1) @ psi).reshape(K1, N, n)
+    p2 = (basis.phi(flat, 2) @ psi).reshape(K1, N, n)
+    beta, gamma = scenario.beta, scenario.gamma
+    hb = (beta * h * h)[:, None, None]
+    hg = (gamma * h)[:, None, None]
+    vv = v[:, None, None]
+    e2 = vv * vv * p2 + a * p1
+    gvec = p0 + 2.0 * vv * hg * p1 + hb * e2
+    dg = 1.0 + (beta * h * h)[:, None] * w2[None, :]
+    station_phi = basis.phi(np.asarray(scenario.stations), 0) @ psi
+    return Geometry(
+        t=t,
+        h=h,
+        speed=v,
+        x=x,
+        on=on,
+        omega2=w2,
+        psi=psi,
+        dg=dg,
+        phi=p0,
+        dphi=p1,
+        gvec=gvec,
+        e1=2.0 * vv * p1,
+        e2=e2,
+        wvec=hg * p0 + vv * hb * p1,
+        vphi1=vv * p1,
+        psi_s=p0 / dg[:, None, :],
+        station_phi=station_phi,
+        beta=beta,
+        gamma=gamma,
+        gravity=scenario.gravity,
+    )
+
+
+# ---------------------------------------------------------------------------------- kernel
+def _kernel_impl(
+    theta, h, beta, gamma, grav, omega2, dg, phi, gvec, e1, e2, wvec, vphi1, psi_s, on,
+    station_phi, out, record, eta, deta, ddeta, y2, dy2, ddy2, force,
+):
+    """Newmark march of every candidate (rows of theta); see the module docstring.
+
+    ``out[b, q, k]`` receives station accelerations. With ``record`` true (one candidate) the
+    modal and vehicle histories and contact forces are written to the remaining arrays.
+    """
+    B = theta.shape[0]
+    K1 = h.shape[0]
+    n = omega2.shape[0]
+    N = on.shape[1]
+    Q = station_phi.shape[0]
+    u = np.zeros(n)
+    v = np.zeros(n)
+    acc = np.zeros(n)
+    ut = np.zeros(n)
+    vt = np.zeros(n)
+    rhs = np.zeros(n)
+    y = np.zeros(N)
+    yd = np.zeros(N)
+    ydd = np.zeros(N)
+    alpha = np.zeros(N)
+    bvec = np.zeros(N)
+    dden = np.zeros(N)
+    zz = np.zeros(N)
+    pvec = np.zeros((N, n))
+    dvec = np.zeros((N, n))
+    cap = np.zeros((N, N))
+    onidx = np.zeros(N, dtype=np.int64)
+    m1 = np.empty(N)
+    m2 = np.empty(N)
+    cc = np.empty(N)
+    kk = np.empty(N)
+    for b in range(B):
+        for s in range(N):
+            m1[s] = theta[b, 4 * s]
+            m2[s] = theta[b, 4 * s + 1]
+            cc[s] = theta[b, 4 * s + 2]
+            kk[s] = theta[b, 4 * s + 3]
+            y[s] = 0.0
+            yd[s] = 0.0
+            ydd[s] = 0.0
+        for j in range(n):
+            u[j] = 0.0
+            v[j] = 0.0
+            acc[j] = 0.0
+        for k in range(K1):
+            hk = h[k]
+            hb = beta * hk * hk
+            hg = gamma * hk
+            c1 = (0.5 - beta) * hk * hk
+            c2 = (1.0 - gamma) * hk
+            for j in range(n):
+                ut[j] = u[j] + hk * v[j] + c1 * acc[j]
+                vt[j] = v[j] + c2 * acc[j]
+                rhs[j] = -omega2[j] * ut[j]
+            m_on = 0
+            for s in range(N):
+                yts = y[s] + hk * yd[s] + c1 * ydd[s]
+                ydts = yd[s] + c2 * ydd[s]
+                ds = m2[s] + cc[s] * hg + kk[s] * hb
+                dden[s] = ds
+                if on[k, s]:
+                    y1p = 0.0
+                    y1dp = 0.0
+                    hh = 0.0
+                    for j in range(n):
+                        y1p += phi[k, s, j] * ut[j]
+                        y1dp += phi[k, s, j] * vt[j] + vphi1[k, s, j] * ut[j]
+                        hh += e1[k, s, j] * vt[j] + e2[k, s, j] * ut[j]
+                    bs = cc[s] * (y1dp - ydts) + kk[s] * (y1p - yts)
+                    r = m2[s] / ds
+                    al = (m1[s] + m2[s]) * grav + m1[s] * hh + r * bs
+                    alpha[s] = al
+                    for j in range(n):
+                        dj = cc[s] * wvec[k, s, j] + kk[s] * hb * phi[k, s, j]
+                        dvec[s, j] = dj
+                        pvec[s, j] = m1[s] * gvec[k, s, j] + r * dj
+                        rhs[j] -= phi[k, s, j] * al
+                    onidx[m_on] = s
+                    m_on += 1
+                else:
+                    bs = -cc[s] * ydts - kk[s] * yts
+                    alpha[s] = 0.0
+                bvec[s] = bs
+                y[s] = yts  # predictor; corrected below
+                yd[s] = ydts
+            # Woodbury: (diag(dg) + sum_s phi_s p_s^T)^{-1} rhs
+            for j in range(n):
+                acc[j] = rhs[j] / dg[k, j]
+            if m_on == 1:
+                s0 = onidx[0]
+                num = 0.0
+                den = 1.0
+                for j in range(n):
+                    num += pvec[s0, j] * acc[j]
+                    den += pvec[s0, j] * psi_s[k, s0, j]
+                z0 = num / den
+                for j in range(n):
+                    acc[j] -= psi_s[k, s0, j] * z0
+            elif m_on > 1:
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    z = 0.0
+                    for j in range(n):
+                        z += pvec[sr, j] * acc[j]
+                    zz[r_] = z
+                    for c_ in range(m_on):
+                        sc = onidx[c_]
+                        val = 1.0 if r_ == c_ else 0.0
+                        for j in range(n):
+                            val += pvec[sr, j] * psi_s[k, sc, j]
+                        cap[r_, c_] = val
+                # Gaussian elimination without pivoting: cap = I + small, well conditioned
+                for i in range(m_on):
+                    piv = cap[i, i]
+                    for r_ in range(i + 1, m_on):
+                        f = cap[r_, i] / piv
+                        for c_ in range(i, m_on):
+                            cap[r_, c_] -= f * cap[i, c_]
+                        zz[r_] -= f * zz[i]
+                for i in range(m_on - 1, -1, -1):
+                    sacc = zz[i]
+                    for c_ in range(i + 1, m_on):
+                        sacc -= cap[i, c_] * zz[c_]
+                    zz[i] = sacc / cap[i, i]
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    for j in range(n):
+                        acc[j] -= psi_s[k, sr, j] * zz[r_]
+            for j in range(n):
+                u[j] = ut[j] + hb * acc[j]
+                v[j] = vt[j] + hg * acc[j]
+            for s in range(N):
+                a2 = bvec[s]
+                if on[k, s]:
+                    for j in range(n):
+                        a2 += dvec[s, j] * acc[j]
+                a2 /= dden[s]
+                ydd[s] = a2
+                y[s] += hb * a2
+                yd[s] += hg * a2
+            for q in range(Q):
+                sq = 0.0
+                for j in range(n):
+                    sq += station_phi[q, j] * acc[j]
+                out[b, q, k] = sq
+            if record:
+                for j in range(n):
+                    eta[k, j] = u[j]
+                    deta[k, j] = v[j]
+                    ddeta[k, j] = acc[j]
+                for s in range(N):
+                    y2[k, s] = y[s]
+                    dy2[k, s] = yd[s]
+                    ddy2[k, s] = ydd[s]
+                    f = 0.0
+                    if on[k, s]:
+                        f = alpha[s]
+                        for j in range(n):
+                            f += pvec[s, j] * acc[j]
+                    force[k, s] = f
+
+
+_kernel: Any = numba.njit(cache=True)(_kernel_impl)
+_EMPTY2 = np.zeros((0, 0))
+
+
+# ---------------------------------------------------------------------------------- public
+@dataclass(frozen=True, eq=False)
+class Response:
+    """Result of :func:`simulate`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K+1,)
+        Time grid, s.
+    acceleration : ndarray, shape (Q, K+1)
+        Deck acceleration at each station (eq. 26), m/s², upward positive.
+    displacement : ndarray, shape (Q, K+1)
+        Deck deflection at each station, m, upward positive.
+    contact_force : ndarray, shape (N, K+1)
+        Contact force of each vehicle on the deck (eq. 7, gravity included), N; 0 off the bridge.
+    position : ndarray, shape (N, K+1)
+        Vehicle positions x_s(t), m.
+    unsprung_displacement, unsprung_velocity, unsprung_acceleration : ndarray, shape (N, K+1)
+        y_s1 and its derivatives (eqs. 1–3), m, m/s, m/s²; zero off the bridge.
+    sprung_displacement, sprung_velocity, sprung_acceleration : ndarray, shape (N, K+1)
+        y_s2 and its derivatives, m, m/s, m/s².
+    modal_displacement, modal_velocity, modal_acceleration : ndarray, shape (n, K+1)
+        Generalised coordinates q_i of the modified vibration functions and derivatives.
+    stations : tuple of float
+        Station positions, m.
+    """
+
+    t: NDArray[np.float64]
+    acceleration: NDArray[np.float64]
+    displacement: NDArray[np.float64]
+    contact_force: NDArray[np.float64]
+    position: NDArray[np.float64]
+    unsprung_displacement: NDArray[np.float64]
+    unsprung_velocity: NDArray[np.float64]
+    unsprung_acceleration: NDArray[np.float64]
+    sprung_displacement: NDArray[np.float64]
+    sprung_velocity: NDArray[np.float64]
+    sprung_acceleration: NDArray[np.float64]
+    modal_displacement: NDArray[np.float64]
+    modal_velocity: NDArray[np.float64]
+    modal_acceleration: NDArray[np.float64]
+    stations: tuple[float, ...]
+
+
+def _kernel_args(g: Geometry) -> tuple[Any, ...]:
+    return (
+        g.h, g.beta, g.gamma, g.gravity, g.omega2, g.dg, g.phi, g.gvec, g.e1, g.e2, g.wvec,
+        g.vphi1, g.psi_s, g.on,
+    )
+
+
+def _check_theta(theta: Any, n_vehicles: int) -> NDArray[np.float64]:
+    arr = as_finite_array("theta", theta)
+    if arr.ndim != 2 or arr.shape[1] != 4 * n_vehicles:
+        raise ValueError(
+            f"theta must have shape (n_candidates, {4 * n_vehicles}) (M1, M2, c, k per vehicle "
+            f"for {n_vehicles} vehicle(s)), got {arr.shape}"
+        )
+    m = arr.reshape(arr.shape[0], n_vehicles, 4)
+    if np.any(m[:, :, :2] <= 0.0):
+        bad = m[:, :, :2][m[:, :, :2] <= 0.0][0]
+        raise ValueError(f"theta masses (M1, M2 columns) must be > 0, got {bad!r}")
+    if np.any(m[:, :, 2:] < 0.0):
+        bad = m[:, :, 2:][m[:, :, 2:] < 0.0][0]
+        raise ValueError(f"theta damping and stiffness (c, k columns) must be >= 0, got {bad!r}")
+    return np.ascontiguousarray(arr)
+
+
+def simulate_batch(scenario: Scenario, theta: Any) -> NDArray[np.float64]:
+    """Station accelerations for many candidate parameter vectors at once.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Bridge, motion, stations and time grid; only ``scenario.n_vehicles`` is used of its
+        vehicles.
+    theta : array_like, shape (n_candidates, 4 N)
+        Candidate parameters, columns per vehicle M1 (kg), M2 (kg), c (N·s/m), k (N/m).
+
+    Returns
+    -------
+    ndarray, shape (n_candidates, Q, n_steps + 1)
+        Accelerations at the stations, m/s².
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+    arr = _check_theta(theta, scenario.n_vehicles)
+    g = scenario.geometry
+    out = np.empty((arr.shape[0], g.station_phi.shape[0], g.t.size))
+    e = _EMPTY2
+    _kernel(arr, *_kernel_args(g), g.station_phi, out, False, e, e, e, e, e, e, e)
+    return out
+
+
+def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
+    """Simulate one crossing and return every response history.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The crossing; its vehicles are used unless ``vehicles`` is given.
+    vehicles : sequence of Vehicle or array_like of shape (4 N,), optional
+        Override of the vehicle parameters.
+
+    Returns
+    -------
+    Response
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+    if vehicles is None:
+        if not scenario.has_vehicles:
+            raise ValueError(
+                "scenario.vehicles is only a count; pass vehicles= to simulate() or build the "
+                "scenario with vehid.Vehicle objects"
+            )
+        theta = scenario.theta()
+    elif isinstance(vehicles, Vehicle) or (
+        isinstance(vehicles, (list, tuple)) and vehicles and isinstance(vehicles[0], Vehicle)
+    ):
+        vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
+        theta = np.concatenate([v.as_array() for v in vs])
+    else:
+        theta = np.asarray(vehicles, dtype=np.float64).ravel()
+    theta = _check_theta(theta[None, :], scenario.n_vehicles)[0]
+    g = scenario.geometry
+    K1, n, N = g.t.size, g.omega2.size, g.on.shape[1]
+    eta, deta, ddeta = (np.empty((K1, n)) for _ in range(3))
+    y2, dy2, ddy2, force = (np.empty((K1, N)) for _ in range(4))
+    acc_st = np.empty((1, g.station_phi.shape[0], K1))
+    _kernel(
+        theta[None, :], *_kernel_args(g), g.station_phi, acc_st, True,
+        eta, deta, ddeta, y2, dy2, ddy2, force,
+    )
+    # back to the generalised coordinates of the modified functions and to physical outputs
+    q, dq, ddq = (g.psi @ e.T for e in (eta, deta, ddeta))
+    y1 = np.einsum("ksj,kj->sk", g.phi, eta)
+    dy1 = np.einsum("ksj,kj->sk", g.phi, deta) + np.einsum("ksj,kj->sk", g.vphi1, eta)
+    ddy1 = (
+        np.einsum("ksj,kj->sk", g.phi, ddeta)
+        + np.einsum("ksj,kj->sk", g.e1, deta)
+        + np.einsum("ksj,kj->sk", g.e2, eta)
+    )
+    return Response(
+        t=g.t.copy(),
+        acceleration=acc_st[0],
+        displacement=g.station_phi @ eta.T,
+        contact_force=force.T.copy(),
+        position=g.x.T.copy(),
+        unsprung_displacement=y1,
+        unsprung_velocity=dy1,
+        unsprung_acceleration=ddy1,
+        sprung_displacement=y2.T.copy(),
+        sprung_velocity=dy2.T.copy(),
+        sprung_acceleration=ddy2.T.copy(),
+        modal_displacement=q,
+        modal_velocity=dq,
+        modal_acceleration=ddq,
+        stations=tuple(scenario.stations),
+    )
