@@ -94,6 +94,17 @@ class Objective:
         self._best = np.inf
         self._trace: list[tuple[int, float]] = []
 
+    def add_evaluations(self, n: int, seconds: float = 0.0) -> None:
+        """Charge ``n`` forward-simulation equivalents done outside :meth:`predict_batch`.
+
+        For strategies that step the discretised model themselves (the Kalman filters): they
+        charge ``ceil(step evaluations / (n_steps + 1))`` so ``nfev`` stays comparable.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n must be an integer >= 0, got {n!r}")
+        self.nfev += int(n)
+        self.model_time += float(seconds)
+
     @property
     def trace(self) -> NDArray[np.float64]:
         """Best cost so far after each batched call, shape (m, 2): (nfev, best cost)."""

@@ -39,6 +39,17 @@ ENTRY_POINT_GROUP = "vehid.strategies"
 #: name -> "module:Class" of the strategies shipped with vehid.
 _BUILTIN: dict[str, str] = {
     "multistage_ga": "vehid.strategies.multistage_ga:MultiStageGA",
+    "least_squares": "vehid.strategies.least_squares:LeastSquares",
+    "differential_evolution": "vehid.strategies.differential_evolution:DifferentialEvolution",
+    "nlopt_direct_l": "vehid.strategies.nlopt_search:NloptDirectL",
+    "nlopt_crs2_lm": "vehid.strategies.nlopt_search:NloptCRS2LM",
+    "nlopt_isres": "vehid.strategies.nlopt_search:NloptISRES",
+    "nlopt_esch": "vehid.strategies.nlopt_search:NloptESCH",
+    "nlopt_mlsl": "vehid.strategies.nlopt_search:NloptMLSL",
+    "mcmc_emcee": "vehid.strategies.mcmc_emcee:EmceeMCMC",
+    "pygad_ga": "vehid.strategies.pygad_ga:PygadGA",
+    "ekf": "vehid.strategies.ekf:ExtendedKalmanFilter",
+    "ukf": "vehid.strategies.ukf:UnscentedKalmanFilter",
 }
 _REGISTERED: dict[str, type[Strategy] | str] = {}
 
