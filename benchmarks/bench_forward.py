@@ -69,9 +69,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
         warm = _startup_seconds(cache)
-    print(f"numba compile + first call (empty cache): {cold:.2f} s; warm start (cached): {warm:.2f} s")
+    print(
+        f"numba compile + first call (empty cache): {cold:.2f} s; "
+        f"warm start (cached): {warm:.2f} s"
+    )
     print(f"{'scenario':<34}{'batch':>7}{'us/eval':>12}{'reference us':>15}{'speed-up':>11}")
-    for case, label in ((1, "Case 1 (1 vehicle, 1 station)"), (5, "Case 5 (3 vehicles, 6 stations)")):
+    cases = ((1, "Case 1 (1 vehicle, 1 station)"), (5, "Case 5 (3 vehicles, 6 stations)"))
+    for case, label in cases:
         sc = vehid.paper_case(case).scenario
         if case == 5:
             sc = sc.replace(stations=vehid.cases.STATION_LAYOUTS[6])

@@ -25,7 +25,7 @@ def test_truth_has_zero_cost_and_objective_drops_truth(case1):
 
 
 def test_cost_forms_match_definitions(case1):
-    case, measured = case1
+    case, _ = case1
     obj = Objective(case.scenario.replace(stations=(18.0, 60.0)), np.zeros((2, 201)))
     theta = case.scenario.theta() * 1.1
     pred = vehid.simulate(case.scenario.replace(stations=(18.0, 60.0)), theta).acceleration
