@@ -300,4 +300,7 @@ def _check_stations(stations: Any, bridge: Bridge) -> NDArray[np.float64]:
                 f"stations[{i}] = {x:g} m lies on a support, where the deflection is zero; "
                 "choose a position inside a span"
             )
+    if np.unique(arr).size != arr.size:
+        dup = arr[np.flatnonzero(np.diff(np.sort(arr)) == 0)[0]]
+        raise ValueError(f"stations must be distinct, got {dup:g} m twice")
     return arr

@@ -102,7 +102,9 @@ class Scenario:
         object.__setattr__(
             self, "acceleration", check_number("acceleration", self.acceleration)
         )
-        object.__setattr__(self, "stations", tuple(_check_stations(self.stations, self.bridge)))
+        object.__setattr__(
+            self, "stations", tuple(float(x) for x in _check_stations(self.stations, self.bridge))
+        )
         object.__setattr__(self, "n_modes", check_int("n_modes", self.n_modes, minimum=1))
         object.__setattr__(self, "n_steps", check_int("n_steps", self.n_steps, minimum=2))
         object.__setattr__(self, "beta", check_number("beta", self.beta, positive=True))

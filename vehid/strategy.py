@@ -32,6 +32,7 @@ __all__ = [
     "identify",
     "register_strategy",
     "strategy_class",
+    "unregister_strategy",
 ]
 
 ENTRY_POINT_GROUP = "vehid.strategies"
@@ -128,6 +129,13 @@ def register_strategy(name: str, target: type[Strategy] | str) -> None:
     if name in _BUILTIN or name in _REGISTERED:
         raise ValueError(f"a strategy named {name!r} is already registered")
     _REGISTERED[name] = target
+
+
+def unregister_strategy(name: str) -> None:
+    """Remove a strategy added with :func:`register_strategy` (built-ins cannot be removed)."""
+    if name not in _REGISTERED:
+        raise ValueError(f"no strategy named {name!r} was registered with register_strategy")
+    del _REGISTERED[name]
 
 
 def _entry_points() -> dict[str, Any]:

@@ -1,0 +1,381 @@
+"""The ``vehid`` command line: modes, simulate, identify, strategies, and its error contract.
+
+Expected errors print one line ``vehid: error: ...`` on stderr, exit with code 2 and write no
+output file. ``identify`` is tested end to end with a small least-squares strategy registered
+here (it does not depend on the strategies being written elsewhere).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from importlib.resources import files
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+import vehid
+import vehid.strategy as registry
+from vehid.cli import COMMANDS, main, parse_option
+from vehid.io import read_measurements, write_measurements
+
+CONFIGS = Path(str(files("vehid.experiments") / "configs"))
+CASE1 = str(CONFIGS / "case1.toml")
+CASE4 = str(CONFIGS / "case4.toml")
+CASE5 = str(CONFIGS / "case5.toml")
+CASE1_ID = str(CONFIGS / "case1_identify.toml")
+VEHID = Path(sys.executable).with_name("vehid")
+
+
+@dataclass(frozen=True, kw_only=True)
+class UnitLeastSquares(vehid.Strategy):
+    """Bounded least squares in unit coordinates from the centre of the bounds (test only)."""
+
+    name: ClassVar[str] = "cli_test_lsq"
+    max_nfev: int = 200
+    label: str = "plain"
+
+    def _validate(self) -> None:
+        if isinstance(self.max_nfev, bool) or not isinstance(self.max_nfev, int):
+            raise ValueError(f"max_nfev must be an integer, got {self.max_nfev!r}")
+
+    def _identify(
+        self, objective: vehid.Objective, rng: np.random.Generator
+    ) -> vehid.IdentificationResult:
+        space = objective.space
+        sol = least_squares(
+            lambda u: objective.residual(space.from_unit(u)),
+            np.full(space.n_params, 0.5), bounds=(0.0, 1.0), max_nfev=self.max_nfev,
+            xtol=1e-12, ftol=1e-12, gtol=1e-12,
+        )
+        x = space.from_unit(sol.x)
+        return vehid.IdentificationResult(
+            x=x, fun=objective.cost(x), success=bool(sol.success),
+            message=f"{self.label}: {sol.message}", nit=int(sol.nfev),
+        )
+
+
+@pytest.fixture
+def strategies() -> Iterator[None]:
+    """Register the test strategy and a broken one; remove them afterwards."""
+    vehid.register_strategy("cli_test_lsq", UnitLeastSquares)
+    vehid.register_strategy("cli_test_broken", "vehid_no_such_module:Nothing")
+    yield
+    for name in ("cli_test_lsq", "cli_test_broken"):
+        registry.unregister_strategy(name)
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code: int, out: str, err: str, needle: str = "") -> None:
+    assert code == 2
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("vehid") and ": error: " in lines[0], err
+    assert needle in lines[0], err
+    assert "Traceback" not in err and out == ""
+
+
+def bad_config(tmp_path: Path) -> Path:
+    text = Path(CASE1).read_text(encoding="utf-8").replace("density =", "densty =")
+    path = tmp_path / "bad.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# ---------------------------------------------------------------------- modes
+
+
+def test_modes_prints_ritz_frequencies(capsys: pytest.CaptureFixture[str]) -> None:
+    bridge = vehid.paper_bridge()
+    for argv, n in (((CASE1,), 3), ((CASE1_ID, "--n-modes", "6"), 6)):
+        code, out, err = run(capsys, "modes", *argv)
+        assert code == 0 and err == ""
+        lines = out.splitlines()
+        assert lines[0] == "mode  frequency (Hz)" and len(lines) == n + 1
+        modes = [int(line.split()[0]) for line in lines[1:]]
+        freqs = [float(line.split()[1]) for line in lines[1:]]
+        assert modes == list(range(1, n + 1))
+        np.testing.assert_allclose(freqs, vehid.modal_frequencies(bridge, n), rtol=1e-6)
+
+
+def test_modes_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert_one_line_error(*run(capsys, "modes", str(bad_config(tmp_path))),
+                          needle="[bridge] densty: unknown key (did you mean 'density'?)")
+    assert_one_line_error(*run(capsys, "modes", str(tmp_path / "none.toml")),
+                          needle="none.toml: No such file or directory")
+    assert_one_line_error(*run(capsys, "modes", CASE1, "--n-modes", "0"), needle="--n-modes")
+
+
+# ---------------------------------------------------------------------- simulate
+
+
+def test_simulate_noise_free_matches_model(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out_csv = tmp_path / "c5.csv"
+    code, out, err = run(capsys, "simulate", CASE5, "--out", str(out_csv))
+    assert code == 0 and err == "" and len(out.splitlines()) == 1 and str(out_csv) in out
+    scenario = vehid.paper_case(5).scenario
+    t, stations, acc = read_measurements(out_csv)
+    assert stations == scenario.stations
+    np.testing.assert_array_equal(t, scenario.time)
+    np.testing.assert_array_equal(acc, vehid.simulate(scenario).acceleration)
+
+
+def test_simulate_noise_uses_eq27_with_seed(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out_csv = tmp_path / "c1.csv"
+    code, _, _ = run(capsys, "simulate", CASE1, "--noise", "0.05", "--seed", "7",
+                     "--out", str(out_csv))
+    assert code == 0
+    clean = vehid.simulate(vehid.paper_case(1).scenario).acceleration
+    _, _, acc = read_measurements(out_csv)
+    np.testing.assert_array_equal(acc, vehid.add_noise(clean, 0.05, rng=7))
+    assert not np.array_equal(acc, vehid.add_noise(clean, 0.05, rng=8))
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--noise", "-0.1"], "--noise"),
+        (["--noise", "abc"], "--noise"),
+        (["--noise", "nan"], "--noise"),
+        (["--seed", "-1"], "--seed"),
+        (["--seed", "1.5"], "--seed"),
+    ],
+)
+def test_simulate_usage_errors(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, args: list[str], needle: str
+) -> None:
+    out_csv = tmp_path / "x.csv"
+    assert_one_line_error(*run(capsys, "simulate", CASE1, *args, "--out", str(out_csv)),
+                          needle=needle)
+    assert not out_csv.exists()
+
+
+def test_simulate_errors_write_nothing(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out_csv = tmp_path / "x.csv"
+    assert_one_line_error(*run(capsys, "simulate", str(bad_config(tmp_path)), "--out",
+                               str(out_csv)), needle="densty")
+    assert_one_line_error(*run(capsys, "simulate", CASE1_ID, "--out", str(out_csv)),
+                          needle="identification config")
+    assert_one_line_error(*run(capsys, "simulate", CASE1), needle="--out")
+    assert not out_csv.exists()
+    assert_one_line_error(*run(capsys, "simulate", CASE1, "--out",
+                               str(tmp_path / "missing" / "x.csv")), needle="No such file")
+    # An existing output file is left untouched by a failing run.
+    out_csv.write_text("keep")
+    assert_one_line_error(*run(capsys, "simulate", str(bad_config(tmp_path)), "--out",
+                               str(out_csv)))
+    assert out_csv.read_text() == "keep"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "x.csv"]
+
+
+def test_console_script_one_line_error_no_file(tmp_path: Path) -> None:
+    out_csv = tmp_path / "x.csv"
+    proc = subprocess.run(
+        [str(VEHID), "simulate", str(bad_config(tmp_path)), "--noise", "0.05", "--seed", "1",
+         "--out", str(out_csv)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert proc.stderr.startswith("vehid: error: ") and "densty" in proc.stderr
+    assert not out_csv.exists()
+
+
+# ---------------------------------------------------------------------- identify
+
+
+def identify_config(tmp_path: Path, stations: str = "[60.0]", **replace: str) -> Path:
+    text = Path(CASE1_ID).read_text(encoding="utf-8")
+    text = text.replace("stations = [60.0]", f"stations = {stations}")
+    for old, new in replace.items():
+        text = text.replace(old, new)
+    path = tmp_path / "id.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_simulate_identify_round_trip(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, strategies: None
+) -> None:
+    # Measure at three stations, identify from two of them given in another order: the CSV
+    # columns must be selected and reordered to the config's stations.
+    out_csv = tmp_path / "c4.csv"
+    assert run(capsys, "simulate", CASE4, "--out", str(out_csv))[0] == 0
+    config = identify_config(tmp_path, stations="[102.0, 18.0]")
+    code, out, err = run(capsys, "identify", str(config), "--measurements", str(out_csv),
+                         "--strategy", "cli_test_lsq", "--seed", "3", "--json",
+                         "--option", "max_nfev=300", "--option", "label=abc")
+    assert code == 0 and err == ""
+    res = json.loads(out)
+    assert {"x", "names", "nfev", "wall_time", "fun", "success", "message",
+            "strategy"} <= set(res)
+    assert res["names"] == ["M1_1", "M2_1", "c_1", "k_1"]
+    assert res["strategy"] == "cli_test_lsq" and res["message"].startswith("abc: ")
+    assert isinstance(res["nfev"], int) and res["nfev"] > 0 and res["wall_time"] > 0
+    truth = vehid.paper_case(1).vehicles[0].as_array()
+    np.testing.assert_allclose(res["x"], truth, rtol=1e-3)  # noise-free: within 0.1 %
+
+
+def test_identify_table(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                        strategies: None) -> None:
+    out_csv = tmp_path / "c1.csv"
+    assert run(capsys, "simulate", CASE1, "--out", str(out_csv))[0] == 0
+    code, out, err = run(capsys, "identify", CASE1_ID, "--measurements", str(out_csv),
+                         "--strategy", "cli_test_lsq")
+    assert code == 0 and err == ""
+    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines()[2:6]}
+    truth = vehid.paper_case(1).vehicles[0].as_array()
+    units = ["kg", "kg", "N·s/m", "N/m"]
+    for (name, (value, unit)), want, want_unit in zip(rows.items(), truth, units, strict=True):
+        assert name in ("M1_1", "M2_1", "c_1", "k_1") and unit == want_unit
+        assert float(value) == pytest.approx(want, rel=1e-3)
+    assert "nfev" in out.splitlines()[-1] and "wall time" in out.splitlines()[-1]
+
+
+def _csv_variant(tmp_path: Path, kind: str) -> Path:
+    scenario = vehid.paper_case(1).scenario
+    t, acc = scenario.time, vehid.simulate(scenario).acceleration
+    path = tmp_path / f"{kind}.csv"
+    if kind == "nan":
+        write_measurements(path, t, acc, scenario.stations)
+        lines = path.read_text().splitlines()
+        cells = lines[5].split(",")
+        lines[5] = ",".join([cells[0], "nan"])
+        path.write_text("\n".join(lines) + "\n")
+    elif kind == "nonuniform":
+        t2 = t.copy()
+        t2[7] += 0.1 * scenario.dt
+        write_measurements(path, t2, acc, scenario.stations)
+    elif kind == "short":
+        write_measurements(path, t[:150], acc[:, :150], scenario.stations)
+    elif kind == "stretched":
+        write_measurements(path, t * 1.01, acc, scenario.stations)
+    else:
+        write_measurements(path, t, acc, (61.0,))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("kind", "needle"),
+    [
+        ("nan", "line 6, column 2: 'nan' is not finite"),
+        ("nonuniform", "time grid is not uniform"),
+        ("short", "150 time points but the config's n_steps = 200 needs 201"),
+        ("stretched", "does not match the crossing"),
+        ("station", "no column for station(s) 60.0 m"),
+    ],
+)
+def test_identify_bad_measurements(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, strategies: None, kind: str,
+    needle: str,
+) -> None:
+    path = _csv_variant(tmp_path, kind)
+    assert_one_line_error(*run(capsys, "identify", CASE1_ID, "--measurements", str(path),
+                               "--strategy", "cli_test_lsq"), needle=needle)
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--strategy", "no_such_thing"], "unknown strategy 'no_such_thing'; available: "),
+        (["--strategy", "cli_test_broken"], "strategy 'cli_test_broken' cannot be loaded"),
+        (["--strategy", "cli_test_lsq", "--option", "bogus=1"], "unknown option(s) ['bogus']"),
+        (["--strategy", "cli_test_lsq", "--option", "max_nfev=1.5"], "max_nfev must be an int"),
+        (["--strategy", "cli_test_lsq", "--option", "max_nfev"], "KEY=VALUE"),
+        (["--strategy", "cli_test_lsq", "--option", "a=1", "--option", "a=2"], "given twice"),
+        (["--strategy", "cli_test_lsq", "--cost-form", "l1"], "--cost-form"),
+    ],
+)
+def test_identify_strategy_errors(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, strategies: None, extra: list[str],
+    needle: str,
+) -> None:
+    path = _csv_variant(tmp_path, "station")  # never read: the strategy fails first
+    assert_one_line_error(*run(capsys, "identify", CASE1_ID, "--measurements", str(path),
+                               *extra), needle=needle)
+
+
+def test_identify_config_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                strategies: None) -> None:
+    csv_path = tmp_path / "c1.csv"
+    assert run(capsys, "simulate", CASE1, "--out", str(csv_path))[0] == 0
+    base = ["--measurements", str(csv_path), "--strategy", "cli_test_lsq"]
+    assert_one_line_error(*run(capsys, "identify", CASE1, *base), needle="a simulation config")
+    mixed = identify_config(tmp_path, **{"damping = [0.0, 200000.0]": "damping = 86000.0"})
+    assert_one_line_error(*run(capsys, "identify", str(mixed), *base),
+                          needle="mixes numbers")
+    assert_one_line_error(*run(capsys, "identify", CASE1_ID, "--measurements",
+                               str(tmp_path / "none.csv"), "--strategy", "cli_test_lsq"),
+                          needle="none.csv: No such file or directory")
+
+
+@pytest.mark.parametrize(
+    ("text", "want"),
+    [
+        ("n=30", ("n", 30)),
+        ("rate=0.5", ("rate", 0.5)),
+        ("rate=.5", ("rate", 0.5)),
+        ("tol=1e-3", ("tol", 1e-3)),
+        ("flag=true", ("flag", True)),
+        ("flag=false", ("flag", False)),
+        ("name=\"trf\"", ("name", "trf")),
+        ("name=trf", ("name", "trf")),
+        ("c= [[0.9, 1.1], [0.95, 1.05]]", ("c", ((0.9, 1.1), (0.95, 1.05)))),
+        ("limit=none", ("limit", None)),
+        (" key = 7 ", ("key", 7)),
+    ],
+)
+def test_parse_option(text: str, want: tuple[str, Any]) -> None:
+    got = parse_option(text)
+    assert got == want and type(got[1]) is type(want[1])
+
+
+@pytest.mark.parametrize("text", ["novalue", "=3", "a b=1", "x=", "t={a = 1}"])
+def test_parse_option_errors(text: str) -> None:
+    with pytest.raises(ValueError):
+        parse_option(text)
+
+
+# ---------------------------------------------------------------------- strategies and parser
+
+
+def test_strategies_lists_every_name(capsys: pytest.CaptureFixture[str],
+                                     strategies: None) -> None:
+    code, out, err = run(capsys, "strategies")
+    assert code == 0 and err == ""
+    heads = [line.split()[0] for line in out.splitlines() if not line.startswith(" ")]
+    assert heads == vehid.available_strategies()
+    block = out.split("cli_test_lsq\n", 1)[1].split("\n")
+    assert block[:2] == ["    max_nfev = 200", "    label = 'plain'"]
+    broken = [line for line in out.splitlines() if line.startswith("cli_test_broken")]
+    assert broken and "not available: ModuleNotFoundError" in broken[0]
+
+
+def test_every_command_is_registered_once(capsys: pytest.CaptureFixture[str]) -> None:
+    names = [c.name for c in COMMANDS]
+    assert names == ["modes", "simulate", "identify", "strategies"]
+    assert len(set(names)) == len(names)
+    code, out, _ = run(capsys, "--help")
+    assert code == 0 and all(n in out for n in names)
+
+
+@pytest.mark.parametrize("argv", [[], ["frobnicate"], ["modes"], ["identify", CASE1_ID]])
+def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
+    code, out, err = run(capsys, *argv)
+    assert_one_line_error(code, out, err)

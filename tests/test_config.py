@@ -1,0 +1,478 @@
+"""TOML configuration loader: the shipped paper cases, defaults, and strict validation.
+
+The property-based tests mutate valid documents (delete, misspell or retype keys, drop or add
+tables, garbage text and bytes) and check that every one ends in a one-line ConfigError naming
+the file, never another exception and never a partial result.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import tempfile
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import vehid
+from vehid.cases import INITIAL_BOUNDS
+from vehid.config import ConfigError, load_config, load_identification, load_scenario
+
+CONFIGS = Path(str(files("vehid.experiments") / "configs"))
+
+# ---------------------------------------------------------------------- a tiny TOML writer
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(v)
+
+
+def _key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() and k.isascii() else json.dumps(k)
+
+
+def dump_toml(doc: dict[str, Any]) -> str:
+    """Serialise a document of scalars, arrays, tables and arrays of tables."""
+    head, body = [], []
+    for k, v in doc.items():
+        if isinstance(v, dict):
+            body.append(f"[{_key(k)}]")
+            body.extend(f"{_key(a)} = {_value(b)}" for a, b in v.items())
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            for table in v:
+                body.append(f"[[{_key(k)}]]")
+                body.extend(f"{_key(a)} = {_value(b)}" for a, b in table.items())
+        else:
+            head.append(f"{_key(k)} = {_value(v)}")
+    return "\n".join(head + body) + "\n"
+
+
+def forward_doc(n_vehicles: int = 1) -> dict[str, Any]:
+    veh = [
+        {"unsprung_mass": 4800.0, "sprung_mass": 27000.0, "damping": 86000.0, "stiffness": 9.12e6},
+        {"unsprung_mass": 3900.0, "sprung_mass": 24000.0, "damping": 72000.0, "stiffness": 8.68e6},
+        {"unsprung_mass": 5400.0, "sprung_mass": 32000.0, "damping": 1e5, "stiffness": 1e7},
+    ]
+    return {
+        "bridge": {
+            "spans": [36.0, 48.0, 36.0], "E": 30e9, "density": 2400.0, "area": 3.46,
+            "inertia": 3.854,
+        },
+        "vehicles": veh[:n_vehicles],
+        "motion": {"speed": 17.0, "spacing": 10.0, "acceleration": 0.0},
+        "measurement": {"stations": [18.0, 60.0], "n_steps": 200, "n_modes": 3},
+    }
+
+
+def identify_doc(n_vehicles: int = 1) -> dict[str, Any]:
+    doc = forward_doc(n_vehicles)
+    doc["vehicles"] = [
+        {k: [0.0, 2.0 * v] for k, v in table.items()} for table in doc["vehicles"]
+    ]
+    return doc
+
+
+def write(tmp_path: Path, doc: dict[str, Any] | str | bytes, name: str = "c.toml") -> Path:
+    p = tmp_path / name
+    if isinstance(doc, bytes):
+        p.write_bytes(doc)
+    else:
+        p.write_text(doc if isinstance(doc, str) else dump_toml(doc), encoding="utf-8")
+    return p
+
+
+def config_error(path: Path) -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    err = info.value
+    assert isinstance(err, ValueError)
+    msg = str(err)
+    assert "\n" not in msg and msg.startswith(str(path) + ": "), msg
+    return err
+
+
+# ---------------------------------------------------------------------- the shipped configs
+
+
+def _assert_same_scenario(a: vehid.Scenario, b: vehid.Scenario) -> None:
+    for name in ("spans", "E", "density", "area", "inertia"):
+        assert getattr(a.bridge, name) == getattr(b.bridge, name), name
+    assert a.vehicles == b.vehicles
+    for name in ("speed", "spacing", "acceleration", "stations", "n_steps", "n_modes",
+                 "beta", "gamma", "gravity"):
+        assert getattr(a, name) == getattr(b, name), name
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 5])
+def test_case_config_is_paper_case(k: int) -> None:
+    loaded = load_scenario(CONFIGS / f"case{k}.toml")
+    _assert_same_scenario(loaded, vehid.paper_case(k).scenario)
+
+
+def test_case4_config_is_paper_case_with_three_stations() -> None:
+    case = vehid.paper_case(4)
+    loaded = load_scenario(CONFIGS / "case4.toml")
+    assert loaded.stations == (18.0, 60.0, 102.0)
+    assert loaded.stations in case.station_layouts
+    _assert_same_scenario(loaded, case.scenario.replace(stations=loaded.stations))
+
+
+def test_identify_example_has_paper_initial_bounds() -> None:
+    scenario, space = load_identification(CONFIGS / "case1_identify.toml")
+    assert scenario.vehicles == 1
+    assert space.bounds == list(INITIAL_BOUNDS)
+    _assert_same_scenario(scenario, vehid.paper_case(1).scenario.with_vehicles(1))
+
+
+def test_defaults_and_path_types(tmp_path: Path) -> None:
+    doc = forward_doc(1)
+    del doc["motion"]["spacing"], doc["motion"]["acceleration"]
+    del doc["measurement"]["n_steps"], doc["measurement"]["n_modes"]
+    doc["measurement"]["stations"] = 60  # a single number is one station
+    doc["bridge"]["E"] = 30_000_000_000  # TOML integers are numbers
+    p = write(tmp_path, doc)
+    for arg in (p, str(p)):
+        s = load_scenario(arg)
+        assert (s.spacing, s.acceleration, s.n_steps, s.n_modes) == (0.0, 0.0, 200, 3)
+        assert s.stations == (60.0,) and s.bridge.E == 3e10
+
+
+def test_convoy_bounds_order(tmp_path: Path) -> None:
+    doc = identify_doc(3)
+    scenario, space = load_identification(write(tmp_path, doc))
+    assert scenario.vehicles == 3 and space.n_vehicles == 3
+    want = [tuple(t[k]) for t in doc["vehicles"]
+            for k in ("unsprung_mass", "sprung_mass", "damping", "stiffness")]
+    assert space.bounds == want
+
+
+# ---------------------------------------------------------------------- specific errors
+
+
+def _edit(doc: dict[str, Any], table: str, key: str, value: Any) -> dict[str, Any]:
+    doc = copy.deepcopy(doc)
+    (doc[table][0] if table == "vehicles" else doc[table])[key] = value
+    return doc
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("[bridge\nspans = 1", "TOML syntax error"),
+        ("", "[bridge]: missing table"),
+        ("speed = 17.0\n", "speed: unknown top-level key; it belongs in [motion]"),
+    ],
+)
+def test_document_errors(tmp_path: Path, text: str, needle: str) -> None:
+    assert needle in str(config_error(write(tmp_path, text)))
+
+
+def test_not_utf8(tmp_path: Path) -> None:
+    assert "not UTF-8" in str(config_error(write(tmp_path, b"[bridge]\nE = \xff\n")))
+
+
+def test_missing_file_is_oserror(tmp_path: Path) -> None:
+    with pytest.raises(OSError):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_unknown_key_suggests_spelling(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["bridge"]["densty"] = doc["bridge"].pop("density")
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[bridge] densty"
+    assert "did you mean 'density'" in err.problem
+
+
+def test_unknown_table_and_missing_key(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["brigde"] = doc.pop("bridge")
+    assert "[brigde]: unknown table (did you mean 'bridge'?)" in str(
+        config_error(write(tmp_path, doc))
+    )
+    doc = forward_doc()
+    del doc["vehicles"][0]["damping"]
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[[vehicles]] #1 damping" and err.problem == "missing required key"
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "value", "location", "needle"),
+    [
+        ("bridge", "E", "30e9", "[bridge] E", "must be a number, got a string"),
+        ("bridge", "E", -1.0, "[bridge] E", "E must be > 0"),
+        ("bridge", "area", float("nan"), "[bridge] area", "must be finite"),
+        ("bridge", "spans", [36.0, "48"], "[bridge] spans[1]", "must be a number"),
+        ("bridge", "spans", [36.0, 0.0], "[bridge] spans", "spans[1] must be > 0"),
+        ("bridge", "spans", [], "[bridge] spans", "non-empty"),
+        ("motion", "speed", True, "[motion] speed", "got a boolean"),
+        ("motion", "speed", 0.0, "[motion] speed", "speed must be > 0"),
+        ("motion", "spacing", 0.0, "[motion] spacing", "spacing must be > 0 for a convoy"),
+        ("motion", "acceleration", -5.0, "[motion] acceleration", "stops the convoy"),
+        ("measurement", "n_steps", 200.0, "[measurement] n_steps", "must be an integer"),
+        ("measurement", "n_steps", 1, "[measurement] n_steps", "n_steps must be >= 2"),
+        ("measurement", "n_steps", 10**30, "[measurement] n_steps", "must be <="),
+        ("measurement", "n_modes", 0, "[measurement] n_modes", "n_modes must be >= 1"),
+        ("measurement", "stations", [36.0], "[measurement] stations", "on a support"),
+        ("measurement", "stations", [130.0], "[measurement] stations", "inside the bridge"),
+        ("measurement", "stations", [60.0, 60.0], "[measurement] stations[1]", "duplicate"),
+        ("vehicles", "sprung_mass", 0.0, "[[vehicles]] #1 sprung_mass", "must be > 0"),
+        ("vehicles", "damping", -1.0, "[[vehicles]] #1 damping", "must be >= 0"),
+        ("vehicles", "damping", {"a": 1}, "[[vehicles]] #1 damping", "got a table"),
+    ],
+)
+def test_value_errors(
+    tmp_path: Path, table: str, key: str, value: Any, location: str, needle: str
+) -> None:
+    doc = _edit(forward_doc(2), table, key, value)
+    err = config_error(write(tmp_path, doc))
+    assert err.location == location, str(err)
+    assert needle in err.problem, str(err)
+
+
+def test_huge_integer_is_rejected(tmp_path: Path) -> None:
+    text = dump_toml(forward_doc()).replace("E = 30000000000.0", "E = 1" + "0" * 400)
+    err = config_error(write(tmp_path, text))
+    assert err.location == "[bridge] E" and "too large" in err.problem
+
+
+def test_overlong_integer_literal(tmp_path: Path) -> None:
+    text = dump_toml(forward_doc()).replace("E = 30000000000.0", "E = 1" + "0" * 5000)
+    assert "unreadable TOML value" in str(config_error(write(tmp_path, text)))
+
+
+def test_vehicles_must_be_array_of_tables(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["vehicles"] = doc["vehicles"][0]
+    assert "write [[vehicles]]" in str(config_error(write(tmp_path, doc)))
+    doc["vehicles"] = []
+    assert "[[vehicles]]: needs at least one vehicle" in str(config_error(write(tmp_path, doc)))
+    doc["vehicles"] = 3
+    assert "[[vehicles]]: must be an array of tables" in str(config_error(write(tmp_path, doc)))
+
+
+def test_mixed_numbers_and_bounds(tmp_path: Path) -> None:
+    doc = identify_doc(2)
+    doc["vehicles"][1]["stiffness"] = 8.68e6
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[[vehicles]]"
+    assert "mixes numbers ([[vehicles]] #2 stiffness) and [low, high] bounds" in err.problem
+
+
+@pytest.mark.parametrize(
+    ("value", "needle"),
+    [
+        ([2.0, 1.0], "low < high"),
+        ([5.0, 5.0], "low < high"),
+        ([-1.0, 1.0], "low bound must be >= 0"),
+        ([0.0, 1.0, 2.0], "must be a [low, high] pair"),
+        ([0.0, "1"], "high: must be a number"),
+        ([0.0, float("inf")], "high: must be finite"),
+    ],
+)
+def test_bad_bounds(tmp_path: Path, value: list[Any], needle: str) -> None:
+    doc = _edit(identify_doc(1), "vehicles", "damping", value)
+    err = config_error(write(tmp_path, doc))
+    assert err.location.startswith("[[vehicles]] #1 damping") and needle in str(err)
+
+
+def test_kind_mismatch_between_loaders(tmp_path: Path) -> None:
+    fwd, ident = write(tmp_path, forward_doc(), "f.toml"), write(tmp_path, identify_doc(), "i.toml")
+    with pytest.raises(ConfigError, match="identification config"):
+        load_scenario(ident)
+    with pytest.raises(ConfigError, match="a simulation config"):
+        load_identification(fwd)
+    assert load_config(fwd).space is None and load_config(ident).is_identification
+
+
+def test_bad_path_type() -> None:
+    with pytest.raises(ValueError, match="path must be a str"):
+        load_config(3)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------- property-based
+
+SCHEMA = {
+    "bridge": {"spans": True, "E": True, "density": True, "area": True, "inertia": True},
+    "vehicles": {"unsprung_mass": True, "sprung_mass": True, "damping": True,
+                 "stiffness": True},
+    "motion": {"speed": True, "spacing": False, "acceleration": False},
+    "measurement": {"stations": True, "n_steps": False, "n_modes": False},
+}
+WRONG_TYPES = st.one_of(
+    st.text(max_size=8), st.booleans(), st.just({"x": 1.0}), st.just(["a", "b"]),
+    st.just([[1.0]]), st.just([True, 1.0]),
+)
+ODD_NUMBERS = st.one_of(
+    st.sampled_from([0, -1, 0.0, -0.0, -1e9, 1e-300, 1e300, float("nan"), float("inf"),
+                     float("-inf"), 10**20, 36.0, 120.0, 1, 2]),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(min_value=-(10**6), max_value=10**6),
+)
+
+
+def _misspell(draw: Any, key: str, taken: dict[str, bool]) -> str:
+    alphabet = "abcdefghijklmnopqrstuvwxyz_"
+    for _ in range(20):
+        i = draw(st.integers(0, len(key)))
+        kind = draw(st.sampled_from(["insert", "delete", "replace", "case"]))
+        c = draw(st.sampled_from(alphabet))
+        if kind == "insert":
+            new = key[:i] + c + key[i:]
+        elif kind == "delete" and key:
+            new = key[: max(i - 1, 0)] + key[max(i, 1):]
+        elif kind == "replace" and i < len(key):
+            new = key[:i] + c + key[i + 1:]
+        else:
+            new = key.upper()
+        if new and new not in taken:
+            return new
+    return key + "x"
+
+
+@st.composite
+def mutated_config(draw: Any) -> tuple[dict[str, Any], bool]:
+    """A valid document with 1-3 mutations; the flag says whether it must be rejected."""
+    ident = draw(st.booleans())
+    n_veh = draw(st.integers(1, 3))
+    doc = identify_doc(n_veh) if ident else forward_doc(n_veh)
+    must_fail = False
+    touched: set[tuple[int, str]] = set()  # each key is mutated at most once
+    for _ in range(draw(st.integers(1, 3))):
+        op = draw(st.sampled_from(
+            ["delete_key", "misspell", "retype", "renumber", "bounds_kind", "drop_table",
+             "extra_table", "extra_key"]
+        ))
+        tables = [t for t in SCHEMA if t in doc and isinstance(doc[t], (dict, list))]
+        if not tables:
+            break
+        table = draw(st.sampled_from(tables))
+        node = doc[table]
+        if table == "vehicles":
+            if not isinstance(node, list) or not node:
+                continue
+            node = node[draw(st.integers(0, len(node) - 1))]
+        if not isinstance(node, dict):
+            continue
+        keys = [k for k in node if (id(node), k) not in touched]
+        if op == "drop_table":
+            del doc[table]
+            must_fail = True
+        elif op == "extra_table":
+            doc[draw(st.sampled_from(["bridges", "solver", "identify", "Motion", "x"]))] = {
+                "a": 1.0
+            }
+            must_fail = True
+        elif op == "extra_key":
+            new = _misspell(draw, draw(st.sampled_from(list(SCHEMA[table]))), SCHEMA[table])
+            node[new] = 1.0
+            touched.add((id(node), new))
+            must_fail = True
+        elif not keys:
+            continue
+        else:
+            key = draw(st.sampled_from(keys))
+            touched.add((id(node), key))
+            if op == "delete_key":
+                del node[key]
+                must_fail |= SCHEMA[table].get(key, True)
+            elif op == "misspell":
+                new = _misspell(draw, key, SCHEMA[table])
+                node[new] = node.pop(key)
+                touched.add((id(node), new))
+                must_fail = True
+            elif op == "retype":
+                node[key] = draw(WRONG_TYPES)
+                must_fail = True
+            elif op == "renumber":
+                value = draw(ODD_NUMBERS)
+                if table == "vehicles" and ident:
+                    node[key] = [value, draw(ODD_NUMBERS)]
+                else:
+                    node[key] = [value] if key in ("spans", "stations") else value
+            elif op == "bounds_kind" and table == "vehicles":
+                node[key] = 5000.0 if ident else [0.0, 1e4]
+                must_fail = True  # one key of another kind: mixed numbers and bounds
+    return doc, must_fail
+
+
+def _check_outcome(path: Path, must_fail: bool) -> None:
+    try:
+        cfg = load_config(path)
+    except ConfigError as err:
+        msg = str(err)
+        assert "\n" not in msg and msg.startswith(f"{path}: ") and err.problem, msg
+        return
+    assert not must_fail, "a mutation that must be rejected was accepted"
+    # Never a partial result: a complete, validated scenario (and bounds when identifying).
+    s = cfg.scenario
+    assert isinstance(s, vehid.Scenario) and s.n_stations >= 1 and s.n_steps >= 2
+    assert np.isfinite(s.duration) and s.duration > 0
+    if cfg.space is not None:
+        assert cfg.space.n_vehicles == s.n_vehicles
+    else:
+        assert all(isinstance(v, vehid.Vehicle) for v in s.vehicles)  # type: ignore[union-attr]
+
+
+PROPERTY = settings(max_examples=100, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
+
+
+@PROPERTY
+@given(mutated_config())
+def test_property_mutated_configs(case: tuple[dict[str, Any], bool]) -> None:
+    doc, must_fail = case
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "mutated.toml"
+        path.write_text(dump_toml(doc), encoding="utf-8")
+        _check_outcome(path, must_fail)
+
+
+@PROPERTY
+@given(st.one_of(
+    st.text(max_size=300),
+    st.text(alphabet="[]=\"'.,#\n abcdE0123456789-+_{}", max_size=300),
+    st.binary(max_size=300),
+))
+def test_property_garbage(data: str | bytes) -> None:
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "garbage.toml"
+        if isinstance(data, str):
+            path.write_text(data, encoding="utf-8")
+        else:
+            path.write_bytes(data)
+        _check_outcome(path, must_fail=True)
+
+
+@PROPERTY
+@given(st.integers(0, 2000), st.integers(1, 40))
+def test_property_truncated_config(cut: int, length: int) -> None:
+    text = (CONFIGS / "case5.toml").read_text(encoding="utf-8")
+    cut = min(cut, len(text))
+    broken = text[:cut] + text[cut + length:]
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "truncated.toml"
+        path.write_text(broken, encoding="utf-8")
+        _check_outcome(path, must_fail=False)

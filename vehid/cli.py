@@ -1,0 +1,358 @@
+"""The ``vehid`` command line.
+
+Subcommands are small pairs of functions (one adds the arguments, one runs) listed once in
+:data:`COMMANDS`; add a new one there. Every expected error — a bad value or config
+(:class:`ValueError`, including :class:`~vehid.config.ConfigError`), a file that cannot be read
+or written (:class:`OSError`), a missing optional dependency (:class:`ImportError`) — is printed
+as one line ``vehid: error: ...`` on stderr with exit code 2, as are usage errors. Anything else
+is a bug and keeps its traceback.
+
+Examples
+--------
+::
+
+    vehid modes experiments/configs/case1.toml
+    vehid simulate experiments/configs/case1.toml --noise 0.05 --seed 1 --out case1.csv
+    vehid identify experiments/configs/case1_identify.toml --measurements case1.csv \\
+        --strategy multistage_ga --seed 0 --json
+    vehid strategies
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, NoReturn
+
+import numpy as np
+
+__all__ = ["COMMANDS", "Command", "build_parser", "main", "parse_option"]
+
+PROG = "vehid"
+EXIT_ERROR = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line on stderr and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        hint = f" (see '{self.prog} --help')"
+        self.exit(EXIT_ERROR, f"{self.prog}: error: {_one_line(message)}{hint}\n")
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: its name, one-line help, argument set-up and the function it runs.
+
+    ``run(args)`` returns the exit code; it may raise ValueError, OSError or ImportError for
+    expected failures, which :func:`main` reports in one line.
+    """
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+# ---------------------------------------------------------------------- argument types
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _n_modes(text: str) -> int:
+    from .config import MAX_N_MODES
+
+    value = _nonneg_int(text)
+    if not 1 <= value <= MAX_N_MODES:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer in 1..{MAX_N_MODES}, got {value}"
+        )
+    return value
+
+
+def _noise_level(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not math.isfinite(value) or value < 0.0:
+        raise argparse.ArgumentTypeError(
+            f"expected a finite fraction >= 0 (0.05 = 5 %), got {text!r}"
+        )
+    return value
+
+
+def parse_option(text: str) -> tuple[str, Any]:
+    """Parse one ``--option KEY=VALUE`` into ``(key, value)``.
+
+    VALUE is read as a TOML value: ``30`` → int, ``0.5`` / ``1e-3`` → float, ``true`` → bool,
+    ``"abc"`` → str, ``[1, 2]`` → tuple. A number TOML refuses but Python reads (``.5``) is a
+    float, ``none`` / ``null`` is None, and any other bare word is a string.
+
+    Raises
+    ------
+    ValueError
+        If the text is not ``KEY=VALUE`` with KEY a Python identifier and VALUE non-empty, or
+        VALUE is a table.
+    """
+    key, sep, value = text.partition("=")
+    key, value = key.strip(), value.strip()
+    if not sep or not key.isidentifier():
+        raise ValueError(f"--option must be KEY=VALUE with KEY an option name, got {text!r}")
+    if not value:
+        raise ValueError(f"--option {key}= needs a value")
+    if value.lower() in ("none", "null"):
+        return key, None
+    try:
+        parsed: Any = tomllib.loads(f"v = {value}")["v"] if "\n" not in value else value
+    except tomllib.TOMLDecodeError:
+        parsed = _bare(value)
+    if isinstance(parsed, dict):
+        raise ValueError(f"--option {key}: a table is not an option value, got {value!r}")
+    if isinstance(parsed, list):
+        return key, _tuples(parsed)
+    if not isinstance(parsed, (bool, int, float, str)):
+        parsed = value  # dates and times: keep the text
+    return key, parsed
+
+
+def _bare(value: str) -> Any:
+    try:
+        return float(value)
+    except ValueError:
+        return value
+
+
+def _tuples(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    if isinstance(value, dict):
+        raise ValueError(f"--option: a table is not an option value, got {value!r}")
+    return value
+
+
+def _options(items: Sequence[str] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, value = parse_option(item)
+        if key in out:
+            raise ValueError(f"--option {key} given twice")
+        out[key] = value
+    return out
+
+
+# ---------------------------------------------------------------------- modes
+def _modes_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", metavar="CONFIG.toml", help="scenario or identification config")
+    p.add_argument(
+        "--n-modes", type=_n_modes, default=None, metavar="N",
+        help="number of modified beam vibration functions (default: the config's n_modes)",
+    )
+
+
+def _modes_run(args: argparse.Namespace) -> int:
+    from .bridge import modal_frequencies
+    from .config import load_config
+
+    scenario = load_config(args.config).scenario
+    n = scenario.n_modes if args.n_modes is None else args.n_modes
+    freqs = modal_frequencies(scenario.bridge, n)
+    print("mode  frequency (Hz)")
+    for i, f in enumerate(freqs, start=1):
+        print(f"{i:4d}  {f:.6f}")
+    return 0
+
+
+# ---------------------------------------------------------------------- simulate
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", metavar="CONFIG.toml", help="scenario config with true vehicles")
+    p.add_argument(
+        "--noise", type=_noise_level, default=0.0, metavar="LEVEL",
+        help="noise level of eq. 27 as a fraction, 0.05 = 5 %% (default 0)",
+    )
+    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S",
+                   help="seed of the noise generator (default 0)")
+    p.add_argument("--out", required=True, metavar="FILE.csv",
+                   help="CSV file to write (time, then one column per station)")
+
+
+def _simulate_run(args: argparse.Namespace) -> int:
+    from .config import load_scenario
+    from .io import write_measurements
+    from .noise import add_noise
+    from .solver import simulate
+
+    scenario = load_scenario(args.config)
+    response = simulate(scenario)
+    acc = add_noise(response.acceleration, args.noise, rng=args.seed)
+    write_measurements(args.out, response.t, acc, scenario.stations)
+    stations = ", ".join(f"{x:g}" for x in scenario.stations)
+    print(
+        f"wrote {args.out}: {response.t.size} time points x {scenario.n_stations} station(s) "
+        f"at {stations} m, T = {scenario.duration:.6g} s, noise {100 * args.noise:g} % "
+        f"(seed {args.seed}), peak |a| = {float(np.max(np.abs(acc))):.4g} m/s²"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------------- identify
+def _identify_args(p: argparse.ArgumentParser) -> None:
+    from .objective import COST_FORMS
+
+    p.add_argument("config", metavar="CONFIG.toml",
+                   help="identification config ([[vehicles]] hold [low, high] bounds)")
+    p.add_argument("--measurements", required=True, metavar="FILE.csv",
+                   help="measured accelerations in the layout 'vehid simulate' writes")
+    p.add_argument("--strategy", default="multistage_ga", metavar="NAME",
+                   help="registered strategy (see 'vehid strategies'; default multistage_ga)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S",
+                   help="seed of the strategy's random generator (default 0)")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="strategy hyper-parameter, repeatable; VALUE is a TOML value")
+    p.add_argument("--cost-form", choices=COST_FORMS, default="eq30",
+                   help="objective cost (default eq30, the paper's eq. 30)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _load_strategy(name: str, options: dict[str, Any]) -> Any:
+    from .strategy import get_strategy
+
+    try:
+        return get_strategy(name, **options)
+    except (ImportError, AttributeError) as exc:
+        raise ImportError(f"strategy {name!r} cannot be loaded: {exc}") from exc
+
+
+def _identify_run(args: argparse.Namespace) -> int:
+    from .config import load_identification
+    from .io import match_measurements, read_measurements
+    from .objective import Objective
+
+    strategy = _load_strategy(args.strategy, _options(args.option))
+    scenario, space = load_identification(args.config)
+    t, stations, acc = read_measurements(args.measurements)
+    measured = match_measurements(scenario, t, stations, acc, source=args.measurements)
+    objective = Objective(scenario, measured, space, cost_form=args.cost_form)
+    result = strategy.identify(objective, rng=args.seed)
+    if args.json:
+        out = result.to_dict()
+        out["units"] = list(space.units)
+        out["seed"] = args.seed
+        out["cost_form"] = args.cost_form
+        if not math.isfinite(out["fun"]):
+            out["fun"] = None
+        print(json.dumps(out))
+        return 0
+    print(f"strategy {result.strategy} (seed {args.seed}): {result.message}")
+    print(f"{'name':<8} {'value':>14}  unit")
+    for name, value, unit in space.table(result.x):
+        print(f"{name:<8} {value:>14.7g}  {unit}")
+    print(
+        f"cost ({args.cost_form}) {result.fun:.6g}, success {result.success}, "
+        f"nit {result.nit}, nfev {result.nfev}, wall time {result.wall_time:.3f} s"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------------- strategies
+def _strategies_args(p: argparse.ArgumentParser) -> None:
+    del p  # no arguments
+
+
+def _strategies_run(args: argparse.Namespace) -> int:
+    from .strategy import available_strategies, strategy_class
+
+    del args
+    for name in available_strategies():
+        try:
+            options = strategy_class(name).options()
+        except Exception as exc:  # a listing must survive any unimportable module
+            print(f"{name}  (not available: {_one_line(f'{type(exc).__name__}: {exc}')})")
+            continue
+        print(name)
+        for key, default in options.items():
+            print(f"    {key} = {default!r}")
+    return 0
+
+
+# ---------------------------------------------------------------------- registry and main
+#: Every subcommand, in the order of ``vehid --help``. Add new ones here.
+COMMANDS: tuple[Command, ...] = (
+    Command("modes", "print the Ritz natural frequencies of a config's bridge",
+            _modes_args, _modes_run),
+    Command("simulate", "simulate a crossing and write the (noisy) accelerations as CSV",
+            _simulate_args, _simulate_run),
+    Command("identify", "identify vehicles from a measurement CSV", _identify_args,
+            _identify_run),
+    Command("strategies", "list the registered identification strategies and their options",
+            _strategies_args, _strategies_run),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with one subparser per entry of :data:`COMMANDS`."""
+    from . import __version__
+
+    parser = _Parser(prog=PROG, description="Identify vehicles crossing continuous bridges.")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for cmd in COMMANDS:
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        cmd.configure(p)
+        p.set_defaults(_run=cmd.run)
+    return parser
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc) or type(exc).__name__
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``vehid`` command line; return the exit code (0 success, 2 error).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name; default ``sys.argv[1:]``.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:  # usage errors (2), --help and --version (0)
+        return exc.code if isinstance(exc.code, int) else EXIT_ERROR
+    try:
+        return int(args._run(args))
+    except (ValueError, OSError, ImportError) as exc:
+        print(f"{PROG}: error: {_one_line(_describe(exc))}", file=sys.stderr)
+        return EXIT_ERROR
+    except MemoryError:
+        print(
+            f"{PROG}: error: out of memory; the problem is too large (check n_steps, n_modes "
+            "and the number of stations)",
+            file=sys.stderr,
+        )
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

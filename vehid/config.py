@@ -1,0 +1,537 @@
+"""Scenario and identification configurations in TOML.
+
+A configuration file describes one crossing::
+
+    [bridge]
+    spans = [36.0, 48.0, 36.0]   # m, left to right
+    E = 30e9                     # Pa
+    density = 2400.0             # kg/m³
+    area = 3.46                  # m²
+    inertia = 3.854              # m⁴
+
+    [[vehicles]]                 # one table per vehicle, leading vehicle first
+    unsprung_mass = 4800.0       # kg
+    sprung_mass = 27000.0        # kg
+    damping = 86000.0            # N·s/m
+    stiffness = 9.12e6           # N/m
+
+    [motion]
+    speed = 17.0                 # m/s
+    spacing = 0.0                # m, optional (default 0; > 0 for a convoy)
+    acceleration = 0.0           # m/s², optional (default 0)
+
+    [measurement]
+    stations = [60.0]            # m
+    n_steps = 200                # optional (default 200)
+    n_modes = 3                  # optional (default 3)
+
+``n_steps`` and ``n_modes`` are capped at :data:`MAX_N_STEPS` and :data:`MAX_N_MODES` as a
+sanity limit.
+
+An *identification* configuration is the same file with search bounds ``[low, high]`` instead
+of numbers for every vehicle property (``0 <= low < high``); the number of ``[[vehicles]]``
+tables gives the number of vehicles to identify.
+
+Validation is strict: a TOML syntax error, a missing table or key, an unknown table or key (a
+misspelt property), a value of the wrong type, or a value that vehid rejects all raise
+:class:`ConfigError`, a :class:`ValueError` whose one-line message names the file, the table and
+key, and the problem.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .bridge import Bridge
+from .parameters import ParameterSpace
+from .scenario import Scenario
+from .vehicle import Vehicle
+
+__all__ = [
+    "MAX_N_MODES",
+    "MAX_N_STEPS",
+    "ConfigError",
+    "LoadedConfig",
+    "load_config",
+    "load_identification",
+    "load_scenario",
+]
+
+#: Keys of each table: name -> (kind, default); ``default is _REQUIRED`` for required keys.
+#: Kinds: "number", "numbers" (a number or a non-empty array of numbers), "int", "value"
+#: (a vehicle property: a number or a [low, high] pair, decided per file).
+_REQUIRED = object()
+
+_BRIDGE_KEYS: dict[str, tuple[str, Any]] = {
+    "spans": ("numbers", _REQUIRED),
+    "E": ("number", _REQUIRED),
+    "density": ("number", _REQUIRED),
+    "area": ("number", _REQUIRED),
+    "inertia": ("number", _REQUIRED),
+}
+_VEHICLE_KEYS: dict[str, tuple[str, Any]] = {
+    "unsprung_mass": ("value", _REQUIRED),
+    "sprung_mass": ("value", _REQUIRED),
+    "damping": ("value", _REQUIRED),
+    "stiffness": ("value", _REQUIRED),
+}
+_MOTION_KEYS: dict[str, tuple[str, Any]] = {
+    "speed": ("number", _REQUIRED),
+    "spacing": ("number", 0.0),
+    "acceleration": ("number", 0.0),
+}
+_MEASUREMENT_KEYS: dict[str, tuple[str, Any]] = {
+    "stations": ("numbers", _REQUIRED),
+    "n_steps": ("int", 200),
+    "n_modes": ("int", 3),
+}
+_TABLES: dict[str, dict[str, tuple[str, Any]]] = {
+    "bridge": _BRIDGE_KEYS,
+    "vehicles": _VEHICLE_KEYS,
+    "motion": _MOTION_KEYS,
+    "measurement": _MEASUREMENT_KEYS,
+}
+#: Sanity limits on the integer keys (beyond them a simulation cannot fit in memory).
+MAX_N_STEPS = 10_000_000
+MAX_N_MODES = 1000
+_INT_LIMITS = {"n_steps": MAX_N_STEPS, "n_modes": MAX_N_MODES}
+#: Vehicle property order = theta order (M1, M2, c, k).
+_VEHICLE_ORDER = ("unsprung_mass", "sprung_mass", "damping", "stiffness")
+
+
+class ConfigError(ValueError):
+    """A configuration file that cannot be used; the message is one line.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    location : str
+        Table and key, e.g. ``"[bridge] density"`` (empty for file-level problems).
+    problem : str
+        What is wrong and what was expected.
+    """
+
+    def __init__(self, path: str, location: str, problem: str) -> None:
+        self.path = path
+        self.location = location
+        self.problem = _one_line(problem)
+        where = f"{path}: {location}: " if location else f"{path}: "
+        super().__init__(_one_line(where + self.problem))
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedConfig:
+    """A validated configuration.
+
+    Attributes
+    ----------
+    path : str
+        The file it came from.
+    scenario : Scenario
+        The crossing; ``scenario.vehicles`` is a tuple of Vehicle for a forward configuration
+        and the vehicle count for an identification configuration.
+    space : ParameterSpace or None
+        Search bounds (theta order M1, M2, c, k per vehicle) of an identification
+        configuration; None for a forward configuration.
+    """
+
+    path: str
+    scenario: Scenario
+    space: ParameterSpace | None
+
+    @property
+    def is_identification(self) -> bool:
+        """True when the vehicles are given as search bounds."""
+        return self.space is not None
+
+
+# ---------------------------------------------------------------------- public loaders
+def load_config(path: str | os.PathLike[str]) -> LoadedConfig:
+    """Load and validate a forward or identification configuration.
+
+    Parameters
+    ----------
+    path : str or path-like
+        TOML file.
+
+    Returns
+    -------
+    LoadedConfig
+
+    Raises
+    ------
+    ConfigError
+        For any problem with the file's content (one-line message naming file, key, problem).
+    OSError
+        If the file cannot be read.
+    """
+    name = _path_name(path)
+    data = _parse(name, Path(path).read_bytes())
+    return _Loader(name, data).load()
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Load a forward configuration (vehicles given by numbers) as a :class:`~vehid.Scenario`.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`load_config`, and if the vehicles are given as search bounds.
+    """
+    cfg = load_config(path)
+    if cfg.space is not None:
+        raise ConfigError(
+            cfg.path,
+            "[[vehicles]]",
+            "vehicles are given as [low, high] search bounds (an identification config); "
+            "a simulation needs a number for every vehicle property",
+        )
+    return cfg.scenario
+
+
+def load_identification(path: str | os.PathLike[str]) -> tuple[Scenario, ParameterSpace]:
+    """Load an identification configuration (vehicles given by ``[low, high]`` bounds).
+
+    Returns
+    -------
+    scenario : Scenario
+        The crossing with ``vehicles`` = the number of vehicles.
+    space : ParameterSpace
+        The search bounds, theta order (M1, M2, c, k per vehicle), SI units.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`load_config`, and if the vehicles are given as numbers.
+    """
+    cfg = load_config(path)
+    if cfg.space is None:
+        raise ConfigError(
+            cfg.path,
+            "[[vehicles]]",
+            "vehicles are given as numbers (a simulation config); identification needs "
+            "[low, high] search bounds for every vehicle property",
+        )
+    return cfg.scenario, cfg.space
+
+
+# ---------------------------------------------------------------------- helpers
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _path_name(path: Any) -> str:
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"path must be a str or os.PathLike, got {path!r}")
+    name = os.fspath(path)
+    if not isinstance(name, str):
+        raise ValueError(f"path must name a file with a str path, got {name!r}")
+    return name
+
+
+def _parse(name: str, raw: bytes) -> dict[str, Any]:
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(name, "", f"not UTF-8 text (byte {exc.start})") from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(name, "", f"TOML syntax error: {exc}") from exc
+    except ValueError as exc:  # e.g. an integer literal longer than Python converts
+        raise ConfigError(name, "", f"unreadable TOML value: {exc}") from exc
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a float"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "a table"
+    return f"a {type(value).__name__}"
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _suggest(word: str, choices: Any) -> str:
+    lower = {c.lower(): c for c in choices}
+    match = difflib.get_close_matches(word.lower(), list(lower), n=1, cutoff=0.6)
+    return f" (did you mean {lower[match[0]]!r}?)" if match else ""
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _is_pair(value: Any) -> bool:
+    return isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value)
+
+
+class _Loader:
+    """Validate the parsed TOML document of one file and build the vehid objects."""
+
+    def __init__(self, path: str, data: dict[str, Any]) -> None:
+        self.path = path
+        self.data = data
+
+    def error(self, location: str, problem: str) -> ConfigError:
+        return ConfigError(self.path, location, problem)
+
+    # -------------------------------------------------------------- document structure
+    def load(self) -> LoadedConfig:
+        self._check_top_level()
+        bridge_t = self._table("bridge")
+        motion_t = self._table("motion")
+        meas_t = self._table("measurement")
+        vehicles_t = self._vehicle_tables()
+        bridge = self._bridge(bridge_t)
+        vehicles, space = self._vehicles(vehicles_t)
+        scenario = self._scenario(bridge, vehicles, motion_t, meas_t)
+        return LoadedConfig(self.path, scenario, space)
+
+    def _check_top_level(self) -> None:
+        for key, value in self.data.items():
+            if key in _TABLES:
+                continue
+            if not isinstance(value, dict) and not (
+                isinstance(value, list) and value and all(isinstance(v, dict) for v in value)
+            ):
+                home = [t for t, keys in _TABLES.items() if key in keys]
+                hint = (
+                    f"; it belongs in {self._header(home[0])}"
+                    if home
+                    else _suggest(key, _TABLES)
+                )
+                raise self.error(key, f"unknown top-level key{hint}")
+            raise self.error(
+                f"[{key}]",
+                f"unknown table{_suggest(key, _TABLES)}; allowed tables: "
+                + ", ".join(self._header(t) for t in _TABLES),
+            )
+        for table in _TABLES:
+            if table not in self.data:
+                raise self.error(self._header(table), "missing table")
+
+    @staticmethod
+    def _header(table: str) -> str:
+        return "[[vehicles]]" if table == "vehicles" else f"[{table}]"
+
+    def _table(self, table: str) -> dict[str, Any]:
+        value = self.data[table]
+        if not isinstance(value, dict):
+            raise self.error(
+                f"[{table}]", f"must be a table, got {_type_name(value)} {_show(value)}"
+            )
+        self._check_keys(f"[{table}]", value, _TABLES[table])
+        return value
+
+    def _vehicle_tables(self) -> list[dict[str, Any]]:
+        value = self.data["vehicles"]
+        if isinstance(value, dict):
+            raise self.error(
+                "[vehicles]", "must be an array of tables: write [[vehicles]], one per vehicle"
+            )
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise self.error(
+                "[[vehicles]]",
+                f"must be an array of tables, one per vehicle, got {_type_name(value)} "
+                f"{_show(value)}",
+            )
+        if not value:
+            raise self.error("[[vehicles]]", "needs at least one vehicle")
+        for i, table in enumerate(value):
+            self._check_keys(self._veh_loc(i), table, _VEHICLE_KEYS)
+        return value
+
+    @staticmethod
+    def _veh_loc(i: int, key: str | None = None) -> str:
+        loc = f"[[vehicles]] #{i + 1}"
+        return f"{loc} {key}" if key else loc
+
+    def _check_keys(
+        self, location: str, table: Mapping[str, Any], schema: Mapping[str, Any]
+    ) -> None:
+        for key in table:
+            if key not in schema:
+                raise self.error(
+                    f"{location} {key}",
+                    f"unknown key{_suggest(key, schema)}; allowed keys: " + ", ".join(schema),
+                )
+        for key, (_, default) in schema.items():
+            if default is _REQUIRED and key not in table:
+                raise self.error(f"{location} {key}", "missing required key")
+
+    # -------------------------------------------------------------- value checks
+    def _number(self, location: str, value: Any) -> float:
+        if not _is_number(value):
+            raise self.error(
+                location, f"must be a number, got {_type_name(value)} {_show(value)}"
+            )
+        try:
+            out = float(value)
+        except OverflowError as exc:
+            raise self.error(location, f"number too large, got {_show(value)}") from exc
+        if not math.isfinite(out):
+            raise self.error(location, f"must be finite, got {out!r}")
+        return out
+
+    def _numbers(self, location: str, value: Any) -> list[float]:
+        if _is_number(value):
+            return [self._number(location, value)]
+        if not isinstance(value, list):
+            raise self.error(
+                location,
+                f"must be a number or an array of numbers, got {_type_name(value)} "
+                f"{_show(value)}",
+            )
+        if not value:
+            raise self.error(location, "must be a non-empty array of numbers, got []")
+        return [self._number(f"{location}[{j}]", v) for j, v in enumerate(value)]
+
+    def _int(self, location: str, value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(
+                location, f"must be an integer, got {_type_name(value)} {_show(value)}"
+            )
+        return value
+
+    def _get(self, table: dict[str, Any], location: str, key: str, kind: str) -> Any:
+        schema = {**_BRIDGE_KEYS, **_MOTION_KEYS, **_MEASUREMENT_KEYS}
+        default = schema[key][1]
+        if key not in table:
+            return default
+        loc = f"{location} {key}"
+        value = table[key]
+        if kind == "number":
+            return self._number(loc, value)
+        if kind == "numbers":
+            return self._numbers(loc, value)
+        out = self._int(loc, value)
+        if out > _INT_LIMITS[key]:
+            raise self.error(loc, f"must be <= {_INT_LIMITS[key]}, got {out}")
+        return out
+
+    # -------------------------------------------------------------- objects
+    def _bridge(self, table: dict[str, Any]) -> Bridge:
+        values = {k: self._get(table, "[bridge]", k, kind) for k, (kind, _) in _BRIDGE_KEYS.items()}
+        try:
+            return Bridge(**values)
+        except ValueError as exc:
+            raise self._attribute(exc, "[bridge]", _BRIDGE_KEYS) from exc
+
+    def _vehicles(
+        self, tables: list[dict[str, Any]]
+    ) -> tuple[tuple[Vehicle, ...] | int, ParameterSpace | None]:
+        bounds_mode = self._vehicle_mode(tables)
+        if bounds_mode:
+            pairs: list[tuple[float, float]] = []
+            for i, table in enumerate(tables):
+                pairs.extend(self._pair(self._veh_loc(i, k), table[k]) for k in _VEHICLE_ORDER)
+            try:
+                space = ParameterSpace.from_bounds(pairs)
+            except ValueError as exc:  # pragma: no cover - pairs are checked above
+                raise self.error("[[vehicles]]", str(exc)) from exc
+            return len(tables), space
+        vehicles = []
+        for i, table in enumerate(tables):
+            values = {k: self._number(self._veh_loc(i, k), table[k]) for k in _VEHICLE_ORDER}
+            try:
+                vehicles.append(Vehicle(**values))
+            except ValueError as exc:
+                raise self._attribute(exc, self._veh_loc(i), _VEHICLE_KEYS) from exc
+        return tuple(vehicles), None
+
+    def _vehicle_mode(self, tables: list[dict[str, Any]]) -> bool:
+        """True when the vehicles hold [low, high] bounds, False for numbers; mixed raises."""
+        first_num: str | None = None
+        first_pair: str | None = None
+        for i, table in enumerate(tables):
+            for key in _VEHICLE_ORDER:
+                value = table[key]
+                loc = self._veh_loc(i, key)
+                if isinstance(value, list):
+                    first_pair = first_pair or loc
+                elif _is_number(value):
+                    first_num = first_num or loc
+                else:
+                    raise self.error(
+                        loc,
+                        "must be a number (simulation) or a [low, high] pair (identification), "
+                        f"got {_type_name(value)} {_show(value)}",
+                    )
+        if first_num and first_pair:
+            raise self.error(
+                "[[vehicles]]",
+                f"mixes numbers ({first_num}) and [low, high] bounds ({first_pair}); give "
+                "every vehicle property as a number (simulation) or every one as bounds "
+                "(identification)",
+            )
+        return first_pair is not None
+
+    def _pair(self, location: str, value: Any) -> tuple[float, float]:
+        if not (isinstance(value, list) and len(value) == 2):
+            raise self.error(location, f"must be a [low, high] pair, got {_show(value)}")
+        low = self._number(f"{location} low", value[0])
+        high = self._number(f"{location} high", value[1])
+        if low < 0.0:
+            raise self.error(location, f"low bound must be >= 0, got {low!r}")
+        if not high > low:
+            raise self.error(location, f"bounds must satisfy low < high, got [{low!r}, {high!r}]")
+        return low, high
+
+    def _scenario(
+        self,
+        bridge: Bridge,
+        vehicles: tuple[Vehicle, ...] | int,
+        motion: dict[str, Any],
+        measurement: dict[str, Any],
+    ) -> Scenario:
+        kw: dict[str, Any] = {}
+        for key, (kind, _) in _MOTION_KEYS.items():
+            kw[key] = self._get(motion, "[motion]", key, kind)
+        for key, (kind, _) in _MEASUREMENT_KEYS.items():
+            kw[key] = self._get(measurement, "[measurement]", key, kind)
+        seen: set[float] = set()
+        for j, x in enumerate(kw["stations"]):
+            if x in seen:
+                raise self.error(
+                    f"[measurement] stations[{j}]", f"duplicate station {x!r} m"
+                )
+            seen.add(x)
+        try:
+            return Scenario(bridge=bridge, vehicles=vehicles, **kw)
+        except ValueError as exc:
+            loc = "[measurement]"
+            head = str(exc).split(" ", 1)[0].split("[", 1)[0]
+            if head in _MOTION_KEYS:
+                loc = "[motion]"
+            elif head == "vehicles":
+                loc = "[[vehicles]]"
+            raise self._attribute(exc, loc, {**_MOTION_KEYS, **_MEASUREMENT_KEYS}) from exc
+
+    def _attribute(
+        self, exc: ValueError, table: str, schema: Mapping[str, Any]
+    ) -> ConfigError:
+        """Wrap a vehid ValueError, naming the key when its message starts with one."""
+        message = str(exc)
+        head = message.split(" ", 1)[0].split("[", 1)[0].split("(", 1)[0]
+        location = f"{table} {head}" if head in schema else table
+        return self.error(location, message)
