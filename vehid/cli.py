@@ -16,6 +16,7 @@ Examples
     vehid identify experiments/configs/case1_identify.toml --measurements case1.csv \\
         --strategy multistage_ga --seed 0 --json
     vehid strategies
+    vehid reproduce --case 1
 """
 
 from __future__ import annotations
@@ -286,6 +287,48 @@ def _strategies_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- reproduce
+def _case_choice(text: str) -> list[int]:
+    if text.strip().lower() == "all":
+        return [1, 2, 3, 4, 5]
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 1..5 or 'all', got {text!r}") from None
+    if not 1 <= value <= 5:
+        raise argparse.ArgumentTypeError(f"expected 1..5 or 'all', got {value}")
+    return [value]
+
+
+def _positive_int(text: str) -> int:
+    value = _nonneg_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def _reproduce_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--case", type=_case_choice, required=True, metavar="K",
+                   help="paper case 1..5, or 'all'")
+    p.add_argument("--seeds", type=_positive_int, default=1, metavar="N",
+                   help="noise realisations per condition (default 1)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S",
+                   help="root seed of every noise and GA stream (default 0)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="write CSV/Markdown tables and contact-force PNG figures here")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a multistage_ga option, repeatable")
+
+
+def _reproduce_run(args: argparse.Namespace) -> int:
+    from vehid.experiments.reproduce import reproduce
+
+    options = _options(args.option)
+    _load_strategy("multistage_ga", options)  # validate the overrides before any run
+    reproduce(args.case, seeds=args.seeds, root_seed=args.seed, out=args.out, **options)
+    return 0
+
+
 # ---------------------------------------------------------------------- registry and main
 #: Every subcommand, in the order of ``vehid --help``. Add new ones here.
 COMMANDS: tuple[Command, ...] = (
@@ -297,6 +340,8 @@ COMMANDS: tuple[Command, ...] = (
             _identify_run),
     Command("strategies", "list the registered identification strategies and their options",
             _strategies_args, _strategies_run),
+    Command("reproduce", "reproduce the paper's case studies beside its tables",
+            _reproduce_args, _reproduce_run),
 )
 
 

@@ -1,0 +1,300 @@
+"""Reproduce the paper's case studies (Tables 2, 4, 5, 7, 9 and Figs. 4–9).
+
+Each case is a list of conditions (population size, noise level, station layout). Every
+condition is identified with the paper's multi-stage GA over ``seeds`` noise realisations; the
+paper's identified values and stages are printed beside ours with eq. (34) errors, and with
+several seeds the mean and spread of our errors. Seeds derive from one root seed through
+``numpy.random.SeedSequence(root, spawn_key=(case, condition, seed))``, so any single run can be
+repeated on its own.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import vehid
+from vehid.cases import STATION_LAYOUTS
+
+from .paper_tables import PAPER_RESULTS, PaperResult
+
+__all__ = ["Condition", "RunRecord", "conditions", "reproduce", "run_condition"]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One configuration of a case: what the paper varied, and the GA population."""
+
+    case: int
+    label: str
+    population_size: int
+    noise: float
+    stations: tuple[float, ...]
+
+    @property
+    def paper(self) -> PaperResult | None:
+        return PAPER_RESULTS.get((self.case, self.label))
+
+
+@dataclass
+class RunRecord:
+    """One identification of one condition with one noise seed."""
+
+    condition: Condition
+    seed_index: int
+    truth: np.ndarray
+    result: vehid.IdentificationResult
+
+    @property
+    def errors(self) -> np.ndarray:
+        return self.result.errors(self.truth)
+
+    @property
+    def stages(self) -> int:
+        return len(self.result.history)
+
+
+def conditions(case: int) -> list[Condition]:
+    """The conditions the paper studies in ``case`` (Table 1)."""
+    pc = vehid.paper_case(case)
+    out: list[Condition] = []
+    if case == 1:
+        out.append(Condition(1, "noise-free", 30, 0.0, STATION_LAYOUTS[1]))
+    elif case == 2:
+        for pop in pc.population_sizes:
+            out.append(Condition(2, f"pop={pop}", pop, 0.05, STATION_LAYOUTS[1]))
+    elif case == 3:
+        for lvl in pc.noise_levels:
+            out.append(Condition(3, f"noise={lvl:.0%}", 30, lvl, STATION_LAYOUTS[1]))
+    elif case == 4:
+        for lvl in pc.noise_levels:
+            for layout in pc.station_layouts:
+                label = f"stations={len(layout)} noise={lvl:.0%}"
+                out.append(Condition(4, label, 30, lvl, layout))
+    else:
+        for layout in pc.station_layouts:
+            out.append(Condition(5, f"stations={len(layout)}", 60, 0.10, layout))
+    return out
+
+
+def _seeds(root: int, case: int, index: int, seed_index: int) -> tuple[Any, Any]:
+    ss = np.random.SeedSequence(root, spawn_key=(case, index, seed_index))
+    noise_ss, ga_ss = ss.spawn(2)
+    return np.random.default_rng(noise_ss), np.random.default_rng(ga_ss)
+
+
+def run_condition(
+    cond: Condition, seed_index: int = 0, root_seed: int = 0, **ga_options: Any
+) -> RunRecord:
+    """Simulate the measurements of ``cond`` for one noise seed and identify them."""
+    pc = vehid.paper_case(cond.case)
+    scenario = pc.scenario.replace(stations=cond.stations)
+    index = [c.label for c in conditions(cond.case)].index(cond.label)
+    noise_rng, ga_rng = _seeds(root_seed, cond.case, index, seed_index)
+    clean = vehid.simulate(scenario).acceleration
+    measured = vehid.add_noise(clean, cond.noise, noise_rng) if cond.noise > 0 else clean
+    objective = vehid.Objective(scenario, measured, vehid.ParameterSpace.from_bounds(
+        pc.initial_bounds
+    ))
+    options = {"population_size": cond.population_size, "string_lengths": pc.string_lengths}
+    options.update(ga_options)
+    strategy = vehid.get_strategy("multistage_ga", **options)
+    result = strategy.identify(objective, rng=ga_rng)
+    return RunRecord(cond, seed_index, scenario.theta(), result)
+
+
+# ---------------------------------------------------------------------------------- output
+def _fmt(v: float) -> str:
+    return f"{v:,.0f}".replace(",", " ") if abs(v) >= 100 else f"{v:.4g}"
+
+
+def _block(records: Sequence[RunRecord]) -> list[str]:
+    cond = records[0].condition
+    paper = cond.paper
+    truth = records[0].truth
+    names = records[0].result.names
+    errs = np.array([r.errors for r in records])
+    vals = np.array([r.result.x for r in records])
+    multi = len(records) > 1
+    lines = [
+        f"  {cond.label}: stations {list(cond.stations)} m, noise {cond.noise:.0%}, "
+        f"population {cond.population_size}"
+    ]
+    head = f"    {'parameter':<10}{'true':>12}{'paper':>12}{'err %':>8}{'vehid':>12}{'err %':>8}"
+    if multi:
+        head += f"{'mean err %':>12}{'sd':>7}{'max':>7}"
+    lines.append(head)
+    for i, name in enumerate(names):
+        p_val = paper.values[i] if paper else float("nan")
+        p_err = abs(p_val - truth[i]) / truth[i] * 100 if paper else float("nan")
+        row = (
+            f"    {name:<10}{_fmt(truth[i]):>12}{_fmt(p_val) if paper else '-':>12}"
+            f"{p_err:>8.2f}{_fmt(vals[0, i]):>12}{errs[0, i]:>8.2f}"
+        )
+        if multi:
+            e = errs[:, i]
+            row += f"{e.mean():>12.2f}{e.std(ddof=1):>7.2f}{e.max():>7.2f}"
+        lines.append(row)
+    stages = [r.stages for r in records]
+    nfev = [r.result.nfev for r in records]
+    wall = [r.result.wall_time for r in records]
+    st_txt = (
+        f"{np.median(stages):.0f} (median; {min(stages)}-{max(stages)})"
+        if multi
+        else f"{stages[0]}"
+    )
+    lines.append(
+        f"    stages: paper {paper.stages if paper else '-'}, vehid {st_txt}; "
+        f"max error: paper {_paper_max(paper, truth)}, vehid {errs[0].max():.2f} %"
+        + (f" (mean over seeds {errs.max(axis=1).mean():.2f} %)" if multi else "")
+        + f"; forward evaluations {int(np.mean(nfev)):,}; wall time {np.mean(wall):.2f} s"
+        + (" per run" if multi else "")
+    )
+    return lines
+
+
+def _paper_max(paper: PaperResult | None, truth: np.ndarray) -> str:
+    if paper is None:
+        return "-"
+    e = np.abs(np.array(paper.values) - truth) / truth * 100
+    return f"{e.max():.2f} %"
+
+
+NOTES = (
+    "Notes on the comparison:",
+    "  - Each paper figure is ONE noise realisation and one GA run; so is each 'vehid' column.",
+    "    With --seeds N the mean, sd and max of our errors over N realisations show the spread",
+    "    that one draw hides; compare the paper's errors with that spread, not with one draw.",
+    "  - The paper does not give its random streams, stage stopping thresholds, niche radius or",
+    "    g; ours are documented in vehid.strategies.multistage_ga. Our forward model includes",
+    "    the sprung-mass coupling that the printed eq. (25) drops, so noise-free data are not",
+    "    bit-identical to the paper's.",
+    "  - Errors below the Cramer-Rao bound of a scenario are luck of the draw, not accuracy:",
+    "    see `vehid crlb` where available.",
+)
+
+
+def _write_outputs(out: Path, case: int, groups: list[list[RunRecord]], text: list[str]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"case{case}_runs.csv"
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([
+            "case", "condition", "seed_index", "parameter", "true", "paper_value",
+            "paper_error_pct", "value", "error_pct", "stages", "paper_stages", "nfev",
+            "wall_time_s",
+        ])
+        for recs in groups:
+            for r in recs:
+                paper = r.condition.paper
+                for i, name in enumerate(r.result.names):
+                    pv = paper.values[i] if paper else ""
+                    pe = abs(pv - r.truth[i]) / r.truth[i] * 100 if paper else ""
+                    w.writerow([
+                        case, r.condition.label, r.seed_index, name, r.truth[i], pv, pe,
+                        r.result.x[i], r.errors[i], r.stages, paper.stages if paper else "",
+                        r.result.nfev, f"{r.result.wall_time:.4f}",
+                    ])
+    os.replace(tmp, path)
+    (out / f"case{case}_summary.md").write_text("```\n" + "\n".join(text) + "\n```\n")
+    _plot_contact_forces(out, case, groups)
+
+
+def _plot_contact_forces(out: Path, case: int, groups: list[list[RunRecord]]) -> None:
+    from vehid._optional import require
+
+    require("matplotlib", "experiments")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pc = vehid.paper_case(case)
+    scenario = pc.scenario
+    truth = vehid.simulate(scenario)
+    T = scenario.duration
+    shown = groups if case != 4 else [g for g in groups if g[0].condition.noise == 0.10]
+    for s in range(scenario.n_vehicles):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        on = truth.contact_force[s] != 0
+        ax.plot(truth.t[on] / T, truth.contact_force[s, on] / 1e3, "k-", lw=2, label="true")
+        for recs in shown[:6]:
+            r = recs[0]
+            ident = vehid.simulate(scenario, r.result.x)
+            ax.plot(
+                ident.t[on] / T, ident.contact_force[s, on] / 1e3, "--", lw=1,
+                label=r.condition.label,
+            )
+        ax.set_xlabel("t / T")
+        ax.set_ylabel(f"contact force of vehicle {s + 1} (kN)")
+        ax.set_title(f"Case {case}: contact force, true and identified")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        suffix = f"_vehicle{s + 1}" if scenario.n_vehicles > 1 else ""
+        fig.savefig(out / f"case{case}_contact_force{suffix}.png", dpi=110)
+        plt.close(fig)
+
+
+def reproduce(
+    cases: Sequence[int],
+    seeds: int = 1,
+    root_seed: int = 0,
+    out: str | Path | None = None,
+    echo: Callable[[str], None] = print,
+    **ga_options: Any,
+) -> dict[int, list[list[RunRecord]]]:
+    """Run the paper's cases and print paper vs vehid tables.
+
+    Parameters
+    ----------
+    cases : sequence of int
+        Case numbers (1..5).
+    seeds : int
+        Noise realisations (and GA runs) per condition, >= 1.
+    root_seed : int
+        Root of every seed.
+    out : path, optional
+        Folder for ``case<K>_runs.csv``, ``case<K>_summary.md`` and contact-force PNGs.
+    echo : callable
+        Where lines go (default print).
+    **ga_options
+        Overrides of the multi-stage GA options.
+
+    Returns
+    -------
+    dict
+        case -> list (per condition) of lists (per seed) of RunRecord.
+    """
+    seeds = vehid._validation.check_int("seeds", seeds, minimum=1)
+    root_seed = vehid._validation.check_int("seed", root_seed, minimum=0)
+    for k in cases:
+        vehid.paper_case(k)  # validates k
+    results: dict[int, list[list[RunRecord]]] = {}
+    for k in cases:
+        pc = vehid.paper_case(k)
+        text = [f"Case {k}: {pc.description} ({seeds} noise seed(s), root seed {root_seed})"]
+        echo(text[0])
+        groups: list[list[RunRecord]] = []
+        for cond in conditions(k):
+            recs = [run_condition(cond, i, root_seed, **ga_options) for i in range(seeds)]
+            groups.append(recs)
+            block = _block(recs)
+            for line in block:
+                echo(line)
+            text.extend(block)
+        results[k] = groups
+        if out is not None:
+            _write_outputs(Path(out), k, groups, text)
+        echo("")
+    for line in NOTES:
+        echo(line)
+    if out is not None:
+        echo(f"tables and figures written to {out}")
+    return results
