@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from vehid.experiments import reproduce as rep
+from vehid.experiments.paper_tables import PAPER_RESULTS
 
 import vehid
 from vehid.cli import main
-from vehid.experiments import reproduce as rep
-from vehid.experiments.paper_tables import PAPER_RESULTS
 
 
 def test_every_condition_has_a_paper_row_and_the_right_setup():
@@ -50,7 +50,9 @@ def test_reproduce_case1_writes_tables_and_figures(tmp_path, capsys):
     assert max(errors) < 0.1  # noise-free Case 1: every parameter within 0.1 %
 
 
-@pytest.mark.parametrize("argv", [["--case", "6"], ["--case", "x"], ["--case", "1", "--seeds", "0"]])
+@pytest.mark.parametrize(
+    "argv", [["--case", "6"], ["--case", "x"], ["--case", "1", "--seeds", "0"]]
+)
 def test_reproduce_rejects_bad_arguments(argv, capsys):
     assert main(["reproduce", *argv]) == 2
     err = capsys.readouterr().err
