@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,7 +57,7 @@ class Scenario:
     """
 
     bridge: Bridge
-    vehicles: tuple[Vehicle, ...] | int
+    vehicles: Sequence[Vehicle] | Vehicle | int
     speed: float
     spacing: float = 0.0
     acceleration: float = 0.0
@@ -123,7 +123,9 @@ class Scenario:
     @property
     def n_vehicles(self) -> int:
         """Number of vehicles N."""
-        return self.vehicles if isinstance(self.vehicles, int) else len(self.vehicles)
+        if isinstance(self.vehicles, int):
+            return self.vehicles
+        return len(cast(tuple[Vehicle, ...], self.vehicles))
 
     @property
     def n_stations(self) -> int:
@@ -173,7 +175,7 @@ class Scenario:
         """True parameter vector (M1, M2, c, k per vehicle), shape (4 N,)."""
         if isinstance(self.vehicles, int):
             raise ValueError("this scenario has no vehicle parameters (vehicles is a count)")
-        return vehicles_to_vector(self.vehicles)
+        return vehicles_to_vector(cast(tuple[Vehicle, ...], self.vehicles))
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (validated again)."""
