@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from .bridge import Bridge, ModalBasis, modal_frequencies
 from .cases import PaperCase, paper_bridge, paper_case
+from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
 from .noise import add_noise, noise_sigma
 from .objective import Objective
 from .parameters import ParameterSpace
+from .placement import LayoutScore, PlacementResult, compare_layouts, optimal_stations
 from .result import IdentificationResult
 from .scenario import Scenario
 from .solver import Response, simulate, simulate_batch
@@ -23,11 +25,14 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Bridge",
+    "CRLBResult",
     "IdentificationResult",
+    "LayoutScore",
     "ModalBasis",
     "Objective",
     "PaperCase",
     "ParameterSpace",
+    "PlacementResult",
     "Response",
     "Scenario",
     "Strategy",
@@ -35,13 +40,19 @@ __all__ = [
     "__version__",
     "add_noise",
     "available_strategies",
+    "compare_layouts",
+    "crlb",
+    "crlb_report",
+    "fisher_information",
     "get_strategy",
     "identify",
     "modal_frequencies",
     "noise_sigma",
+    "optimal_stations",
     "paper_bridge",
     "paper_case",
     "register_strategy",
+    "sensitivities",
     "simulate",
     "simulate_batch",
 ]

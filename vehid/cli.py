@@ -329,6 +329,26 @@ def _reproduce_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- crlb
+def _crlb_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", metavar="CONFIG.toml", help="scenario config with true vehicles")
+    p.add_argument("--noise", type=_noise_level, required=True, metavar="LEVEL",
+                   help="noise level of eq. 27 as a fraction, 0.05 = 5 %%")
+    p.add_argument("--no-correlation", action="store_true",
+                   help="omit the correlation matrix")
+
+
+def _crlb_run(args: argparse.Namespace) -> int:
+    from .config import load_scenario
+    from .fisher import crlb_report
+
+    if args.noise <= 0.0:
+        raise ValueError(f"--noise must be > 0 for a Cramer-Rao bound, got {args.noise:g}")
+    scenario = load_scenario(args.config)
+    print(crlb_report(scenario, args.noise, correlation=not args.no_correlation))
+    return 0
+
+
 # ---------------------------------------------------------------------- registry and main
 #: Every subcommand, in the order of ``vehid --help``. Add new ones here.
 COMMANDS: tuple[Command, ...] = (
@@ -342,6 +362,8 @@ COMMANDS: tuple[Command, ...] = (
             _strategies_args, _strategies_run),
     Command("reproduce", "reproduce the paper's case studies beside its tables",
             _reproduce_args, _reproduce_run),
+    Command("crlb", "Cramer-Rao bound, correlations and weakest direction of a scenario",
+            _crlb_args, _crlb_run),
 )
 
 

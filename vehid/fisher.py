@@ -1,0 +1,547 @@
+r"""Fisher information and the Cramér–Rao bound of a crossing.
+
+Noise model
+-----------
+The measured record is the noise-free model record plus i.i.d. Gaussian noise of standard
+deviation σ (m/s²) on every station and time point. σ is either given directly or, as in the
+paper's eq. (27), derived from a noise level: ``σ = level · RMS(noise-free record)`` with one
+RMS over all stations stacked (:func:`vehid.noise_sigma`), evaluated at the parameter vector
+``theta`` whose bound is computed.
+
+Log-parameters
+--------------
+Everything is differentiated with respect to the log-parameters ``z = ln θ``. With
+``S = ∂a/∂z`` (shape ``(Q (K+1), p)``, the stacked station accelerations, station-major like
+:meth:`vehid.Objective.residual`) the Fisher information is
+
+.. math:: F = S^T S / σ^2 ,
+
+dimensionless per squared log unit. Its inverse bounds the covariance of every unbiased
+estimator of z, so ``sqrt(diag(F⁻¹))`` bounds the **relative** standard deviation of each
+parameter (a std of 0.01 in ln θ is a 1 % std of θ to first order). The absolute covariance
+follows by the delta method, ``cov(θ) ≈ diag(θ) F⁻¹ diag(θ)``. Working in log-parameters makes
+F well scaled (masses of 10³ kg and stiffnesses of 10⁷ N/m become comparable) and makes its
+eigenvectors meaningful: the eigenvector of the smallest eigenvalue is the combination of
+relative changes the data constrain least, with relative std ``1 / sqrt(λ_min)``.
+
+Sensitivities
+-------------
+``S`` is computed by central differences in z, ``(a(z + h e_j) − a(z − h e_j)) / (2h)``, with
+all 2p perturbed vectors (and the unperturbed one, for σ) in **one** call of
+:func:`vehid.simulate_batch`. The default step ``h = 1e-4`` (a relative change of 0.01 % of
+each parameter) balances the truncation error, ``O(h²)`` ≈ 1e-8 relative for the paper's
+cases, against rounding, ≈ ``1e-16 / h`` = 1e-12 relative; S changes by < 1e-7 relative
+between ``h = 1e-4`` and ``h = 1e-5``. ``richardson=True`` also evaluates ``±2h`` and returns
+``(4 S_h − S_2h) / 3`` (error ``O(h⁴)``), at twice the cost.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validation import as_finite_array, check_number
+from .noise import noise_sigma
+from .parameters import UNITS, ParameterSpace
+from .scenario import Scenario
+from .solver import simulate_batch
+from .vehicle import PARAMETER_NAMES
+
+__all__ = [
+    "DEFAULT_STEP",
+    "CRLBResult",
+    "crlb",
+    "crlb_from_fisher",
+    "crlb_report",
+    "fisher_information",
+    "sensitivities",
+]
+
+Array = NDArray[np.float64]
+
+#: Default central-difference step in log-parameters (see the module docstring).
+DEFAULT_STEP = 1e-4
+#: Largest accepted step: beyond it central differences are no longer a derivative.
+_MAX_STEP = 0.1
+#: F is reported as numerically singular when λ_min <= this × λ_max.
+_SINGULAR_RATIO = 1e-13
+#: A parameter "dominates" the weakest direction when its squared component is at least this.
+_DOMINANT_SHARE = 0.1
+
+
+# ---------------------------------------------------------------------------------- checks
+def _check_scenario(scenario: Any) -> Scenario:
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+    return scenario
+
+
+def _resolve_theta(scenario: Scenario, theta: Any) -> Array:
+    """Theta as a positive vector of shape (4 N,); the scenario's truth when None."""
+    p = 4 * scenario.n_vehicles
+    if theta is None:
+        if not scenario.has_vehicles:
+            raise ValueError(
+                "theta is None and scenario.vehicles is only a count; pass theta= (shape "
+                f"({p},), M1, M2, c, k per vehicle) or build the scenario with vehid.Vehicle "
+                "objects"
+            )
+        arr = scenario.theta()
+    else:
+        arr = as_finite_array("theta", theta)
+        if arr.shape != (p,):
+            raise ValueError(
+                f"theta must have shape ({p},) (M1, M2, c, k per vehicle for "
+                f"{scenario.n_vehicles} vehicle(s)), got {arr.shape}"
+            )
+    if np.any(arr <= 0.0):
+        i = int(np.flatnonzero(arr <= 0.0)[0])
+        raise ValueError(
+            f"theta[{i}] ({ParameterSpace.names_for(p)[i]}) must be > 0 for log-parameter "
+            f"sensitivities, got {arr[i]!r}"
+        )
+    return np.array(arr, dtype=np.float64)
+
+
+def _check_step(step: Any) -> float:
+    h = check_number("step", step, positive=True)
+    if h > _MAX_STEP:
+        raise ValueError(f"step must be <= {_MAX_STEP} (log-parameter units), got {h!r}")
+    return h
+
+
+def _check_noise(noise_level: Any, sigma: Any) -> tuple[float | None, float | None]:
+    """Exactly one of ``noise_level`` and ``sigma``, each > 0."""
+    if (noise_level is None) == (sigma is None):
+        raise ValueError(
+            "give exactly one of noise_level (fraction of the record RMS, eq. 27) and sigma "
+            f"(absolute noise std, m/s²); got noise_level={noise_level!r}, sigma={sigma!r}"
+        )
+    if noise_level is not None:
+        return check_number("noise_level", noise_level, positive=True), None
+    return None, check_number("sigma", sigma, positive=True)
+
+
+def _sigma_of(record: Array, noise_level: float | None, sigma: float | None) -> float:
+    if sigma is not None:
+        return sigma
+    assert noise_level is not None
+    out = noise_sigma(record, noise_level)
+    if out <= 0.0:
+        raise ValueError("the noise-free record is identically zero; sigma from noise_level is 0")
+    return out
+
+
+# ---------------------------------------------------------------------------------- sensitivities
+def _station_records(
+    scenario: Scenario, theta: Array, step: float, richardson: bool
+) -> tuple[Array, Array]:
+    """Noise-free record and per-station sensitivities from one batched simulation.
+
+    Returns
+    -------
+    record : ndarray, shape (Q, K+1)
+        Station accelerations at ``theta``, m/s².
+    sens : ndarray, shape (Q, K+1, p)
+        ``∂a / ∂ ln θ_j``, m/s² per unit log-parameter.
+    """
+    p = theta.size
+    z = np.log(theta)
+    eye = np.eye(p)
+    shifts = [step * eye, -step * eye]
+    if richardson:
+        shifts += [2.0 * step * eye, -2.0 * step * eye]
+    rows = np.vstack([z[None, :], *(z[None, :] + s for s in shifts)])
+    out = simulate_batch(scenario, np.exp(rows))
+    record = out[0]
+    d1 = (out[1 : 1 + p] - out[1 + p : 1 + 2 * p]) / (2.0 * step)
+    if richardson:
+        d2 = (out[1 + 2 * p : 1 + 3 * p] - out[1 + 3 * p : 1 + 4 * p]) / (4.0 * step)
+        d1 = (4.0 * d1 - d2) / 3.0
+    return record, np.moveaxis(d1, 0, -1)
+
+
+def sensitivities(
+    scenario: Scenario,
+    theta: Any = None,
+    step: float = DEFAULT_STEP,
+    *,
+    richardson: bool = False,
+) -> Array:
+    """Sensitivity of the stacked station accelerations to the log-parameters.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Bridge, motion, stations and time grid.
+    theta : array_like, shape (4 N,), optional
+        Parameters (M1, M2, c, k per vehicle; kg, kg, N·s/m, N/m), all > 0. Default: the
+        scenario's vehicles.
+    step : float
+        Central-difference step ``h`` in log-parameters, ``0 < h <= 0.1`` (default 1e-4).
+    richardson : bool
+        Richardson-extrapolate steps ``h`` and ``2h`` (4p + 1 simulations instead of 2p + 1).
+
+    Returns
+    -------
+    ndarray, shape (Q (K+1), p)
+        ``S[i, j] = ∂a_i / ∂ ln θ_j``, m/s², rows station-major (station 0 first, like
+        :meth:`vehid.Objective.residual`).
+    """
+    scenario = _check_scenario(scenario)
+    th = _resolve_theta(scenario, theta)
+    _, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
+    return sens.reshape(-1, th.size)
+
+
+def fisher_information(
+    scenario: Scenario,
+    theta: Any = None,
+    noise_level: float | None = None,
+    sigma: float | None = None,
+    *,
+    step: float = DEFAULT_STEP,
+    richardson: bool = False,
+) -> Array:
+    """Fisher information of the log-parameters, ``F = SᵀS / σ²``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The crossing (its stations are the measurement layout).
+    theta : array_like, shape (4 N,), optional
+        Where to evaluate F; default the scenario's vehicles.
+    noise_level : float, optional
+        Eq. (27) noise level (fraction, 0.05 = 5 %): ``σ = level · RMS`` of the noise-free
+        record at ``theta`` over all stations.
+    sigma : float, optional
+        Absolute noise standard deviation, m/s². Give exactly one of ``noise_level`` and
+        ``sigma``.
+    step, richardson
+        See :func:`sensitivities`.
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+        F in log-parameters (dimensionless). ``sqrt(diag(inv(F)))`` bounds the relative
+        standard deviations of unbiased estimators of θ.
+    """
+    scenario = _check_scenario(scenario)
+    level, sig = _check_noise(noise_level, sigma)
+    th = _resolve_theta(scenario, theta)
+    record, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
+    s = _sigma_of(record, level, sig)
+    flat = sens.reshape(-1, th.size)
+    return (flat.T @ flat) / s**2
+
+
+# ---------------------------------------------------------------------------------- the bound
+@dataclass(frozen=True, eq=False)
+class CRLBResult:
+    """The Cramér–Rao lower bound of one configuration.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Parameter names ``M1_1, M2_1, c_1, k_1, ...``.
+    units : tuple of str
+        Their units.
+    theta : ndarray, shape (p,)
+        Parameters where the bound is evaluated, SI units.
+    sigma : float
+        Noise standard deviation, m/s².
+    noise_level : float or None
+        Eq. (27) level that produced ``sigma``, if any.
+    fisher : ndarray, shape (p, p)
+        Fisher information in log-parameters.
+    covariance : ndarray, shape (p, p)
+        Bound on the covariance of θ in absolute units (delta method,
+        ``diag(θ) F⁻¹ diag(θ)``).
+    std : ndarray, shape (p,)
+        Bound on the standard deviation of each parameter, its unit.
+    relative_std : ndarray, shape (p,)
+        ``sqrt(diag(F⁻¹))``: bound on the relative standard deviation (fraction).
+    correlation : ndarray, shape (p, p)
+        Correlation matrix of the bound covariance.
+    condition_number : float
+        ``λ_max / λ_min`` of F (inf if F is singular).
+    eigenvalues : ndarray, shape (p,)
+        Eigenvalues of F, ascending.
+    eigenvectors : ndarray, shape (p, p)
+        Matching unit eigenvectors (columns), log-parameters.
+    weakest_direction : ndarray, shape (p,)
+        Eigenvector of the smallest eigenvalue (log-parameters, unit norm, largest component
+        positive): the combination of relative changes the data constrain least.
+    weakest_description : str
+        The same in words, naming the parameters that dominate it.
+    stations : tuple of float
+        Station positions of the configuration, m (empty if unknown).
+    n_data : int
+        Number of measured values Q (K+1) (0 if unknown).
+    """
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    theta: Array
+    sigma: float
+    noise_level: float | None
+    fisher: Array
+    covariance: Array
+    std: Array
+    relative_std: Array
+    correlation: Array
+    condition_number: float
+    eigenvalues: Array
+    eigenvectors: Array
+    weakest_direction: Array
+    weakest_description: str
+    stations: tuple[float, ...] = ()
+    n_data: int = 0
+
+    @property
+    def log_covariance(self) -> Array:
+        """``F⁻¹``: bound on the covariance of ln θ, shape (p, p)."""
+        return self.covariance / np.outer(self.theta, self.theta)
+
+    @property
+    def weakest_relative_std(self) -> float:
+        """Relative std along the weakest direction, ``1 / sqrt(λ_min)`` (fraction)."""
+        lam = float(self.eigenvalues[0])
+        return float(1.0 / np.sqrt(lam)) if lam > 0.0 else float("inf")
+
+    def to_text(self, correlation: bool = True) -> str:
+        """A plain-text report: per-parameter bounds, conditioning, weakest direction."""
+        lines = []
+        noise = (
+            f"noise level {100 * self.noise_level:g} % (sigma = {self.sigma:.4g} m/s²)"
+            if self.noise_level is not None
+            else f"sigma = {self.sigma:.4g} m/s²"
+        )
+        where = f"stations {list(self.stations)} m, " if self.stations else ""
+        lines.append(f"Cramér–Rao lower bound ({where}{noise})")
+        lines.append(f"{'parameter':<10} {'value':>12} {'unit':<6} {'std':>12} {'rel. std':>9}")
+        for i, name in enumerate(self.names):
+            lines.append(
+                f"{name:<10} {self.theta[i]:>12.6g} {self.units[i]:<6} {self.std[i]:>12.4g} "
+                f"{100 * self.relative_std[i]:>8.3g}%"
+            )
+        lines.append(f"condition number of F: {self.condition_number:.3g}")
+        lines.append("eigenvalues of F: " + ", ".join(f"{v:.3g}" for v in self.eigenvalues))
+        lines.append(self.weakest_description)
+        if correlation:
+            lines.append("correlation:")
+            lines.append(" " * 10 + "".join(f"{n:>9}" for n in self.names))
+            for i, name in enumerate(self.names):
+                lines.append(f"{name:<10}" + "".join(f"{v:>9.3f}" for v in self.correlation[i]))
+        return "\n".join(lines)
+
+
+def _describe_direction(v: Array, names: tuple[str, ...], rel_std: float) -> str:
+    """Words for a unit direction in log-parameters."""
+    share = v**2
+    order = np.argsort(-share)
+    dominant = [int(i) for i in order if share[i] >= _DOMINANT_SHARE] or [int(order[0])]
+    terms = " ".join(f"{v[i]:+.2f}·ln {names[i]}" for i in dominant)
+    parts = ", ".join(f"{names[i]} ({100 * share[i]:.0f} %)" for i in dominant)
+    std_txt = f"{100 * rel_std:.3g} %" if np.isfinite(rel_std) else "unbounded"
+    text = (
+        f"weakest combination (relative std {std_txt}): {terms}"
+        f"{' + smaller terms' if len(dominant) < v.size else ''}; dominated by {parts}"
+    )
+    if len(dominant) == 1:
+        return text + f": the data pin down {names[dominant[0]]} least"
+    up = [names[i] for i in dominant if v[i] > 0]
+    down = [names[i] for i in dominant if v[i] < 0]
+    if up and down:
+        return (
+            text + f": raising {' and '.join(up)} while lowering {' and '.join(down)} "
+            "changes the record least"
+        )
+    return text + f": scaling {' and '.join(up or down)} together changes the record least"
+
+
+def crlb_from_fisher(
+    fisher: Any,
+    theta: Any,
+    sigma: float,
+    *,
+    noise_level: float | None = None,
+    names: Any = None,
+    stations: Any = (),
+    n_data: int = 0,
+) -> CRLBResult:
+    """Assemble a :class:`CRLBResult` from a log-parameter Fisher matrix.
+
+    Parameters
+    ----------
+    fisher : array_like, shape (p, p)
+        Symmetric positive semi-definite Fisher information in log-parameters.
+    theta : array_like, shape (p,)
+        Parameters, all > 0, SI units.
+    sigma : float
+        Noise standard deviation, m/s² (recorded only).
+    noise_level : float, optional
+        Eq. (27) level behind ``sigma`` (recorded only).
+    names : sequence of str, optional
+        Default ``M1_1, M2_1, c_1, k_1, ...`` (then p must be a multiple of 4).
+    stations : sequence of float
+        Station positions, m (recorded only).
+    n_data : int
+        Number of data (recorded only).
+
+    Notes
+    -----
+    A numerically singular F (``λ_min <= 1e-13 λ_max``) raises a RuntimeWarning; its
+    eigenvalues are then floored at ``1e-13 λ_max`` so the (huge) bounds stay finite.
+    """
+    th = as_finite_array("theta", theta, ndim=1, positive=True)
+    p = th.size
+    f = as_finite_array("fisher", fisher, shape=(p, p))
+    if not np.allclose(f, f.T, rtol=1e-8, atol=1e-12 * float(np.max(np.abs(f), initial=0.0))):
+        raise ValueError("fisher must be a symmetric matrix")
+    f = 0.5 * (f + f.T)
+    sig = check_number("sigma", sigma, positive=True)
+    if names is None:
+        if p % 4:
+            raise ValueError(f"names are required when p = {p} is not a multiple of 4")
+        names_t = tuple(ParameterSpace.names_for(p))
+        units_t = tuple(UNITS[PARAMETER_NAMES[i % 4]] for i in range(p))
+    else:
+        names_t = tuple(str(n) for n in names)
+        if len(names_t) != p:
+            raise ValueError(f"names must have {p} entries, got {len(names_t)}")
+        units_t = tuple(UNITS.get(n.split("_")[0], "") for n in names_t)
+    lam, vec = np.linalg.eigh(f)
+    lam_max = float(lam[-1])
+    if lam_max <= 0.0:
+        raise ValueError("fisher has no positive eigenvalue: the data carry no information")
+    floor = _SINGULAR_RATIO * lam_max
+    if lam[0] <= floor:
+        warnings.warn(
+            f"the Fisher information is numerically singular (eigenvalues {lam[0]:.3g} .. "
+            f"{lam_max:.3g}); bounds along its weakest direction are not meaningful",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    cond = lam_max / float(lam[0]) if lam[0] > 0.0 else float("inf")
+    inv_log = (vec / np.maximum(lam, floor)) @ vec.T
+    rel = np.sqrt(np.diag(inv_log))
+    cov = inv_log * np.outer(th, th)
+    corr = inv_log / np.outer(rel, rel)
+    weak = vec[:, 0].copy()
+    if weak[np.argmax(np.abs(weak))] < 0.0:
+        weak = -weak
+    weak_std = 1.0 / np.sqrt(lam[0]) if lam[0] > 0.0 else float("inf")
+    return CRLBResult(
+        names=names_t,
+        units=units_t,
+        theta=th.copy(),
+        sigma=sig,
+        noise_level=noise_level,
+        fisher=f,
+        covariance=cov,
+        std=rel * th,
+        relative_std=rel,
+        correlation=corr,
+        condition_number=cond,
+        eigenvalues=lam,
+        eigenvectors=vec,
+        weakest_direction=weak,
+        weakest_description=_describe_direction(weak, names_t, float(weak_std)),
+        stations=tuple(float(x) for x in np.atleast_1d(np.asarray(stations, dtype=float))),
+        n_data=int(n_data),
+    )
+
+
+def crlb(
+    scenario: Scenario,
+    theta: Any = None,
+    noise_level: float | None = None,
+    sigma: float | None = None,
+    *,
+    step: float = DEFAULT_STEP,
+    richardson: bool = False,
+) -> CRLBResult:
+    """Cramér–Rao lower bound of the vehicle parameters for one configuration.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The crossing and its station layout.
+    theta : array_like, shape (4 N,), optional
+        Parameters where the bound is evaluated (all > 0); default the scenario's vehicles.
+    noise_level, sigma : float
+        Exactly one: eq. (27) noise level (fraction) or absolute noise std (m/s²).
+    step, richardson
+        See :func:`sensitivities`.
+
+    Returns
+    -------
+    CRLBResult
+        Bounds in absolute and relative terms, correlations, conditioning and the weakest
+        parameter combination. ``relative_std = sqrt(diag(F⁻¹))`` with F in log-parameters.
+
+    Examples
+    --------
+    >>> import vehid
+    >>> res = crlb(vehid.paper_case(2).scenario, noise_level=0.05)
+    >>> print(res.to_text())  # doctest: +SKIP
+    """
+    scenario = _check_scenario(scenario)
+    level, sig = _check_noise(noise_level, sigma)
+    th = _resolve_theta(scenario, theta)
+    record, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
+    s = _sigma_of(record, level, sig)
+    flat = sens.reshape(-1, th.size)
+    return crlb_from_fisher(
+        (flat.T @ flat) / s**2,
+        th,
+        s,
+        noise_level=level,
+        stations=scenario.stations,
+        n_data=flat.shape[0],
+    )
+
+
+def crlb_report(
+    scenario: Scenario,
+    noise_level: float | None = None,
+    *,
+    sigma: float | None = None,
+    theta: Any = None,
+    step: float = DEFAULT_STEP,
+    correlation: bool = True,
+) -> str:
+    """The text the ``vehid crlb`` command prints for one configuration.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The crossing and its stations.
+    noise_level : float, optional
+        Eq. (27) noise level (fraction, e.g. 0.05).
+    sigma : float, optional
+        Absolute noise std, m/s² (instead of ``noise_level``).
+    theta : array_like, shape (4 N,), optional
+        Parameters; default the scenario's vehicles.
+    step : float
+        Central-difference step in log-parameters.
+    correlation : bool
+        Include the correlation matrix.
+
+    Returns
+    -------
+    str
+        Multi-line report without a trailing newline.
+    """
+    res = crlb(scenario, theta, noise_level, sigma, step=step)
+    head = (
+        f"{scenario.n_vehicles} vehicle(s), speed {scenario.speed:g} m/s, "
+        f"{scenario.n_stations} station(s), {scenario.n_steps} steps, {scenario.n_modes} modes, "
+        f"{res.n_data} data"
+    )
+    return head + "\n" + res.to_text(correlation=correlation)
