@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
-from vehid.experiments import reproduce as rep
-from vehid.experiments.paper_tables import PAPER_RESULTS
 
 import vehid
 from vehid.cli import main
+from vehid.experiments import reproduce as rep
+from vehid.experiments.paper_tables import PAPER_RESULTS
 
 
 def test_every_condition_has_a_paper_row_and_the_right_setup():

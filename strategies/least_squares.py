@@ -1,0 +1,339 @@
+"""Multi-start bounded nonlinear least squares (scipy's trust-region reflective method).
+
+The residual is :meth:`vehid.Objective.residual` (model minus measurement, all stations
+stacked, m/s²), so least squares minimises the sum of squares whatever the objective's
+``cost_form``; the reported ``fun`` is the objective's own cost at the estimate.
+
+Under i.i.d. Gaussian measurement noise the least-squares estimate is also the
+maximum-likelihood estimate, and the covariance reported here,
+``s² (JᵀJ)⁻¹`` with ``s² = SSE / (m − p)``, is the inverse Fisher information evaluated at the
+estimate with the noise variance replaced by its unbiased estimate (the usual asymptotic,
+linearised covariance of nonlinear regression).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import OptimizeResult, least_squares
+from scipy.stats import qmc
+
+from vehid._validation import check_int, check_number
+from vehid.objective import Objective
+from vehid.parameters import ParameterSpace
+from vehid.result import IdentificationResult
+from vehid.strategy import Strategy
+
+__all__ = ["LeastSquares"]
+
+#: Default finite-difference steps in scaled coordinates (each parameter scaled to [0, 1]).
+_DEFAULT_STEP = {"2-point": 1e-7, "3-point": 1e-5}
+#: Two starts whose estimates differ by at most this (max norm, scaled coordinates) are
+#: counted as having reached the same minimum.
+_SAME_MINIMUM = 1e-3
+
+Array = NDArray[np.float64]
+
+
+class _Scaling:
+    """Map between physical theta and scaled coordinates z in [0, 1]^p.
+
+    ``"unit"``: ``z = (θ − lower) / (upper − lower)``. ``"log"``: for parameters with
+    ``lower > 0``, ``z = (ln θ − ln lower) / (ln upper − ln lower)``; parameters whose lower
+    bound is 0 keep the linear map.
+    """
+
+    def __init__(self, space: ParameterSpace, kind: str) -> None:
+        self.lower = space.lower
+        self.width = space.width
+        self.log = np.zeros(space.n_params, dtype=bool)
+        if kind == "log":
+            self.log = space.lower > 0.0
+        safe_lo = np.where(self.log, space.lower, 1.0)
+        self.log_lo = np.log(safe_lo)
+        self.log_width = np.where(
+            self.log, np.log(np.where(self.log, space.upper, 2.0)) - self.log_lo, 1.0
+        )
+
+    def to_theta(self, z: Array) -> Array:
+        """Physical theta from z, same shape (p,) or (n, p)."""
+        lin = self.lower + z * self.width
+        lg = np.exp(self.log_lo + z * self.log_width)
+        return np.where(self.log, lg, lin)
+
+    def to_z(self, theta: Array) -> Array:
+        lin = (theta - self.lower) / self.width
+        lg = (np.log(np.where(self.log, theta, 1.0)) - self.log_lo) / self.log_width
+        return np.where(self.log, lg, lin)
+
+    def dtheta_dz(self, z: Array) -> Array:
+        """Diagonal of dθ/dz at z, shape (p,)."""
+        return np.where(self.log, self.to_theta(z) * self.log_width, self.width)
+
+
+class _Problem:
+    """Residual and batched finite-difference Jacobian in scaled coordinates.
+
+    Remembers the last residual so that the Jacobian at an already-evaluated point does not
+    simulate it again.
+    """
+
+    def __init__(self, objective: Objective, scaling: _Scaling, jac: str, step: float) -> None:
+        self.objective = objective
+        self.scaling = scaling
+        self.scheme = jac
+        self.step = step
+        self._last_z: Array | None = None
+        self._last_r: Array | None = None
+
+    def residual(self, z: Array) -> Array:
+        r = self.objective.residual(self.scaling.to_theta(np.clip(z, 0.0, 1.0)))
+        self._last_z, self._last_r = np.array(z, copy=True), r
+        return r
+
+    def jacobian(self, z: Array) -> Array:
+        """Finite-difference Jacobian dr/dz, shape (m, p), from ONE batched model call."""
+        z = np.asarray(z, dtype=np.float64)
+        p, h = z.size, self.step
+        # step away from the nearer bound: +h unless that leaves [0, 1]
+        sign = np.where(z + (2.0 if self.scheme == "3-point" else 1.0) * h > 1.0, -1.0, 1.0)
+        eye = np.eye(p)
+        if self.scheme == "2-point":
+            pts = [z + eye * (sign * h)[:, None]]
+        else:
+            central = (z - h >= 0.0) & (z + h <= 1.0)
+            first = np.where(central, h, sign * h)
+            second = np.where(central, -h, 2.0 * sign * h)
+            pts = [z + eye * first[:, None], z + eye * second[:, None]]
+        have_f0 = self._last_z is not None and np.array_equal(self._last_z, z)
+        if not have_f0:
+            pts.append(z[None, :])
+        batch = np.clip(np.vstack(pts), 0.0, 1.0)
+        res = self.objective.residual_batch(self.scaling.to_theta(batch))
+        f0 = self._last_r if have_f0 else res[-1]
+        assert f0 is not None
+        f1 = res[:p]
+        if self.scheme == "2-point":
+            return ((f1 - f0) / (sign * h)[:, None]).T
+        f2 = res[p : 2 * p]
+        d_central = (f1 - f2) / (2.0 * h)
+        d_onesided = (-3.0 * f0 + 4.0 * f1 - f2) / (2.0 * sign * h)[:, None]
+        return np.where(central[:, None], d_central, d_onesided).T
+
+
+def _covariance(
+    jac_z: Array, dtheta_dz: Array, sse: float, n_data: int, rank_rtol: float
+) -> dict[str, Any]:
+    """Linearised covariance ``s² (JᵀJ)⁻¹`` in physical units and its summaries."""
+    p = jac_z.shape[1]
+    norms = np.linalg.norm(jac_z, axis=0)
+    safe = np.where(norms > 0.0, norms, 1.0)
+    sv, vt = np.linalg.svd(jac_z / safe, full_matrices=False)[1:]
+    ratio = float(sv[-1] / sv[0]) if sv[0] > 0.0 else 0.0
+    rank = int(np.sum(sv > rank_rtol * sv[0])) if sv[0] > 0.0 else 0
+    dof = n_data - p
+    s2 = sse / dof if dof > 0 else float("nan")
+    if rank < p or not np.all(norms > 0.0):
+        cov = np.full((p, p), np.nan)
+    else:
+        inv_e = (vt.T / sv**2) @ vt
+        cov_z = s2 * inv_e / np.outer(safe, safe)
+        cov = cov_z * np.outer(dtheta_dz, dtheta_dz)
+    se = np.sqrt(np.diag(cov))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    return {
+        "covariance": cov,
+        "standard_errors": se,
+        "correlation": corr,
+        "sigma2": s2,
+        "sigma": float(np.sqrt(s2)) if np.isfinite(s2) else float("nan"),
+        "dof": dof,
+        "jacobian_rank": rank,
+        "singular_value_ratio": ratio,
+        "jacobian": jac_z / dtheta_dz,
+    }
+
+
+@dataclass(frozen=True, kw_only=True)
+class LeastSquares(Strategy):
+    """Multi-start ``scipy.optimize.least_squares`` (``method="trf"``) on the residual.
+
+    Each start solves the bounded problem in scaled coordinates z ∈ [0, 1]^p (see
+    ``scaling``); the starts are a scrambled Latin-hypercube design in z seeded from ``rng``.
+    The Jacobian is a finite difference whose 4 N (``"2-point"``) or 8 N (``"3-point"``)
+    perturbed vectors go to the model in one batched call; steps that would leave the box
+    are taken backwards (one-sided second-order formula for ``"3-point"``).
+
+    Under i.i.d. Gaussian noise the estimate is also the maximum-likelihood estimate and the
+    covariance ``s² (JᵀJ)⁻¹`` (``s² = SSE / (m − p)``, J the Jacobian of the residual in
+    physical units at the estimate) is the inverse Fisher information at the estimate.
+
+    Parameters
+    ----------
+    n_starts : int
+        Number of starts (>= 1).
+    max_nfev : int
+        Residual evaluations per start as scipy counts them (>= 1). Each Jacobian costs 4 N
+        (``"2-point"``) or 8 N (``"3-point"``) further forward simulations, which the
+        Objective counts and scipy does not.
+    jac : {"2-point", "3-point"}
+        Finite-difference scheme.
+    diff_step : float or None
+        Absolute step in scaled coordinates, in (0, 0.1]; default 1e-7 (2-point) or 1e-5
+        (3-point).
+    x_scale : "jac" or float
+        scipy's ``x_scale`` in scaled coordinates (``"jac"``: inverse column norms).
+    scaling : {"unit", "log"}
+        ``"unit"``: linear map of the bounds onto [0, 1]; ``"log"``: logarithmic map for
+        every parameter whose lower bound is positive (linear for the others).
+    ftol, xtol, gtol : float
+        scipy's termination tolerances, each in (0, 1).
+    rank_rtol : float
+        A Jacobian (columns normalised) whose smallest singular value is below ``rank_rtol``
+        times its largest is rank-deficient: ``success=False`` and a NaN covariance.
+
+    Notes
+    -----
+    ``nit`` is the total number of Jacobian evaluations (≈ accepted trust-region steps) over
+    all starts. ``extras`` holds ``covariance``, ``standard_errors``, ``correlation`` (physical
+    units, theta order), ``sigma2`` and ``sigma`` (noise estimate, (m/s²)² and m/s), ``dof``,
+    ``jacobian`` (dr/dθ at the estimate, shape (m, p)), ``jacobian_rank``,
+    ``singular_value_ratio``, ``active_bounds`` (names of parameters on a bound), ``starts``
+    (per start: ``x0``, ``x``, ``sse``, ``status``, ``message``, ``nfev`` as counted by the
+    Objective), ``n_best`` (starts within 1e-3 in scaled coordinates of the best) and
+    ``best_start``.
+    """
+
+    name: ClassVar[str] = "least_squares"
+
+    n_starts: int = 8
+    max_nfev: int = 100
+    jac: Literal["2-point", "3-point"] = "2-point"
+    diff_step: float | None = None
+    x_scale: Literal["jac"] | float = "jac"
+    scaling: Literal["unit", "log"] = "unit"
+    ftol: float = 1e-10
+    xtol: float = 1e-10
+    gtol: float = 1e-10
+    rank_rtol: float = 1e-7
+
+    def _validate(self) -> None:
+        check_int("n_starts", self.n_starts, minimum=1)
+        check_int("max_nfev", self.max_nfev, minimum=1)
+        if self.jac not in _DEFAULT_STEP:
+            raise ValueError(f"jac must be one of {tuple(_DEFAULT_STEP)}, got {self.jac!r}")
+        if self.diff_step is not None:
+            step = check_number("diff_step", self.diff_step, positive=True)
+            if step > 0.1:
+                raise ValueError(f"diff_step must be in (0, 0.1] or None, got {step!r}")
+        if self.x_scale != "jac":
+            try:
+                check_number("x_scale", self.x_scale, positive=True)
+            except ValueError as exc:
+                raise ValueError(
+                    f"x_scale must be 'jac' or a number > 0, got {self.x_scale!r}"
+                ) from exc
+        if self.scaling not in ("unit", "log"):
+            raise ValueError(f"scaling must be 'unit' or 'log', got {self.scaling!r}")
+        for field in ("ftol", "xtol", "gtol", "rank_rtol"):
+            value = check_number(field, getattr(self, field), positive=True)
+            if value >= 1.0:
+                raise ValueError(f"{field} must be in (0, 1), got {value!r}")
+
+    # ------------------------------------------------------------------ the work
+    def _starts(self, p: int, rng: np.random.Generator) -> Array:
+        """Latin-hypercube design of ``n_starts`` points in [0, 1]^p."""
+        return qmc.LatinHypercube(d=p, rng=rng).random(self.n_starts)
+
+    def _solve(self, problem: _Problem, z0: Array) -> OptimizeResult:
+        return least_squares(
+            problem.residual,
+            z0,
+            jac=problem.jacobian,
+            bounds=(0.0, 1.0),
+            method="trf",
+            x_scale=self.x_scale,
+            ftol=self.ftol,
+            xtol=self.xtol,
+            gtol=self.gtol,
+            max_nfev=self.max_nfev,
+        )
+
+    def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
+        space = objective.space
+        scaling = _Scaling(space, self.scaling)
+        step = self.diff_step if self.diff_step is not None else _DEFAULT_STEP[self.jac]
+        problem = _Problem(objective, scaling, self.jac, step)
+        starts: list[dict[str, Any]] = []
+        solutions: list[OptimizeResult] = []
+        for z0 in self._starts(space.n_params, rng):
+            before = objective.nfev
+            sol = self._solve(problem, z0)
+            solutions.append(sol)
+            starts.append(
+                {
+                    "x0": scaling.to_theta(z0),
+                    "x": scaling.to_theta(sol.x),
+                    "sse": float(2.0 * sol.cost),
+                    "status": int(sol.status),
+                    "message": str(sol.message),
+                    "nfev": objective.nfev - before,
+                }
+            )
+        return self._summarise(objective, scaling, solutions, starts)
+
+    def _summarise(
+        self,
+        objective: Objective,
+        scaling: _Scaling,
+        solutions: list[OptimizeResult],
+        starts: list[dict[str, Any]],
+    ) -> IdentificationResult:
+        sses = np.array([s["sse"] for s in starts])
+        ib = int(np.argmin(sses))
+        best = solutions[ib]
+        z_best = np.clip(best.x, 0.0, 1.0)
+        n_best = sum(
+            int(np.max(np.abs(np.clip(s.x, 0.0, 1.0) - z_best)) <= _SAME_MINIMUM) for s in solutions
+        )
+        theta = scaling.to_theta(z_best)
+        stats = _covariance(
+            np.asarray(best.jac),
+            scaling.dtheta_dz(z_best),
+            float(sses[ib]),
+            objective.n_data,
+            self.rank_rtol,
+        )
+        names = objective.space.names
+        active = [names[i] for i in np.flatnonzero(np.asarray(best.active_mask) != 0)]
+        full_rank = stats["jacobian_rank"] == theta.size
+        success = bool(best.status > 0) and full_rank
+        message = (
+            f"{n_best} of {len(starts)} starts reached the best minimum "
+            f"(SSE {sses[ib]:.6g}); best start: {str(best.message).rstrip('.')}"
+        )
+        if not full_rank:
+            message += (
+                f"; Jacobian rank-deficient (rank {stats['jacobian_rank']} < {theta.size}, "
+                f"singular value ratio {stats['singular_value_ratio']:.3g}): covariance undefined"
+            )
+        extras: dict[str, Any] = {
+            **stats,
+            "active_bounds": active,
+            "starts": starts,
+            "n_best": n_best,
+            "best_start": ib,
+            "sse": float(sses[ib]),
+        }
+        return IdentificationResult(
+            x=theta,
+            fun=objective.cost(theta),
+            success=success,
+            message=message,
+            nit=int(sum(int(s.njev or 0) for s in solutions)),
+            extras=extras,
+        )
