@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from ._validation import as_finite_array, check_number
 from .parameters import ParameterSpace
 from .scenario import Scenario
-from .solver import simulate_batch
+from .solver import _run_batch
 
 __all__ = ["COST_FORMS", "Objective"]
 
@@ -133,7 +133,7 @@ class Objective:
             arr = arr[None, :]
         phys = self.space.physical(arr)
         t0 = time.perf_counter()
-        out = simulate_batch(self.scenario, phys)
+        out = _run_batch(self.scenario, phys)
         self.model_time += time.perf_counter() - t0
         self.nfev += arr.shape[0]
         self.ncalls += 1

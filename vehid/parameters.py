@@ -135,10 +135,16 @@ class ParameterSpace:
         return np.clip(self.check(theta), self.lower, self.upper)
 
     def physical(self, theta: Any) -> NDArray[np.float64]:
-        """Theta ready for the forward model: masses raised to :attr:`mass_floor`."""
-        arr = np.array(self.check(theta), dtype=np.float64, copy=True)
+        """Theta ready for the forward model: masses raised to :attr:`mass_floor`.
+
+        Raises ValueError for a negative damping or stiffness (outside any valid bounds).
+        """
+        arr = np.array(self.check(theta), dtype=np.float64, copy=True, order="C")
         view = arr.reshape(*arr.shape[:-1], -1, 4)
         np.maximum(view[..., :2], self.mass_floor, out=view[..., :2])
+        if view[..., 2:].min() < 0.0:
+            bad = view[..., 2:][view[..., 2:] < 0.0][0]
+            raise ValueError(f"theta damping and stiffness must be >= 0, got {bad!r}")
         return arr
 
     def to_unit(self, theta: Any) -> NDArray[np.float64]:

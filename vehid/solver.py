@@ -88,6 +88,7 @@ Station accelerations are eq. (26), :math:`\sum_j \ddot q_j\Phi_j(x)`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numba
@@ -128,6 +129,17 @@ class Geometry:
     beta: float
     gamma: float
     gravity: float
+
+    @cached_property
+    def packed(self) -> NDArray[np.float64]:
+        """(K+1, N, 7, n): φ, g, e1, e2, w, vφ', φ/dg stacked for the kernel."""
+        parts = (self.phi, self.gvec, self.e1, self.e2, self.wvec, self.vphi1, self.psi_s)
+        return np.ascontiguousarray(np.stack(parts, axis=2))
+
+    @cached_property
+    def kernel_args(self) -> tuple[Any, ...]:
+        """The geometry arguments of the kernel, in order."""
+        return _kernel_args(self)
 
 
 def build_geometry(scenario: Scenario) -> Geometry:
@@ -182,13 +194,13 @@ def build_geometry(scenario: Scenario) -> Geometry:
 
 # ---------------------------------------------------------------------------------- kernel
 def _kernel_impl(
-    theta, h, beta, gamma, grav, omega2, dg, phi, gvec, e1, e2, wvec, vphi1, psi_s, on,
-    station_phi, out, record, eta, deta, ddeta, y2, dy2, ddy2, force,
+    theta, h, beta, gamma, grav, omega2, dg, vec, on, station_phi, out, record, rec_q, rec_v,
 ):
     """Newmark march of every candidate (rows of theta); see the module docstring.
 
-    ``out[b, q, k]`` receives station accelerations. With ``record`` true (one candidate) the
-    modal and vehicle histories and contact forces are written to the remaining arrays.
+    ``vec[k, s, i, :]`` packs the per-step vectors (i = 0..6: φ, g, e1, e2, w, vφ', φ/dg) so
+    that the call unboxes few arrays. ``out[b, q, k]`` receives station accelerations. With
+    ``record`` true (one candidate) ``rec_q[k] = (η, η̇, η̈)`` and ``rec_v[k] = (y2, ẏ2, ÿ2, f)``.
     """
     B = theta.shape[0]
     K1 = h.shape[0]
@@ -250,18 +262,18 @@ def _kernel_impl(
                     y1dp = 0.0
                     hh = 0.0
                     for j in range(n):
-                        y1p += phi[k, s, j] * ut[j]
-                        y1dp += phi[k, s, j] * vt[j] + vphi1[k, s, j] * ut[j]
-                        hh += e1[k, s, j] * vt[j] + e2[k, s, j] * ut[j]
+                        y1p += vec[k, s, 0, j] * ut[j]
+                        y1dp += vec[k, s, 0, j] * vt[j] + vec[k, s, 5, j] * ut[j]
+                        hh += vec[k, s, 2, j] * vt[j] + vec[k, s, 3, j] * ut[j]
                     bs = cc[s] * (y1dp - ydts) + kk[s] * (y1p - yts)
                     r = m2[s] / ds
                     al = (m1[s] + m2[s]) * grav + m1[s] * hh + r * bs
                     alpha[s] = al
                     for j in range(n):
-                        dj = cc[s] * wvec[k, s, j] + kk[s] * hb * phi[k, s, j]
+                        dj = cc[s] * vec[k, s, 4, j] + kk[s] * hb * vec[k, s, 0, j]
                         dvec[s, j] = dj
-                        pvec[s, j] = m1[s] * gvec[k, s, j] + r * dj
-                        rhs[j] -= phi[k, s, j] * al
+                        pvec[s, j] = m1[s] * vec[k, s, 1, j] + r * dj
+                        rhs[j] -= vec[k, s, 0, j] * al
                     onidx[m_on] = s
                     m_on += 1
                 else:
@@ -279,10 +291,10 @@ def _kernel_impl(
                 den = 1.0
                 for j in range(n):
                     num += pvec[s0, j] * acc[j]
-                    den += pvec[s0, j] * psi_s[k, s0, j]
+                    den += pvec[s0, j] * vec[k, s0, 6, j]
                 z0 = num / den
                 for j in range(n):
-                    acc[j] -= psi_s[k, s0, j] * z0
+                    acc[j] -= vec[k, s0, 6, j] * z0
             elif m_on > 1:
                 for r_ in range(m_on):
                     sr = onidx[r_]
@@ -294,7 +306,7 @@ def _kernel_impl(
                         sc = onidx[c_]
                         val = 1.0 if r_ == c_ else 0.0
                         for j in range(n):
-                            val += pvec[sr, j] * psi_s[k, sc, j]
+                            val += pvec[sr, j] * vec[k, sc, 6, j]
                         cap[r_, c_] = val
                 # Gaussian elimination without pivoting: cap = I + small, well conditioned
                 for i in range(m_on):
@@ -312,7 +324,7 @@ def _kernel_impl(
                 for r_ in range(m_on):
                     sr = onidx[r_]
                     for j in range(n):
-                        acc[j] -= psi_s[k, sr, j] * zz[r_]
+                        acc[j] -= vec[k, sr, 6, j] * zz[r_]
             for j in range(n):
                 u[j] = ut[j] + hb * acc[j]
                 v[j] = vt[j] + hg * acc[j]
@@ -332,23 +344,23 @@ def _kernel_impl(
                 out[b, q, k] = sq
             if record:
                 for j in range(n):
-                    eta[k, j] = u[j]
-                    deta[k, j] = v[j]
-                    ddeta[k, j] = acc[j]
+                    rec_q[k, 0, j] = u[j]
+                    rec_q[k, 1, j] = v[j]
+                    rec_q[k, 2, j] = acc[j]
                 for s in range(N):
-                    y2[k, s] = y[s]
-                    dy2[k, s] = yd[s]
-                    ddy2[k, s] = ydd[s]
+                    rec_v[k, 0, s] = y[s]
+                    rec_v[k, 1, s] = yd[s]
+                    rec_v[k, 2, s] = ydd[s]
                     f = 0.0
                     if on[k, s]:
                         f = alpha[s]
                         for j in range(n):
                             f += pvec[s, j] * acc[j]
-                    force[k, s] = f
+                    rec_v[k, 3, s] = f
 
 
 _kernel: Any = numba.njit(cache=True)(_kernel_impl)
-_EMPTY2 = np.zeros((0, 0))
+_EMPTY3 = np.zeros((0, 0, 0))
 
 
 # ---------------------------------------------------------------------------------- public
@@ -396,10 +408,7 @@ class Response:
 
 
 def _kernel_args(g: Geometry) -> tuple[Any, ...]:
-    return (
-        g.h, g.beta, g.gamma, g.gravity, g.omega2, g.dg, g.phi, g.gvec, g.e1, g.e2, g.wvec,
-        g.vphi1, g.psi_s, g.on,
-    )
+    return (g.h, g.beta, g.gamma, g.gravity, g.omega2, g.dg, g.packed, g.on, g.station_phi)
 
 
 def _check_theta(theta: Any, n_vehicles: int) -> NDArray[np.float64]:
@@ -437,11 +446,14 @@ def simulate_batch(scenario: Scenario, theta: Any) -> NDArray[np.float64]:
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
-    arr = _check_theta(theta, scenario.n_vehicles)
+    return _run_batch(scenario, _check_theta(theta, scenario.n_vehicles))
+
+
+def _run_batch(scenario: Scenario, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`simulate_batch` without input checks (theta already validated, C-contiguous)."""
     g = scenario.geometry
-    out = np.empty((arr.shape[0], g.station_phi.shape[0], g.t.size))
-    e = _EMPTY2
-    _kernel(arr, *_kernel_args(g), g.station_phi, out, False, e, e, e, e, e, e, e)
+    out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size))
+    _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
     return out
 
 
@@ -478,13 +490,12 @@ def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
     theta = _check_theta(theta[None, :], scenario.n_vehicles)[0]
     g = scenario.geometry
     K1, n, N = g.t.size, g.omega2.size, g.on.shape[1]
-    eta, deta, ddeta = (np.empty((K1, n)) for _ in range(3))
-    y2, dy2, ddy2, force = (np.empty((K1, N)) for _ in range(4))
+    rec_q = np.empty((K1, 3, n))
+    rec_v = np.empty((K1, 4, N))
     acc_st = np.empty((1, g.station_phi.shape[0], K1))
-    _kernel(
-        theta[None, :], *_kernel_args(g), g.station_phi, acc_st, True,
-        eta, deta, ddeta, y2, dy2, ddy2, force,
-    )
+    _kernel(theta[None, :], *g.kernel_args, acc_st, True, rec_q, rec_v)
+    eta, deta, ddeta = rec_q[:, 0], rec_q[:, 1], rec_q[:, 2]
+    y2, dy2, ddy2, force = rec_v[:, 0], rec_v[:, 1], rec_v[:, 2], rec_v[:, 3]
     # back to the generalised coordinates of the modified functions and to physical outputs
     q, dq, ddq = (g.psi @ e.T for e in (eta, deta, ddeta))
     y1 = np.einsum("ksj,kj->sk", g.phi, eta)
