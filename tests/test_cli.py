@@ -369,7 +369,8 @@ def test_strategies_lists_every_name(capsys: pytest.CaptureFixture[str],
 
 def test_every_command_is_registered_once(capsys: pytest.CaptureFixture[str]) -> None:
     names = [c.name for c in COMMANDS]
-    assert names == ["modes", "simulate", "identify", "strategies"]
+    assert names[:4] == ["modes", "simulate", "identify", "strategies"]
+    assert {"reproduce", "crlb"} <= set(names)
     assert len(set(names)) == len(names)
     code, out, _ = run(capsys, "--help")
     assert code == 0 and all(n in out for n in names)
