@@ -1,0 +1,533 @@
+r"""Kalman-filter identification of the vehicles: the shared driver and the EKF strategy.
+
+Method
+------
+The state of the discretised coupled model (:mod:`vehid.strategies._statespace`) is augmented
+with the log vehicle parameters :math:`\ell = \log\theta`; a filter runs over the measured
+record, one predict/update per time point :math:`t_0 .. t_K`, with
+
+* the transition of the Newmark march, the parameters read from the state (plus an optional
+  random walk ``param_walk`` on :math:`\ell`, std per step, log units);
+* the measurement :math:`z_k = H s_k` (station accelerations) with noise
+  :math:`R = \sigma^2 I`. ``sigma`` (m/s²) is an option; if not given it is estimated from the
+  data as ``noise_level * RMS(measured) / sqrt(1 + noise_level²)`` (the paper's eq. 27 noise
+  of level ``noise_level`` added to a record of that RMS);
+* initial state: the rest state (vehicles before the bridge, known exactly, zero covariance)
+  and :math:`\ell_0 = \log x_0` with ``x0`` an option, default the centre of the objective's
+  bounds ``(lower + upper) / 2`` (the log-space centre is undefined for the paper's lower
+  bounds of 0), and a diagonal covariance whose std per parameter is ``init_std`` or, by
+  default, that of a uniform distribution on the bounds mapped to log space by the delta
+  method, :math:`(u - l) / (\sqrt{12}\,(u + l)/2)` (0.577 for bounds starting at 0).
+
+Passes. ``n_passes`` repeats the filter over the record; each pass re-initialises the dynamic
+state to rest and starts from the previous pass's parameter estimate. With
+``pass_prior="keep"`` the parameter covariance is carried over as well (the textbook practice).
+Measured with the EKF on Case 1 noise-free from truth x (1.25, 0.8, 1.3, 0.75), this barely
+moves (the covariance collapses in the first pass and the gain dies): M1 still 11.7 % off after
+8 passes, against 0.003 % with the default ``pass_prior="cooled"``. There pass p restarts the
+parameter covariance at the initial one scaled by ``cooling**(2 p)`` (std floor ``min_std``),
+and the random walk by ``cooling**p``: the cooling schedule of iterated filtering (Ionides et
+al., PNAS 2015), whose passes approach the maximum-likelihood estimate as the perturbations
+shrink. The estimate is the parameter mean at the end of the last pass. Because the cooled
+prior also limits how far a late pass can move, the convergence check below cannot tell a
+converged run from a stalled one; ``success`` is a consistency statement, not an accuracy
+guarantee.
+
+Reported covariance. The filter's own posterior after several passes mixes the data with a
+prior that was itself built from the data. The strategy therefore reports the *data-only*
+covariance of the last pass, :math:`C = (P_{post}^{-1} - P_{prior}^{-1})^{-1}` in log space (the
+information one pass of the record adds; exact for a linear Gaussian model without random
+walk), mapped to physical units by the delta method, :math:`\mathrm{diag}(\theta) C
+\mathrm{diag}(\theta)`. On Case 1 it matches the Gauss–Newton covariance of the batch
+least-squares problem.
+
+Failure reports (``success = False`` with the reasons in ``message``):
+
+* divergence: non-finite state or covariance, a parameter covariance that is not positive
+  definite, a failed factorisation;
+* inconsistent innovations: mean normalised innovation squared of the last pass above
+  ``nis_max`` times its expected value (the number of stations);
+* loss of observability: the data-only information matrix is not positive definite, or a
+  parameter's data-only std exceeds the std that the bounds alone imply;
+* no convergence: the last pass moved a parameter by more than ``xtol`` data-only standard
+  deviations.
+
+Cost accounting: each filter step evaluates the one-step model for a batch of states; the
+strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF
+linearises by forward differences on the batched step, ``n_state + 1`` states per step (the
+dynamic part of the step is affine, so its columns are exact; the log-parameter columns use
+the step ``fd_step``); the UKF uses ``2 n_state + 1`` sigma points per step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vehid._validation import as_finite_array, check_int, check_number
+from vehid.objective import Objective
+from vehid.parameters import ParameterSpace
+from vehid.result import IdentificationResult
+from vehid.strategy import Strategy
+
+from ._filters import EKF, finite_difference_jacobian
+from ._statespace import CoupledStateSpace
+
+__all__ = ["ExtendedKalmanFilter", "KalmanIdentifier", "observability_issues"]
+
+Array = NDArray[np.float64]
+PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
+
+
+class FilterFailure(Exception):
+    """Raised inside a pass when the filter diverges."""
+
+
+@dataclass
+class _PassOutput:
+    ell: Array  # (p,) final log parameters
+    P: Array  # (p, p) final filter covariance of the log parameters
+    nis: Array  # (K+1,)
+    ell_trace: Array  # (K+1, p)
+    std_trace: Array  # (K+1, p)
+    n_evals: int
+    failure: str = ""
+
+
+def observability_issues(
+    prior_cov: Any, post_cov: Any, reference_std: Any, names: list[str]
+) -> tuple[Array | None, list[str]]:
+    """Data-only covariance of one pass and the observability problems it shows.
+
+    Parameters
+    ----------
+    prior_cov, post_cov : array_like, shape (p, p)
+        Parameter covariance (log space) at the start and at the end of the pass.
+    reference_std : array_like, shape (p,)
+        Log std that the bounds alone imply for each parameter (> 0).
+    names : list of str
+        Parameter names, length p.
+
+    Returns
+    -------
+    cov : ndarray, shape (p, p) or None
+        :math:`(P_{post}^{-1} - P_{prior}^{-1})^{-1}`, or None when that information matrix
+        is not positive definite.
+    issues : list of str
+        Human-readable problems (empty when every parameter is observable).
+    """
+    P0 = as_finite_array("prior_cov", prior_cov, ndim=2)
+    P1 = as_finite_array("post_cov", post_cov, ndim=2)
+    s0 = as_finite_array("reference_std", reference_std, ndim=1, positive=True)
+    p = s0.size
+    if P0.shape != (p, p) or P1.shape != (p, p):
+        raise ValueError(
+            f"prior_cov and post_cov must have shape ({p}, {p}), got {P0.shape} and {P1.shape}"
+        )
+    if len(names) != p:
+        raise ValueError(f"names must have {p} entries, got {len(names)}")
+    try:
+        info = np.linalg.inv(P1) - np.linalg.inv(P0)
+    except np.linalg.LinAlgError:
+        return None, ["the parameter covariance is singular"]
+    info = 0.5 * (info + info.T)
+    w, V = np.linalg.eigh(info)
+    scale = max(float(np.max(np.abs(w))), np.finfo(float).tiny)
+    if w[0] <= 1e-10 * scale:
+        worst = names[int(np.argmax(np.abs(V[:, 0])))]
+        return None, [
+            "loss of observability: the record adds no information along a parameter "
+            f"direction (information eigenvalue {w[0]:.3g}, mostly {worst})"
+        ]
+    cov = np.linalg.inv(info)
+    cov = 0.5 * (cov + cov.T)
+    std = np.sqrt(np.diag(cov))
+    bad = [names[i] for i in np.flatnonzero(std > s0)]
+    issues = []
+    if bad:
+        issues.append(
+            "loss of observability: the data-only std exceeds the std implied by the bounds "
+            "for "
+            + ", ".join(bad)
+        )
+    return cov, issues
+
+
+@dataclass(frozen=True, kw_only=True)
+class KalmanIdentifier(Strategy):
+    """Shared options and driver of the Kalman-filter strategies (not registered itself).
+
+    The filters are deterministic: ``rng`` is ignored. ``nit`` counts completed passes; the
+    result's ``extras`` hold ``covariance`` (physical units, delta method), ``covariance_log``,
+    ``std``, ``filter_covariance_log`` (the filter's own last posterior, prior included),
+    ``parameter_trace`` (passes, n_steps + 1, 4 N; physical), ``log_std_trace``, ``nis``
+    (passes, n_steps + 1), ``mean_nis`` (last pass, per station), ``sigma``,
+    ``initial_theta``, ``initial_log_std``, ``n_step_evaluations``, ``time`` and
+    ``theta_unclipped``; ``history`` has one record per pass.
+
+    Parameters
+    ----------
+    x0 : tuple of float, optional
+        Initial parameter guess in theta order (M1, M2, c, k per vehicle), SI units, all > 0.
+        Default: centre of the objective's bounds.
+    init_std : float or tuple of float, optional
+        Initial std of the log parameters. Default: from the bound widths (module docstring).
+    sigma : float, optional
+        Measurement noise std, m/s². Default: estimated as
+        ``noise_level * RMS(measured) / sqrt(1 + noise_level²)``.
+    noise_level : float
+        Noise level (fraction) behind the default ``sigma`` (> 0; 0.05 = 5 %).
+    n_passes : int
+        Passes of the filter over the record (>= 1).
+    pass_prior : {"cooled", "keep"}
+        Parameter covariance at the start of passes after the first (module docstring).
+    cooling : float
+        Per-pass std factor of the cooled schedule, in (0, 1].
+    min_std : float
+        Floor of the cooled initial log std of each pass (> 0).
+    param_walk : float
+        Random-walk std of the log parameters per time step (>= 0).
+    nis_max : float
+        Largest acceptable mean NIS of the last pass, in units of its expectation (> 0).
+    xtol : float
+        Largest acceptable change of a parameter over the last pass, in data-only standard
+        deviations (> 0).
+    """
+
+    x0: tuple[float, ...] | None = None
+    init_std: float | tuple[float, ...] | None = None
+    sigma: float | None = None
+    noise_level: float = 0.05
+    n_passes: int = 8
+    pass_prior: str = "cooled"
+    cooling: float = 0.5
+    min_std: float = 1e-3
+    param_walk: float = 0.0
+    nis_max: float = 3.0
+    xtol: float = 0.2
+
+    kind: ClassVar[str] = ""
+
+    # ------------------------------------------------------------------ options
+    def _validate(self) -> None:
+        if self.x0 is not None:
+            x0 = as_finite_array("x0", self.x0, ndim=1, positive=True)
+            object.__setattr__(self, "x0", tuple(float(v) for v in x0))
+        if self.init_std is not None:
+            s = as_finite_array("init_std", self.init_std, positive=True)
+            if s.ndim > 1:
+                raise ValueError(f"init_std must be a number or a 1-D sequence, got {s.shape}")
+            val: Any = float(s) if s.ndim == 0 else tuple(float(v) for v in s)
+            object.__setattr__(self, "init_std", val)
+        if self.sigma is not None:
+            object.__setattr__(self, "sigma", check_number("sigma", self.sigma, positive=True))
+        check_number("noise_level", self.noise_level, positive=True)
+        check_int("n_passes", self.n_passes, minimum=1)
+        if self.pass_prior not in PASS_PRIORS:
+            raise ValueError(f"pass_prior must be one of {PASS_PRIORS}, got {self.pass_prior!r}")
+        c = check_number("cooling", self.cooling, positive=True)
+        if c > 1.0:
+            raise ValueError(f"cooling must be in (0, 1], got {c!r}")
+        check_number("min_std", self.min_std, positive=True)
+        check_number("param_walk", self.param_walk, nonnegative=True)
+        check_number("nis_max", self.nis_max, positive=True)
+        check_number("xtol", self.xtol, positive=True)
+
+    def _initial(self, space: ParameterSpace) -> tuple[Array, Array]:
+        """Initial theta (physical) and log std, shapes (p,)."""
+        p = space.n_params
+        mid = 0.5 * (space.lower + space.upper)
+        if self.x0 is None:
+            theta0 = mid
+        else:
+            theta0 = np.asarray(self.x0, dtype=np.float64)
+            if theta0.size != p:
+                raise ValueError(
+                    f"x0 must have {p} values ({', '.join(space.names)}), got {theta0.size}"
+                )
+        if self.init_std is None:
+            std0 = _bounds_log_std(space)
+        else:
+            m = int(np.size(self.init_std))
+            if m not in (1, p):
+                raise ValueError(f"init_std must have 1 or {p} values, got {m}")
+            std0 = np.broadcast_to(np.asarray(self.init_std, dtype=np.float64), (p,)).copy()
+        return theta0, std0
+
+    def _sigma_for(self, measured: Array) -> float:
+        if self.sigma is not None:
+            return float(self.sigma)
+        rms = float(np.sqrt(np.mean(measured**2)))
+        lev = float(self.noise_level)
+        sig = lev * rms / math.sqrt(1.0 + lev * lev)
+        if sig <= 0.0:
+            raise ValueError(
+                "measured is identically zero: cannot estimate sigma from noise_level; "
+                "pass sigma explicitly"
+            )
+        return sig
+
+    # ------------------------------------------------------------------ filter hooks
+    def _new_filter(self, ss: CoupledStateSpace) -> Any:
+        raise NotImplementedError
+
+    def _filter_step(self, filt: Any, ss: CoupledStateSpace, k: int, z: Array) -> int:
+        """One predict + update at time index k; returns the number of step evaluations."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ one pass
+    def _run_pass(
+        self,
+        ss: CoupledStateSpace,
+        ell: Array,
+        P_ell: Array,
+        walk: float,
+        R: Array,
+        measured: Array,
+    ) -> _PassOutput:
+        n, par = ss.n_state, ss.params
+        p = ss.n_params
+        K1 = ss.n_times
+        filt = self._new_filter(ss)
+        filt.x = np.zeros(n)
+        filt.x[par] = ell
+        filt.P = np.zeros((n, n))
+        filt.P[par, par] = P_ell
+        filt.Q = np.zeros((n, n))
+        filt.Q[par, par] = walk**2 * np.eye(p)
+        filt.R = R
+        nis = np.full(K1, np.nan)
+        ell_tr = np.full((K1, p), np.nan)
+        std_tr = np.full((K1, p), np.nan)
+        evals = 0
+        last_ell, last_P = ell.copy(), P_ell.copy()
+        failure = ""
+        for k in range(K1):
+            try:
+                with np.errstate(all="ignore"):
+                    evals += self._filter_step(filt, ss, k, measured[:, k])
+                _check_filter(filt, par)
+            except (FilterFailure, np.linalg.LinAlgError, ValueError) as exc:
+                failure = f"filter diverged at t_{k} (t = {ss.geometry.t[k]:.3f} s): {exc}"
+                break
+            last_ell, last_P = filt.x[par].copy(), filt.P[par, par].copy()
+            nis[k] = filt.nis
+            ell_tr[k] = last_ell
+            std_tr[k] = np.sqrt(np.diag(last_P))
+        return _PassOutput(last_ell, last_P, nis, ell_tr, std_tr, evals, failure)
+
+
+    # ------------------------------------------------------------------ driver
+    def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
+        space = objective.space
+        ss = CoupledStateSpace.from_scenario(objective.scenario)
+        theta0, std0 = self._initial(space)
+        meas = np.asarray(objective.measured)
+        sigma = self._sigma_for(meas)
+        R = sigma**2 * np.eye(ss.n_stations)
+        ell = np.log(theta0)
+        P_prior = np.diag(std0**2)
+        passes: list[_PassOutput] = []
+        history: list[dict[str, Any]] = []
+        n_evals, t0 = 0, time.perf_counter()
+        failure = ""
+        ell_prev: Array | None = None
+        P_last_prior: Array | None = None
+        try:
+            for ip in range(self.n_passes):
+                if ip > 0 and self.pass_prior == "cooled":
+                    s = np.maximum(std0 * self.cooling**ip, self.min_std)
+                    P_prior = np.diag(s**2)
+                scale = self.cooling**ip if self.pass_prior == "cooled" else 1.0
+                out = self._run_pass(ss, ell, P_prior, self.param_walk * scale, R, meas)
+                n_evals += out.n_evals
+                passes.append(out)
+                history.append(_pass_record(ip, ell, out, P_prior, ss.n_stations))
+                if out.failure:
+                    failure = f"pass {ip + 1}: {out.failure}"
+                    break
+                ell_prev, ell, P_last_prior = ell, out.ell, P_prior
+                P_prior = out.P
+        finally:
+            objective.add_evaluations(
+                math.ceil(n_evals / ss.n_times), time.perf_counter() - t0
+            )
+        res = self._result(
+            objective, space, ss, passes, failure, sigma, theta0, std0, n_evals,
+            ell_prev, P_last_prior, ell,
+        )
+        res.history = history
+        return res
+
+    def _result(
+        self,
+        objective: Objective,
+        space: ParameterSpace,
+        ss: CoupledStateSpace,
+        passes: list[_PassOutput],
+        failure: str,
+        sigma: float,
+        theta0: Array,
+        std0: Array,
+        n_evals: int,
+        ell_prev: Array | None,
+        P_last_prior: Array | None,
+        ell: Array,
+    ) -> IdentificationResult:
+        issues: list[str] = []
+        cov_log: Array | None = None
+        if failure:
+            issues.append(failure)
+            ell_final = passes[-1].ell if passes else ell
+        else:
+            last = passes[-1]
+            ell_final = last.ell
+            assert P_last_prior is not None and ell_prev is not None
+            cov_log, obs = observability_issues(
+                P_last_prior, last.P, _bounds_log_std(space), space.names
+            )
+            issues += obs
+            mean_nis = float(np.nanmean(last.nis)) / ss.n_stations
+            if mean_nis > self.nis_max:
+                issues.append(
+                    f"innovations inconsistent with the noise model: mean NIS of the last pass "
+                    f"is {mean_nis:.3g} x its expectation (limit {self.nis_max:g}); the filter "
+                    f"diverged or sigma ({sigma:.3g} m/s²) is too small"
+                )
+            if cov_log is not None:
+                moved = np.abs(ell_final - ell_prev) / np.sqrt(np.diag(cov_log))
+                if np.max(moved) > self.xtol:
+                    worst = space.names[int(np.argmax(moved))]
+                    issues.append(
+                        f"not converged: the last pass moved {worst} by {np.max(moved):.3g} "
+                        f"data-only std (limit {self.xtol:g}); increase n_passes"
+                    )
+        with np.errstate(over="ignore"):
+            theta = np.exp(ell_final)
+        if not np.all(np.isfinite(theta)):
+            theta = np.where(np.isfinite(theta), theta, space.upper)
+        x = space.clip(theta)
+        clipped = not np.array_equal(x, theta)
+        p = space.n_params
+        if cov_log is not None:
+            cov = theta[:, None] * cov_log * theta[None, :]
+        else:
+            cov = np.full((p, p), np.nan)
+            cov_log = np.full((p, p), np.nan)
+        fun = objective.cost(x)
+        extras: dict[str, Any] = {
+            "covariance": cov,
+            "covariance_log": cov_log,
+            "std": np.sqrt(np.diag(cov)),
+            "filter_covariance_log": passes[-1].P if passes else np.diag(std0**2),
+            "parameter_trace": np.exp(np.array([o.ell_trace for o in passes]))
+            if passes
+            else np.zeros((0, ss.n_times, p)),
+            "log_std_trace": np.array([o.std_trace for o in passes])
+            if passes
+            else np.zeros((0, ss.n_times, p)),
+            "nis": np.array([o.nis for o in passes]) if passes else np.zeros((0, ss.n_times)),
+            "mean_nis": float(np.nanmean(passes[-1].nis)) / ss.n_stations
+            if passes and np.any(np.isfinite(passes[-1].nis))
+            else float("nan"),
+            "sigma": sigma,
+            "initial_theta": theta0.copy(),
+            "initial_log_std": std0,
+            "n_step_evaluations": n_evals,
+            "time": ss.geometry.t.copy(),
+            "theta_unclipped": theta,
+        }
+        if not issues:
+            message = f"{self.kind}: {len(passes)} pass(es) over the record completed"
+            if extras["mean_nis"] < 0.1:
+                message += (
+                    f"; innovations much smaller than sigma = {sigma:.3g} m/s² (mean NIS "
+                    f"{extras['mean_nis']:.2g} x expectation: noise overestimated or "
+                    "noise-free data)"
+                )
+        else:
+            message = f"{self.kind}: " + "; ".join(issues)
+        if clipped:
+            message += " (estimate clipped to the bounds)"
+        return IdentificationResult(
+            x=x,
+            fun=fun,
+            success=not issues,
+            message=message,
+            nit=len(passes),
+            extras=extras,
+        )
+
+
+def _bounds_log_std(space: ParameterSpace) -> Array:
+    """Log std of a uniform distribution on the bounds by the delta method, shape (p,)."""
+    mid = 0.5 * (space.lower + space.upper)
+    return space.width / (math.sqrt(12.0) * mid)
+
+
+def _pass_record(
+    ip: int, start: Array, out: _PassOutput, P_prior: Array, n_z: int
+) -> dict[str, Any]:
+    """Summary of one pass for ``IdentificationResult.history``."""
+    return {
+        "pass": ip + 1,
+        "start_theta": np.exp(start),
+        "theta": np.exp(out.ell),
+        "prior_log_std": np.sqrt(np.diag(P_prior)),
+        "log_std": np.sqrt(np.clip(np.diag(out.P), 0.0, None)),
+        "mean_nis": float(np.nanmean(out.nis)) / n_z if np.any(np.isfinite(out.nis)) else np.nan,
+        "failure": out.failure,
+    }
+
+
+def _check_filter(filt: Any, par: slice) -> None:
+    """Raise FilterFailure if the filter state is non-finite or its covariance is broken."""
+    if not np.all(np.isfinite(filt.x)):
+        raise FilterFailure("non-finite state estimate")
+    if not np.all(np.isfinite(filt.P)):
+        raise FilterFailure("non-finite covariance")
+    try:
+        np.linalg.cholesky(filt.P[par, par])
+    except np.linalg.LinAlgError as exc:
+        raise FilterFailure("parameter covariance is not positive definite") from exc
+    if not np.isfinite(filt.nis) or filt.nis < 0.0:
+        raise FilterFailure(f"invalid innovation statistic {filt.nis!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExtendedKalmanFilter(KalmanIdentifier):
+    """Extended Kalman filter on the augmented state (registry name ``ekf``).
+
+    Options are those of :class:`KalmanIdentifier` plus
+
+    fd_step : float
+        Forward-difference step of the log parameters for the transition Jacobian (> 0).
+    """
+
+    fd_step: float = 1e-6
+
+    name: ClassVar[str] = "ekf"
+    kind: ClassVar[str] = "EKF"
+
+    def _validate(self) -> None:
+        super()._validate()
+        h = check_number("fd_step", self.fd_step, positive=True)
+        if h >= 0.1:
+            raise ValueError(f"fd_step must be < 0.1 (log units), got {h!r}")
+
+    def _new_filter(self, ss: CoupledStateSpace) -> EKF:
+        return EKF(ss.n_state, ss.n_stations)
+
+    def _filter_step(self, filt: Any, ss: CoupledStateSpace, k: int, z: Array) -> int:
+        steps = np.ones(ss.n_state)  # the dynamic part of the step is affine: exact columns
+        steps[ss.params] = self.fd_step
+        fx, F = finite_difference_jacobian(lambda X: ss.step(X, k), filt.x, steps)
+        filt.predict(fx=lambda _x: fx, F=F)
+        H = ss.H
+        filt.update(z, lambda _x: H, lambda x: H @ x)
+        return ss.n_state + 1

@@ -1,0 +1,86 @@
+r"""Unscented Kalman filter identification of the vehicles (registry name ``ukf``).
+
+The driver, the options it shares with the EKF, the reported covariance and the failure
+reports are those of :class:`vehid.strategies.ekf.KalmanIdentifier` (see that module). The
+filter is :class:`vehid.strategies._filters.UKF` with Van der Merwe's scaled sigma points,
+``2 n_state + 1`` of them per step, propagated through the batched one-step model; the
+measurement is linear, so the update is exact given the predicted mean and covariance.
+
+Sigma-point parameters. The defaults ``alpha = 0.1, beta = 0, kappa = 0`` are not the usual
+``beta = 2``. In the augmented problem the dynamic state is a deterministic (curved) function of
+the parameters; the unscented covariance equals the spread of the points about the centre plus
+``(beta - alpha²) d dᵀ`` with ``d`` the second-order mean shift, and with ``beta = 2`` that
+rank-one term gives the dynamic state variance that the parameters do not explain. The filter
+then corrects the dynamic state instead of the parameters. Measured on Case 1 noise-free from
+truth x (1.25, 0.8, 1.3, 0.75), 8 cooled passes: largest error 0.15 % with the defaults, 4.2 %
+(M1) with ``beta = 2``, 2.1 % (c) with ``alpha = 1``.
+
+Accuracy. The UKF's second-order mean correction is taken along a straight line in the joint
+(dynamic, parameter) space, off the curved set of model trajectories, so its fixed point is
+slightly biased even on noise-free data: 0.15 % on Case 1 (the EKF reaches 0.003 %); on Case 5
+(three vehicles, 30 states) 13-16 % on the worst parameter (c of the third vehicle) against
+0.6 % for the EKF, although every run reported success. Prefer the EKF for accuracy.
+
+The square root of the covariance is the symmetric eigen-root (:func:`psd_sqrt`) because the
+initial covariance is singular (the rest state is known exactly).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vehid._validation import check_number
+
+from ._filters import UKF, MerweScaledSigmaPoints, psd_sqrt
+from ._statespace import CoupledStateSpace
+from .ekf import KalmanIdentifier
+
+__all__ = ["UnscentedKalmanFilter"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class UnscentedKalmanFilter(KalmanIdentifier):
+    """Unscented Kalman filter on the augmented state.
+
+    Options are those of :class:`~vehid.strategies.ekf.KalmanIdentifier` plus
+
+    alpha : float
+        Sigma-point spread (> 0).
+    beta : float
+        Distribution parameter (>= 0; see the module docstring for the default 0).
+    kappa : float
+        Secondary scaling; ``alpha² (n_state + kappa)`` must be > 0.
+    """
+
+    alpha: float = 0.1
+    beta: float = 0.0
+    kappa: float = 0.0
+
+    name: ClassVar[str] = "ukf"
+    kind: ClassVar[str] = "UKF"
+
+    def _validate(self) -> None:
+        super()._validate()
+        check_number("alpha", self.alpha, positive=True)
+        check_number("beta", self.beta, nonnegative=True)
+        check_number("kappa", self.kappa)
+
+    def _new_filter(self, ss: CoupledStateSpace) -> UKF:
+        try:
+            MerweScaledSigmaPoints(ss.n_state, self.alpha, self.beta, self.kappa)
+        except ValueError as exc:
+            raise ValueError(f"kappa/alpha invalid for n_state = {ss.n_state}: {exc}") from exc
+        return UKF(
+            ss.n_state, ss.n_stations, self.alpha, self.beta, self.kappa, sqrt_method=psd_sqrt
+        )
+
+    def _filter_step(
+        self, filt: Any, ss: CoupledStateSpace, k: int, z: NDArray[np.float64]
+    ) -> int:
+        filt.predict(lambda S: ss.step(S, k))
+        filt.update(z, lambda S: ss.measure(S))
+        return 2 * ss.n_state + 1

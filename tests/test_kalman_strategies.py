@@ -1,0 +1,201 @@
+"""The ``ekf`` and ``ukf`` identification strategies on the paper's Case 1.
+
+Independent checks: the Gauss-Newton (batch least-squares) estimate and covariance computed
+here from ``vehid.simulate_batch``, not from the filters' state-space model.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import vehid
+from vehid.strategies.ekf import ExtendedKalmanFilter, observability_issues
+from vehid.strategies.ukf import UnscentedKalmanFilter
+
+START = np.array([1.25, 0.8, 1.3, 0.75])  # initial guess = truth * START (20-30 % off)
+
+
+@pytest.fixture(scope="module")
+def case1():
+    sc = vehid.paper_case(1).scenario
+    clean = vehid.simulate(sc).acceleration
+    noisy = vehid.add_noise(clean, 0.05, rng=1)
+    return sc, sc.theta(), clean, noisy
+
+
+def _jacobian_log(sc, theta, h=1e-6):
+    X = np.tile(theta, (theta.size + 1, 1))
+    X[1 + np.arange(theta.size), np.arange(theta.size)] *= np.exp(h)
+    Y = vehid.simulate_batch(sc, X).reshape(X.shape[0], -1)
+    return ((Y[1:] - Y[0]) / h).T, Y[0]
+
+
+def _gauss_newton(sc, measured, theta, iters=8):
+    """Batch least-squares estimate in log space (independent of the filters)."""
+    for _ in range(iters):
+        J, y = _jacobian_log(sc, theta)
+        theta = theta * np.exp(np.linalg.lstsq(J, measured.ravel() - y, rcond=None)[0])
+    J, _ = _jacobian_log(sc, theta)
+    return theta, np.linalg.inv(J.T @ J)
+
+
+def _sigma(measured, level=0.05):
+    return level * np.sqrt(np.mean(measured**2)) / math.sqrt(1 + level**2)
+
+
+STRATEGIES = [
+    # (class, stated accuracy on Case 1 noise-free from truth * START, evaluations per pass)
+    (ExtendedKalmanFilter, 0.01, 17),  # measured max error 0.0026 %
+    (UnscentedKalmanFilter, 0.5, 33),  # measured max error 0.15 % (the UKF's fixed point)
+]
+
+
+@pytest.mark.parametrize(("cls", "tol_percent", "per_pass"), STRATEGIES)
+def test_noise_free_case1_accuracy_covariance_and_cost(case1, cls, tol_percent, per_pass):
+    sc, truth, clean, _ = case1
+    obj = vehid.Objective(sc, clean)
+    res = cls(x0=tuple(truth * START)).identify(obj, rng=0)
+    assert res.success, res.message
+    assert np.max(res.errors(truth)) < tol_percent
+    # nfev: ceil(step evaluations / (n_steps + 1)) per pass plus one cost evaluation
+    assert res.nfev == obj.nfev == per_pass * res.nit + 1
+    assert res.nit == 8
+    # data-only covariance = Gauss-Newton covariance sigma² (JᵀJ)^-1 at the truth
+    J, _ = _jacobian_log(sc, truth)
+    gn_std = _sigma(clean) * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+    np.testing.assert_allclose(np.sqrt(np.diag(res.extras["covariance_log"])), gn_std, rtol=0.03)
+    np.testing.assert_allclose(res.extras["std"], gn_std * res.x, rtol=0.03)
+    ex = res.extras
+    assert ex["parameter_trace"].shape == (8, sc.n_steps + 1, 4)
+    assert ex["nis"].shape == (8, sc.n_steps + 1)
+    assert len(res.history) == 8
+    assert ex["sigma"] == pytest.approx(_sigma(clean))
+    assert res.fun == pytest.approx(obj.cost(res.x))
+
+
+def test_ekf_from_the_centre_of_the_bounds(case1):
+    sc, truth, clean, _ = case1
+    res = vehid.identify(vehid.Objective(sc, clean), "ekf")
+    assert res.success, res.message
+    np.testing.assert_allclose(res.extras["initial_theta"], [5e3, 3e4, 1e5, 1e7])
+    assert np.max(res.errors(truth)) < 0.01  # measured < 1e-4 %
+
+
+@pytest.mark.parametrize("cls", [ExtendedKalmanFilter, UnscentedKalmanFilter])
+def test_five_percent_noise_reports_a_consistent_covariance(case1, cls):
+    sc, truth, _, noisy = case1
+    obj = vehid.Objective(sc, noisy)
+    res = cls(x0=tuple(truth * START)).identify(obj, rng=0)
+    assert res.success, res.message
+    cov = res.extras["covariance"]
+    assert np.all(np.isfinite(cov)) and np.all(np.linalg.eigvalsh(cov) > 0)
+    std_log = np.sqrt(np.diag(res.extras["covariance_log"]))
+    mle, cov_gn = _gauss_newton(sc, noisy, truth.copy())
+    gn_std = res.extras["sigma"] * np.sqrt(np.diag(cov_gn))
+    np.testing.assert_allclose(std_log, gn_std, rtol=0.1)
+    # the filters land within one standard error of the least-squares (ML) estimate
+    # (measured: EKF 0.45, UKF 0.1 standard errors) and within 3 of the truth
+    assert np.all(np.abs(np.log(res.x / mle)) < std_log)
+    assert np.all(np.abs(np.log(res.x / truth)) < 3 * std_log)
+    assert 0.5 < res.extras["mean_nis"] < 1.5  # measured 0.87-0.89
+
+
+@pytest.mark.parametrize("cls", [ExtendedKalmanFilter, UnscentedKalmanFilter])
+def test_badly_initialised_filter_is_reported(case1, cls):
+    sc, truth, clean, _ = case1
+    obj = vehid.Objective(sc, clean)
+    res = cls(x0=tuple(truth * np.array([2.0, 0.5, 2.0, 0.5])), init_std=1e-4).identify(obj)
+    assert not res.success
+    assert "innovations inconsistent" in res.message
+    assert obj.space.contains(res.x)
+
+
+@pytest.mark.parametrize("cls", [ExtendedKalmanFilter, UnscentedKalmanFilter])
+def test_divergence_is_reported_with_a_finite_estimate(case1, cls):
+    sc, _, clean, _ = case1
+    obj = vehid.Objective(sc, clean)
+    res = cls(x0=(10.0, 10.0, 1e7, 1e9), init_std=3.0, n_passes=2).identify(obj)
+    assert not res.success
+    assert "diverged" in res.message
+    assert np.all(np.isfinite(res.x)) and obj.space.contains(res.x)
+    assert res.nit == 1 and res.nfev >= 1
+
+
+def test_underestimated_noise_is_reported(case1):
+    sc, _, _, noisy = case1
+    res = ExtendedKalmanFilter(noise_level=0.005).identify(vehid.Objective(sc, noisy))
+    assert not res.success
+    assert "sigma" in res.message
+
+
+def test_single_pass_is_reported_as_not_converged(case1):
+    sc, _, clean, _ = case1
+    res = ExtendedKalmanFilter(n_passes=1).identify(vehid.Objective(sc, clean))
+    assert not res.success and "not converged" in res.message
+
+
+def test_observability_issues_flags_uninformed_parameters():
+    names = ["a", "b"]
+    prior = np.diag([0.25, 0.25])
+    post = np.diag([0.01, 0.04])
+    cov, issues = observability_issues(prior, post, [0.5, 0.5], names)
+    assert not issues
+    np.testing.assert_allclose(np.linalg.inv(cov), np.linalg.inv(post) - np.linalg.inv(prior))
+    cov, issues = observability_issues(prior, np.diag([0.01, 0.25]), [0.5, 0.5], names)
+    assert cov is None and "loss of observability" in issues[0] and "b" in issues[0]
+    cov, issues = observability_issues(prior, np.diag([0.01, 0.2]), [0.5, 0.5], names)
+    assert cov is not None and "b" in issues[0] and "a" not in issues[0].split("for ")[-1]
+    with pytest.raises(ValueError, match="names"):
+        observability_issues(prior, post, [0.5, 0.5], ["a"])
+
+
+def test_explicit_sigma_and_determinism(case1):
+    sc, _, _, noisy = case1
+    obj = vehid.Objective(sc, noisy)
+    strat = vehid.get_strategy("ukf", sigma=2e-3, n_passes=3)
+    before = dataclasses.asdict(strat)
+    r1 = strat.identify(obj, rng=1)
+    r2 = strat.identify(obj, rng=2)
+    assert dataclasses.asdict(strat) == before
+    np.testing.assert_array_equal(r1.x, r2.x)
+    assert r1.extras["sigma"] == 2e-3
+
+
+@pytest.mark.parametrize(
+    ("name", "option", "value"),
+    [
+        ("ekf", "n_passes", 0),
+        ("ekf", "cooling", 1.5),
+        ("ekf", "pass_prior", "reset"),
+        ("ekf", "x0", (1.0, -2.0, 3.0, 4.0)),
+        ("ekf", "noise_level", 0.0),
+        ("ekf", "sigma", -1.0),
+        ("ekf", "fd_step", 0.5),
+        ("ukf", "alpha", 0.0),
+        ("ukf", "beta", -1.0),
+        ("ukf", "init_std", -0.1),
+        ("ukf", "nis_max", 0.0),
+    ],
+)
+def test_bad_options_raise_naming_them(name, option, value):
+    with pytest.raises(ValueError, match=option):
+        vehid.get_strategy(name, **{option: value})
+
+
+def test_size_mismatches_raise_at_identify(case1):
+    sc, _, clean, _ = case1
+    obj = vehid.Objective(sc, clean)
+    with pytest.raises(ValueError, match="x0 must have 4 values"):
+        ExtendedKalmanFilter(x0=(1.0, 2.0)).identify(obj)
+    with pytest.raises(ValueError, match="init_std must have 1 or 4"):
+        UnscentedKalmanFilter(init_std=(0.1, 0.2)).identify(obj)
+
+
+def test_registry_names_and_options():
+    assert isinstance(vehid.get_strategy("ekf"), ExtendedKalmanFilter)
+    assert isinstance(vehid.get_strategy("ukf"), UnscentedKalmanFilter)
+    opts = UnscentedKalmanFilter.options()
+    assert opts["n_passes"] == 8 and opts["alpha"] == 0.1 and opts["beta"] == 0.0
+    assert ExtendedKalmanFilter.options()["fd_step"] == 1e-6
