@@ -1,0 +1,499 @@
+"""The multi-stage genetic algorithm of Au, Jiang & Cheung (2004), §3 (strategy ``multistage_ga``).
+
+One stage is a binary-coded GA with D. L. Carroll's operators (see :mod:`.ga_operators`) on a
+box domain: a random initial population; each generation is evaluated with one batched call of
+the objective; then raw fitness ``f = F + C_min`` (eq. 32, ``F = -cost``), Goldberg's linear
+scaling (eqs. 28-29), phenotypic sharing, shuffled binary tournaments, uniform crossover, jump
+and creep mutation and elitism make the next generation. A stage stops when its best individual
+has not improved for ``stagnation_generations`` generations or after its maximum number of
+generations.
+
+Stage ``s >= 2`` searches the domain of eq. (33), ``x_{s-1} * (C_l, C_u)`` around the previous
+stage's best. The run stops when two consecutive stage estimates agree within
+``stage_tolerance`` (relative, every parameter) or after ``max_stages`` stages.
+
+Choices the paper leaves open (measured on Case 1, noise-free, 24 seeds; see the report)
+---------------------------------------------------------------------------------------
+- Coefficients: 0.9/1.1 and 0.95/1.05 as in Table 2, then 0.97/1.03, 0.98/1.02, 0.99/1.01,
+  0.995/1.005, 0.998/1.002, 0.999/1.001. Within a stage the GA locates the valley floor only
+  to a fraction of the domain width, so the accuracy follows the final width; stopping the
+  narrowing at ±1 % left 0.1-0.3 % errors in some runs.
+- ``hold_on_edge``: when a stage estimate lies within ``EDGE_FRACTION`` of an inner end of its
+  domain, the optimum may lie beyond it, and the next stage reuses the same coefficients
+  instead of narrowing (the paper: "C_l and C_u may be varied at different stages"). Without
+  it a poor stage 1 (one run in four ends stage 1 with 10-30 % errors) marches towards the
+  truth by shrinking steps and stalls several per cent short.
+- ``stage_tolerance = 2e-4``: with 1e-3 two consecutive stages sometimes agreed while still
+  0.1-0.3 % from the truth (the GA of the later stage found nothing better).
+- Default sharing radius ``SHARING_RADIUS / n_params`` (= Carroll's 0.1 for one vehicle).
+
+Order of the fitness transformations
+------------------------------------
+Scaling is applied to the raw fitness and sharing to the scaled fitness, and tournaments see
+the shared value. Linear scaling is increasing, so without sharing it never changes a
+tournament (runs with and without scaling are identical for the same seed); with sharing
+``(a f + b) / m`` and ``f / m`` can order two individuals differently, so scaling matters only
+there.
+
+Evaluations
+-----------
+Within a stage the genotype fixes the phenotype, so costs are cached per stage: each generation
+sends only the not-yet-seen individuals, in one ``objective.cost_batch`` call (none if all are
+known). The objective counts them; the strategy never counts itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vehid._validation import check_int, check_number
+from vehid.cases import STRING_LENGTHS
+from vehid.objective import Objective
+from vehid.parameters import ParameterSpace
+from vehid.result import IdentificationResult
+from vehid.strategy import Strategy
+
+from . import ga_operators as ops
+
+__all__ = ["DEFAULT_STAGE_COEFFICIENTS", "EDGE_FRACTION", "SHARING_RADIUS", "MultiStageGA"]
+
+#: (C_l, C_u) of eq. (33) for stages 2, 3, ...; the paper gives 0.9/1.1 and 0.95/1.05 (Table 2);
+#: the later pairs continue the narrowing. The last pair repeats for further stages.
+DEFAULT_STAGE_COEFFICIENTS: tuple[tuple[float, float], ...] = (
+    (0.9, 1.1),
+    (0.95, 1.05),
+    (0.97, 1.03),
+    (0.98, 1.02),
+    (0.99, 1.01),
+    (0.995, 1.005),
+    (0.998, 1.002),
+    (0.999, 1.001),
+)
+
+#: Euclidean sharing radius in the unit cube behind the default ``sigma_share``. Carroll's
+#: distance divides the Euclidean one by the number of variables, so his sigma_share = 0.1
+#: means a radius of 0.4 for the paper's four parameters; keeping 0.4 for 4 N parameters
+#: (sigma_share = 0.4 / (4 N)) stops sharing from spanning most of the cube for a convoy.
+SHARING_RADIUS = 0.4
+
+#: A stage estimate this close to an inner end of its domain (as a fraction of the width)
+#: counts as "on the edge" for ``hold_on_edge``.
+EDGE_FRACTION = 0.05
+
+
+@dataclass
+class _Stage:
+    """What one GA stage produced."""
+
+    x: NDArray[np.float64]
+    cost: float
+    generations: int
+    stop: str
+    best_x: NDArray[np.float64]  # (generations, n_params): best individual of each generation
+    best_cost: NDArray[np.float64]  # (generations,): its cost
+    cached: int  # individual evaluations served from the stage cache
+    position: NDArray[np.float64]  # (n_params,): best's place in its domain, in [0, 1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class MultiStageGA(Strategy):
+    """Multi-stage binary GA with domain refinement (Au, Jiang & Cheung 2004, §3).
+
+    Parameters
+    ----------
+    population_size : int
+        N_pop, >= 2 (the paper: 30 for one vehicle, 60 for three).
+    string_lengths : sequence of int or None
+        Bits per parameter in theta order, 4 N values in [1, 52]; None gives §4.2's
+        (7, 8, 8, 8) for every vehicle.
+    max_generations : int or sequence of int
+        Maximum generations of a stage; a sequence gives stages 1, 2, ... and its last value
+        repeats (default 300 for stage 1, 150 for later ones).
+    stagnation_generations : int or None
+        Stop a stage when its best individual has not improved for this many generations;
+        None disables it.
+    p_crossover : float
+        Per-bit exchange probability of uniform crossover (P_c = 0.5). As in Carroll's driver
+        there is no per-pair crossover decision.
+    p_jump : float or None
+        Per-bit jump-mutation probability; None gives 1 / population_size.
+    p_creep : float
+        Per-parameter creep-mutation probability (0.04).
+    niching : bool
+        Phenotypic sharing on (Carroll's triangular sharing function).
+    sigma_share : float or None
+        Sharing radius in Carroll's normalised distance, > 0; None gives
+        ``SHARING_RADIUS / n_params`` (Carroll's 0.1 for four parameters).
+    scaling : bool
+        Goldberg's linear fitness scaling on.
+    c_mult : float
+        Expected copies of the best individual under scaling, > 1 (2.0).
+    stage_coefficients : sequence of (C_l, C_u)
+        Eq. (33) coefficients for stages 2, 3, ... (default ``DEFAULT_STAGE_COEFFICIENTS``);
+        the last pair repeats. Each pair needs 0 < C_l < 1 < C_u.
+    hold_on_edge : bool
+        Reuse the current coefficients instead of moving on to the next pair when the stage
+        estimate lies within ``EDGE_FRACTION`` of an end of its domain that is not an end of
+        the objective's bounds.
+    max_stages : int
+        Upper limit on the number of stages, >= 1.
+    stage_tolerance : float
+        The run stops when every parameter of a stage estimate differs from the previous
+        stage's by at most this fraction of it, >= 0.
+    initial_bounds : ParameterSpace, sequence of (low, high) or None
+        Stage-1 domain; None uses the objective's ParameterSpace (by default §4.2's domains).
+        Must lie inside the objective's bounds.
+
+    Notes
+    -----
+    ``nit`` counts generations over all stages. ``history`` holds one dict per stage (stage,
+    c_low, c_high, bounds, x, cost, generations, stop, relative_change, nfev so far).
+    ``extras`` holds ``stage1_best_x`` / ``stage1_best_cost`` (best of each generation of
+    stage 1, like the paper's Table 3), ``best_cost_per_generation`` (one array per stage),
+    ``stage_x``, ``stage_cost`` and ``cached_evaluations``. The returned estimate is the stage
+    estimate of lowest cost (normally the last). Eq. (33) is widened where needed to at least
+    one grid step of the previous stage on each side (only matters for an estimate at or near
+    0, where eq. 33 would collapse the domain), and clipped to the objective's bounds.
+    """
+
+    name: ClassVar[str] = "multistage_ga"
+
+    population_size: int = 30
+    string_lengths: Sequence[int] | None = None
+    max_generations: int | Sequence[int] = (300, 150)
+    stagnation_generations: int | None = 100
+    p_crossover: float = 0.5
+    p_jump: float | None = None
+    p_creep: float = 0.04
+    niching: bool = True
+    sigma_share: float | None = None
+    scaling: bool = True
+    c_mult: float = 2.0
+    stage_coefficients: Sequence[tuple[float, float]] = DEFAULT_STAGE_COEFFICIENTS
+    hold_on_edge: bool = True
+    max_stages: int = 12
+    stage_tolerance: float = 2e-4
+    initial_bounds: ParameterSpace | Sequence[Sequence[float]] | None = None
+
+    # ------------------------------------------------------------------ validation
+    def _validate(self) -> None:
+        check_int("population_size", self.population_size, minimum=2)
+        if self.string_lengths is not None:
+            self._set("string_lengths", ops.check_string_lengths(self.string_lengths))
+        self._set("max_generations", self._check_generations(self.max_generations))
+        if self.stagnation_generations is not None:
+            check_int("stagnation_generations", self.stagnation_generations, minimum=1)
+        self._check_probability("p_crossover", self.p_crossover)
+        if self.p_jump is not None:
+            self._check_probability("p_jump", self.p_jump)
+        self._check_probability("p_creep", self.p_creep)
+        for flag in ("niching", "scaling", "hold_on_edge"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
+        if self.sigma_share is not None:
+            check_number("sigma_share", self.sigma_share, positive=True)
+        if check_number("c_mult", self.c_mult) <= 1.0:
+            raise ValueError(f"c_mult must be > 1, got {self.c_mult!r}")
+        self._set("stage_coefficients", self._check_coefficients(self.stage_coefficients))
+        check_int("max_stages", self.max_stages, minimum=1)
+        check_number("stage_tolerance", self.stage_tolerance, nonnegative=True)
+        if self.initial_bounds is not None and not isinstance(self.initial_bounds, ParameterSpace):
+            try:
+                space = ParameterSpace.from_bounds(self.initial_bounds)
+            except ValueError as exc:
+                raise ValueError(f"initial_bounds: {exc}") from exc
+            self._set("initial_bounds", space)
+
+    def _set(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+
+    @staticmethod
+    def _check_probability(name: str, value: Any) -> None:
+        v = check_number(name, value)
+        if not 0.0 <= v <= 1.0:
+            raise ValueError(f"{name} must be a probability in [0, 1], got {v!r}")
+
+    @staticmethod
+    def _check_generations(value: Any) -> int | tuple[int, ...]:
+        if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+            return check_int("max_generations", value, minimum=1)
+        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
+            raise ValueError(
+                f"max_generations must be an int >= 1 or a non-empty sequence of them, "
+                f"got {value!r}"
+            )
+        return tuple(check_int(f"max_generations[{i}]", v, minimum=1) for i, v in enumerate(value))
+
+    @staticmethod
+    def _check_coefficients(value: Any) -> tuple[tuple[float, float], ...]:
+        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
+            raise ValueError(
+                f"stage_coefficients must be a non-empty sequence of (C_l, C_u) pairs, "
+                f"got {value!r}"
+            )
+        out = []
+        for i, pair in enumerate(value):
+            if isinstance(pair, (str, bytes)) or not isinstance(pair, Sequence) or len(pair) != 2:
+                raise ValueError(f"stage_coefficients[{i}] must be a (C_l, C_u) pair, got {pair!r}")
+            lo = check_number(f"stage_coefficients[{i}][0]", pair[0])
+            hi = check_number(f"stage_coefficients[{i}][1]", pair[1])
+            if not 0.0 < lo < 1.0 < hi:
+                raise ValueError(
+                    f"stage_coefficients[{i}] must satisfy 0 < C_l < 1 < C_u, got ({lo}, {hi})"
+                )
+            out.append((lo, hi))
+        return tuple(out)
+
+    # ------------------------------------------------------------------ per-stage settings
+    def generations_for(self, stage: int) -> int:
+        """Maximum generations of ``stage`` (1-based)."""
+        g = self.max_generations
+        if isinstance(g, int):
+            return g
+        return int(g[min(stage, len(g)) - 1])
+
+    def sharing_radius(self, n_params: int) -> float:
+        """``sigma_share``, or by default ``SHARING_RADIUS / n_params`` (Carroll's 0.1 for
+        one vehicle)."""
+        return SHARING_RADIUS / n_params if self.sigma_share is None else float(self.sigma_share)
+
+    def _lengths(self, n_params: int) -> tuple[int, ...]:
+        if self.string_lengths is None:
+            return tuple(STRING_LENGTHS) * (n_params // 4)
+        lengths = tuple(self.string_lengths)
+        if len(lengths) != n_params:
+            raise ValueError(
+                f"string_lengths must have one entry per parameter ({n_params}), got {len(lengths)}"
+            )
+        return lengths
+
+    def _initial_domain(self, outer: ParameterSpace) -> ParameterSpace:
+        space = self.initial_bounds
+        if space is None:
+            return outer
+        assert isinstance(space, ParameterSpace)
+        if space.n_params != outer.n_params:
+            raise ValueError(
+                f"initial_bounds must have {outer.n_params} (low, high) pairs for this "
+                f"objective, got {space.n_params}"
+            )
+        if not (outer.contains(space.lower) and outer.contains(space.upper)):
+            raise ValueError(
+                f"initial_bounds must lie inside the objective's bounds {outer.bounds}, "
+                f"got {space.bounds}"
+            )
+        return space
+
+    @staticmethod
+    def _refine(
+        domain: ParameterSpace,
+        center: NDArray[np.float64],
+        coefficients: tuple[float, float],
+        outer: ParameterSpace,
+        lengths: tuple[int, ...],
+    ) -> ParameterSpace:
+        """Eq. (33) around ``center``, at least one previous grid step wide on each side,
+        clipped to ``outer``."""
+        ref = domain.refine(center, *coefficients)
+        step = domain.width / ((2.0 ** np.asarray(lengths)) - 1.0)
+        lo = np.maximum(np.minimum(ref.lower, center - step), outer.lower)
+        hi = np.minimum(np.maximum(ref.upper, center + step), outer.upper)
+        return ParameterSpace(lo, hi)
+
+    # ------------------------------------------------------------------ one generation
+    def _evaluate(
+        self,
+        objective: Objective,
+        ints: NDArray[np.int64],
+        x: NDArray[np.float64],
+        cache: dict[bytes, float],
+    ) -> tuple[NDArray[np.float64], int]:
+        """Costs of a population (one batched call for the unseen individuals)."""
+        keys = [row.tobytes() for row in ints]
+        new: dict[bytes, int] = {}
+        for i, key in enumerate(keys):
+            if key not in cache and key not in new:
+                new[key] = i
+        if new:
+            idx = np.fromiter(new.values(), dtype=np.int64, count=len(new))
+            costs = objective.cost_batch(x[idx])
+            for key, c in zip(new, costs, strict=True):
+                cache[key] = float(c)
+        return np.array([cache[k] for k in keys]), len(keys) - len(new)
+
+    def _selection_fitness(
+        self, cost: NDArray[np.float64], ints: NDArray[np.int64], top: NDArray[np.int64]
+    ) -> NDArray[np.float64]:
+        """Eq. (32) raw fitness, then scaling, then sharing (see the module notes)."""
+        F = -cost
+        f = F + abs(float(np.min(F)))
+        if self.scaling:
+            a, b = ops._scaling_coefficients(f, self.c_mult)
+            f = a * f + b
+        if self.niching:
+            f = f / ops._niche_counts(ints / top, self.sharing_radius(ints.shape[1]), 1.0)
+        return f
+
+    def _breed(
+        self,
+        pop: NDArray[np.uint8],
+        fitness: NDArray[np.float64],
+        best: NDArray[np.uint8],
+        lengths: tuple[int, ...],
+        rng: np.random.Generator,
+    ) -> NDArray[np.uint8]:
+        """Selection, uniform crossover, jump and creep mutation, elitism."""
+        n = pop.shape[0]
+        n_pairs = -(-n // 2)
+        mates = ops._tournament_selection(fitness, 2 * n_pairs, rng)
+        ca, cb = ops._uniform_crossover(pop[mates[0::2]], pop[mates[1::2]], self.p_crossover, rng)
+        children = np.stack((ca, cb), axis=1).reshape(-1, pop.shape[1])[:n]
+        p_jump = 1.0 / n if self.p_jump is None else self.p_jump
+        children = ops._jump_mutation(children, p_jump, rng)
+        top = ops._coding_tables(lengths)[3]
+        ints = ops._creep_mutation(ops._decode_integers(children, lengths), top, self.p_creep, rng)
+        children = ops._encode_integers(ints, lengths)
+        return ops._apply_elitism(children, best, rng)[0]
+
+    # ------------------------------------------------------------------ one stage
+    def _run_stage(
+        self,
+        objective: Objective,
+        domain: ParameterSpace,
+        lengths: tuple[int, ...],
+        max_gen: int,
+        rng: np.random.Generator,
+    ) -> _Stage:
+        pop = ops.random_population(self.population_size, sum(lengths), rng)
+        top = ops._coding_tables(lengths)[3]
+        cache: dict[bytes, float] = {}
+        best_bits = pop[0]
+        best_cost = np.inf
+        best_x = np.zeros(domain.n_params)
+        best_int = np.zeros(domain.n_params, dtype=np.int64)
+        since = 0
+        stop = "max_generations"
+        hist_x: list[NDArray[np.float64]] = []
+        hist_c: list[float] = []
+        cached = 0
+        for gen in range(1, max_gen + 1):
+            ints = ops._decode_integers(pop, lengths)
+            x = ops._decode(ints, domain.lower, domain.upper, top)
+            cost, hits = self._evaluate(objective, ints, x, cache)
+            cached += hits
+            i = int(np.argmin(cost))
+            if cost[i] < best_cost:
+                best_cost, best_x, best_int, since = float(cost[i]), x[i].copy(), ints[i], 0
+            else:
+                since += 1
+            best_bits = pop[i].copy()
+            hist_x.append(x[i].copy())
+            hist_c.append(float(cost[i]))
+            if self.stagnation_generations is not None and since >= self.stagnation_generations:
+                stop = "stagnation"
+                break
+            if gen == max_gen:
+                break
+            fitness = self._selection_fitness(cost, ints, top)
+            pop = self._breed(pop, fitness, best_bits, lengths, rng)
+        return _Stage(
+            x=best_x,
+            cost=best_cost,
+            generations=len(hist_c),
+            stop=stop,
+            best_x=np.array(hist_x),
+            best_cost=np.array(hist_c),
+            cached=cached,
+            position=best_int / top,
+        )
+
+    # ------------------------------------------------------------------ the whole run
+    def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
+        outer = objective.space
+        lengths = self._lengths(outer.n_params)
+        domain = self._initial_domain(outer)
+        nfev0 = objective.nfev
+        history: list[dict[str, Any]] = []
+        stages: list[_Stage] = []
+        converged = False
+        schedule = 0  # index into stage_coefficients
+        for stage in range(1, self.max_stages + 1):
+            coeffs: tuple[float, float] | None = None
+            if stage > 1:
+                if stage > 2 and not (self.hold_on_edge and self._slid(stages[-1], domain, outer)):
+                    schedule += 1
+                coeffs = self.stage_coefficients[min(schedule, len(self.stage_coefficients) - 1)]
+                domain = self._refine(domain, stages[-1].x, coeffs, outer, lengths)
+            run = self._run_stage(objective, domain, lengths, self.generations_for(stage), rng)
+            change = self._relative_change(run.x, stages[-1].x, outer) if stages else None
+            stages.append(run)
+            history.append(
+                {
+                    "stage": stage,
+                    "c_low": None if coeffs is None else coeffs[0],
+                    "c_high": None if coeffs is None else coeffs[1],
+                    "bounds": domain.bounds,
+                    "x": run.x.copy(),
+                    "cost": run.cost,
+                    "generations": run.generations,
+                    "stop": run.stop,
+                    "relative_change": change,
+                    "nfev": objective.nfev - nfev0,
+                }
+            )
+            if change is not None and change <= self.stage_tolerance:
+                converged = True
+                break
+        return self._result(stages, history, converged)
+
+    @staticmethod
+    def _slid(run: _Stage, domain: ParameterSpace, outer: ParameterSpace) -> bool:
+        """True when the stage's best lies within EDGE_FRACTION of an end of its domain that
+        is not an end of the objective's bounds (the optimum may lie beyond it)."""
+        near_low = (run.position <= EDGE_FRACTION) & (domain.lower > outer.lower)
+        near_high = (run.position >= 1.0 - EDGE_FRACTION) & (domain.upper < outer.upper)
+        return bool(np.any(near_low | near_high))
+
+    @staticmethod
+    def _relative_change(
+        x: NDArray[np.float64], prev: NDArray[np.float64], outer: ParameterSpace
+    ) -> float:
+        """Largest |x - prev| / |prev| over the parameters (floored denominator)."""
+        denom = np.maximum(np.abs(prev), 1e-12 * np.maximum(outer.upper, 1.0))
+        return float(np.max(np.abs(x - prev) / denom))
+
+    def _result(
+        self, stages: list[_Stage], history: list[dict[str, Any]], converged: bool
+    ) -> IdentificationResult:
+        costs = np.array([s.cost for s in stages])
+        best = int(np.argmin(costs))
+        n = len(stages)
+        if converged:
+            message = (
+                f"stages {n - 1} and {n} agree within stage_tolerance={self.stage_tolerance:g}"
+            )
+        else:
+            message = f"max_stages={self.max_stages} reached before two stages agreed"
+        if best != n - 1:
+            message += f"; returning stage {best + 1}, whose cost is lowest"
+        return IdentificationResult(
+            x=stages[best].x.copy(),
+            fun=float(costs[best]),
+            success=converged,
+            message=message,
+            nit=int(sum(s.generations for s in stages)),
+            history=history,
+            extras={
+                "stage1_best_x": stages[0].best_x,
+                "stage1_best_cost": stages[0].best_cost,
+                "best_cost_per_generation": [s.best_cost for s in stages],
+                "stage_x": np.array([s.x for s in stages]),
+                "stage_cost": costs,
+                "cached_evaluations": int(sum(s.cached for s in stages)),
+            },
+        )
