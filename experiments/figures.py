@@ -1,0 +1,337 @@
+"""Figures of a results database (matplotlib, Agg backend, PNG).
+
+One set per scenario: accuracy vs cost, ECDF of the evaluations to reach the error targets,
+convergence (best cost vs evaluations), error vs noise level, and true vs identified contact
+forces. Every function takes the DataFrame of :func:`vehid.experiments.report.load_runs` (or a
+subset) and the path to write, and returns the path.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .report import CONDITION, TARGETS, load_runs
+from .spec import scenario_from_dict
+
+__all__ = [
+    "plot_accuracy_vs_cost",
+    "plot_contact_forces",
+    "plot_convergence",
+    "plot_ecdf",
+    "plot_error_vs_noise",
+    "plot_run_contact_force",
+    "write_figures",
+]
+
+#: Most panels drawn in one figure (further conditions are left out, and the title says so).
+MAX_PANELS = 12
+#: Smallest error drawn on a log axis, % (an exact estimate would be at 0).
+ERROR_FLOOR = 1e-6
+
+
+def _plt() -> Any:
+    from vehid._optional import require
+
+    require("matplotlib", "experiments")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colors(strategies: Sequence[str]) -> dict[str, Any]:
+    plt = _plt()
+    cycle = plt.get_cmap("tab10")
+    return {s: cycle(i % 10) for i, s in enumerate(strategies)}
+
+
+def _grid(
+    n: int, width: float = 4.2, height: float = 3.3, max_cols: int = 3
+) -> tuple[Any, Any, list[Any]]:
+    plt = _plt()
+    cols = min(n, max_cols if n != 4 else 4)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, height * rows), squeeze=False)
+    flat = list(axes.ravel())
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, axes, flat[:n]
+
+
+def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
+    plt = _plt()
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def _conditions(df: Any) -> list[tuple[Any, Any]]:
+    groups = list(df.groupby(list(CONDITION[:4]), sort=False, observed=True))
+    return groups
+
+
+def _cond_title(key: Sequence[Any]) -> str:
+    scen, _, stations, noise = key
+    return f"{scen}: stations {stations} m, noise {noise:.0%}"
+
+
+def _limited(items: list[Any], title: str) -> tuple[list[Any], str]:
+    if len(items) > MAX_PANELS:
+        return items[:MAX_PANELS], f"{title} (first {MAX_PANELS} of {len(items)} conditions)"
+    return items, title
+
+
+def _strategies(df: Any) -> list[str]:
+    return list(dict.fromkeys(df["strategy"]))
+
+
+def _ok(df: Any) -> Any:
+    return df[~df["failed"]]
+
+
+# ------------------------------------------------------------------------------ figures
+def plot_accuracy_vs_cost(df: Any, path: str | os.PathLike[str]) -> Path:
+    """Max error (%) against forward evaluations: every run faint, the median bold with IQR
+    bars, one panel per condition, one colour per strategy."""
+    colors = _colors(_strategies(df))
+    conds, title = _limited(_conditions(df), "Accuracy vs cost")
+    fig, _, axes = _grid(len(conds))
+    for ax, (key, g) in zip(axes, conds, strict=True):
+        for strat, s in _ok(g).groupby("strategy", sort=False):
+            x = s["nfev"].to_numpy(dtype=float)
+            y = np.maximum(s["max_error"].to_numpy(dtype=float), ERROR_FLOOR)
+            ax.scatter(x, y, s=10, alpha=0.3, color=colors[strat])
+            xm, ym = np.median(x), np.median(y)
+            xerr = np.abs(np.percentile(x, [25, 75]) - xm)[:, None]
+            yerr = np.abs(np.percentile(y, [25, 75]) - ym)[:, None]
+            ax.errorbar(xm, ym, xerr=xerr, yerr=yerr, fmt="o", ms=7, color=colors[strat],
+                        capsize=3, label=strat)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("forward evaluations")
+        ax.set_ylabel("max parameter error (%)")
+        ax.set_title(_cond_title(key), fontsize=9)
+        ax.grid(True, which="both", alpha=0.2)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_ecdf(
+    df: Any, path: str | os.PathLike[str], targets: Sequence[float] = TARGETS
+) -> Path:
+    """ECDF of the evaluations to reach each error target, pooled over the conditions.
+
+    A run reaches target τ with its ``nfev`` evaluations if it finished without error with
+    max error <= τ %; the curve is the fraction of all runs (failures included) that reach τ
+    within x evaluations, so its end height is the success rate.
+    """
+    colors = _colors(_strategies(df))
+    fig, _, axes = _grid(len(targets), width=3.6)
+    spent = df["nfev"].to_numpy(dtype=float)
+    spent = spent[spent > 0]
+    x_lo, x_hi = (spent.min() / 1.3, spent.max() * 1.3) if spent.size else (1.0, 10.0)
+    for ax, tau in zip(axes, targets, strict=True):
+        for strat, s in df.groupby("strategy", sort=False):
+            ok = (~s["failed"]) & (s["max_error"] <= tau)
+            x = np.sort(s.loc[ok, "nfev"].to_numpy(dtype=float))
+            if x.size == 0:
+                ax.plot([], [], color=colors[strat], label=f"{strat} (0/{len(s)})")
+                continue
+            y = np.arange(1, x.size + 1) / len(s)
+            ax.step(np.concatenate([[x_lo, x[0]], x, [x_hi]]),
+                    np.concatenate([[0.0, 0.0], y, [y[-1]]]), where="post",
+                    color=colors[strat], label=f"{strat} ({x.size}/{len(s)})")
+        ax.set_xscale("log")
+        ax.set_xlim(x_lo, x_hi)
+        ax.xaxis.set_minor_formatter(_null_formatter())
+        ax.set_ylim(0.0, 1.02)
+        ax.set_xlabel("forward evaluations")
+        ax.set_ylabel("fraction of runs")
+        ax.set_title(f"max error <= {tau:g} %", fontsize=9)
+        ax.grid(True, which="both", alpha=0.2)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"ECDF of evaluations to reach the error targets ({', '.join(_scen(df))})")
+    return _save(fig, path)
+
+
+def _null_formatter() -> Any:
+    from matplotlib.ticker import NullFormatter
+
+    return NullFormatter()
+
+
+def _scen(df: Any) -> list[str]:
+    return list(dict.fromkeys(df["scenario"]))
+
+
+def _step_on_grid(trace: Sequence[Sequence[float]], grid: Any) -> Any:
+    """best(nfev) of a stored trace evaluated on ``grid`` (NaN before the first point)."""
+    arr = np.asarray(trace, dtype=np.float64).reshape(-1, 2)
+    if arr.size == 0:
+        return np.full(grid.shape, np.nan)
+    pos = np.searchsorted(arr[:, 0], grid, side="right") - 1
+    out = np.where(pos >= 0, arr[np.clip(pos, 0, None), 1], np.nan)
+    return out
+
+
+def plot_convergence(df: Any, path: str | os.PathLike[str], max_lines: int = 20) -> Path:
+    """Best cost so far against evaluations, one panel per condition: up to ``max_lines``
+    runs per strategy faint, the median over the runs bold (a run that stopped keeps its
+    final value)."""
+    colors = _colors(_strategies(df))
+    conds, title = _limited(_conditions(df), "Convergence")
+    fig, _, axes = _grid(len(conds))
+    for ax, (key, g) in zip(axes, conds, strict=True):
+        ok = _ok(g)
+        traces = [t for t in ok["trace"] if t]
+        top = max((t[-1][0] for t in traces), default=1.0)
+        grid = np.geomspace(1.0, max(top, 2.0), 200)
+        for strat, s in ok.groupby("strategy", sort=False):
+            curves = np.array([_step_on_grid(t, grid) for t in s["trace"] if t])
+            if curves.size == 0:
+                continue
+            for c in curves[:max_lines]:
+                ax.plot(grid, c, color=colors[strat], alpha=0.15, lw=0.8)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
+                med = np.nanmedian(curves, axis=0)
+            enough = np.sum(np.isfinite(curves), axis=0) >= (curves.shape[0] + 1) // 2
+            med = np.where(enough, med, np.nan)
+            ax.plot(grid, med, color=colors[strat], lw=2, label=strat)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("forward evaluations")
+        ax.set_ylabel(f"best cost ({g['cost_form'].iloc[0]})")
+        ax.set_title(_cond_title(key), fontsize=9)
+        ax.grid(True, which="both", alpha=0.2)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_error_vs_noise(df: Any, path: str | os.PathLike[str]) -> Path:
+    """Median max error (%) against the noise level with the interquartile band, one panel
+    per station layout."""
+    colors = _colors(_strategies(df))
+    layouts = list(df.groupby(["scenario", "n_stations", "stations"], sort=False, observed=True))
+    layouts, title = _limited(layouts, "Error vs noise")
+    fig, _, axes = _grid(len(layouts))
+    for ax, ((scen, _, stations), g) in zip(axes, layouts, strict=True):
+        for strat, s in _ok(g).groupby("strategy", sort=False):
+            stats = s.groupby("noise")["max_error"].quantile([0.25, 0.5, 0.75]).unstack()
+            x = stats.index.to_numpy(dtype=float) * 100.0
+            lo, med, hi = (np.maximum(stats[q].to_numpy(dtype=float), ERROR_FLOOR)
+                           for q in (0.25, 0.5, 0.75))
+            ax.plot(x, med, "o-", color=colors[strat], label=strat)
+            ax.fill_between(x, lo, hi, color=colors[strat], alpha=0.2)
+        ax.set_yscale("log")
+        ax.set_xlabel("noise level (%)")
+        ax.set_ylabel("max parameter error (%)")
+        ax.set_title(f"{scen}: stations {stations} m", fontsize=9)
+        ax.grid(True, which="both", alpha=0.2)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_contact_forces(runs: Any, path: str | os.PathLike[str]) -> Path:
+    """True and identified contact forces (eq. 7) of the given runs (one scenario and station
+    layout), one panel per vehicle, against t / T while the vehicle is on the bridge."""
+    ok = _ok(runs)
+    if ok.empty:
+        raise ValueError("plot_contact_forces needs at least one run without error")
+    first = ok.iloc[0]
+    scenario = scenario_from_dict(first["scenario_json"])
+    from vehid import simulate
+
+    truth = simulate(scenario)
+    T = scenario.duration
+    colors = _colors(_strategies(ok))
+    fig, _, axes = _grid(scenario.n_vehicles, width=5.5, height=3.5)
+    for s, ax in enumerate(axes):
+        on = truth.contact_force[s] != 0
+        ax.plot(truth.t[on] / T, truth.contact_force[s, on] / 1e3, "k-", lw=2, label="true")
+        for _, r in ok.iterrows():
+            ident = simulate(scenario, np.asarray(r["estimate"]))
+            ax.plot(ident.t[on] / T, ident.contact_force[s, on] / 1e3, "--", lw=1.2,
+                    color=colors[r["strategy"]],
+                    label=f"{r['strategy']} (max err {r['max_error']:.2g} %)")
+        ax.set_xlabel("t / T")
+        ax.set_ylabel(f"contact force, vehicle {s + 1} (kN)")
+        ax.grid(True, alpha=0.2)
+        ax.legend(fontsize=7)
+    fig.suptitle(
+        f"{first['scenario']}: stations {first['stations']} m, noise {first['noise']:.0%}, "
+        f"seed {first['seed_index']}"
+        if ok["seed_index"].nunique() == 1
+        else f"{first['scenario']}: stations {first['stations']} m, noise {first['noise']:.0%}"
+    )
+    return _save(fig, path)
+
+
+def plot_run_contact_force(
+    db_path: str | os.PathLike[str], run_key: str, path: str | os.PathLike[str]
+) -> Path:
+    """:func:`plot_contact_forces` of one stored run, chosen by its run key."""
+    df = load_runs(db_path)
+    sel = df[df["run_key"] == run_key]
+    if sel.empty:
+        raise ValueError(f"no run with run_key {run_key!r} in {str(db_path)!r}")
+    return plot_contact_forces(sel, path)
+
+
+def _median_runs(g: Any) -> Any:
+    """Per strategy, the run with the median max error of a condition."""
+    picks = []
+    for _, s in _ok(g).groupby("strategy", sort=False):
+        s = s.sort_values("max_error", kind="stable")
+        picks.append(s.iloc[(len(s) - 1) // 2])
+    import pandas as pd
+
+    return pd.DataFrame(picks)
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "scenario"
+
+
+def write_figures(
+    df: Any, out_dir: str | os.PathLike[str], targets: Sequence[float] = TARGETS
+) -> list[Path]:
+    """Every figure of every scenario of ``df`` into ``out_dir``; the paths written.
+
+    The contact forces are drawn for the largest noise level of the scenario's first station
+    layout, for each strategy's run with the median max error there.
+    """
+    out = Path(out_dir)
+    written: list[Path] = []
+    for scen, g in df.groupby("scenario", sort=False):
+        name = _safe(str(scen))
+        written.append(plot_accuracy_vs_cost(g, out / f"accuracy_vs_cost_{name}.png"))
+        written.append(plot_ecdf(g, out / f"ecdf_{name}.png", targets))
+        if any(t for t in _ok(g)["trace"]):
+            written.append(plot_convergence(g, out / f"convergence_{name}.png"))
+        if g["noise"].nunique() > 1:
+            written.append(plot_error_vs_noise(g, out / f"error_vs_noise_{name}.png"))
+        ok = _ok(g)
+        if not ok.empty:
+            layout = ok["stations"].iloc[0]
+            sub = ok[ok["stations"] == layout]
+            sub = sub[sub["noise"] == sub["noise"].max()]
+            written.append(plot_contact_forces(_median_runs(sub),
+                                               out / f"contact_force_{name}.png"))
+    return written

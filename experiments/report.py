@@ -1,0 +1,541 @@
+"""Tables of a results database: accuracy, cost, success rates, ERT and the paper's layout.
+
+Every table is a pandas DataFrame and is written as CSV (full precision), Markdown and LaTeX
+(booktabs ``tabular``; formatted by this module, so neither ``tabulate`` nor ``jinja2`` is
+needed). A *condition* is (scenario, station layout, noise level); a *strategy* is a strategy
+label of the spec (a strategy with particular options).
+
+Definitions
+-----------
+- error: eq. (34), ``|estimate − true| / true × 100`` per parameter; a run's max error is the
+  largest over its parameters.
+- RMSE: ``sqrt(mean(error²))`` over the runs (per parameter) of a condition, in %.
+- success at target τ: the run finished without error and its max error is <= τ %. Failed
+  runs count as unsuccessful.
+- ERT (COCO's expected running time) for target τ: the evaluations of all runs, successful or
+  not, divided by the number of successes; ∞ without success. The stored ``nfev`` is the
+  run's total, also for a successful run (which may have reached τ earlier), so this ERT is an
+  upper bound of COCO's. A run that raised counts with the evaluations it recorded (0 if
+  none). The 95 % interval is a percentile bootstrap over the runs with a fixed seed.
+- coverage: for runs that stored a 90 % interval, the fraction of runs whose interval holds
+  the true value, with a Clopper–Pearson 95 % interval.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .store import ResultStore
+
+__all__ = [
+    "CONDITION",
+    "TARGETS",
+    "accuracy_table",
+    "ert_table",
+    "load_runs",
+    "paper_tables",
+    "summary_table",
+    "to_latex",
+    "to_markdown",
+    "write_report",
+    "write_table",
+]
+
+#: Error targets of the success rates and the ERT, %.
+TARGETS: tuple[float, ...] = (10.0, 5.0, 2.0, 1.0)
+#: Columns that identify a condition and a strategy in every table.
+CONDITION: tuple[str, ...] = ("scenario", "n_stations", "stations", "noise", "strategy")
+
+#: A CRLB provider: given a condition (keys ``scenario_json``, ``stations``, ``noise``,
+#: ``truth``, ``names``, ``cost_form``) it returns the bound on the relative standard deviation
+#: of every parameter, % (array of shape (p,)).
+CrlbProvider = Callable[[Mapping[str, Any]], Sequence[float]]
+
+
+def _pandas() -> Any:
+    from vehid._optional import require
+
+    require("pandas", "experiments")
+    import pandas as pd
+
+    return pd
+
+
+# ----------------------------------------------------------------------------- loading
+def load_runs(db_path: str | os.PathLike[str], spec_hash: str | None = None) -> Any:
+    """The runs of a results database as a DataFrame, one row per run.
+
+    JSON columns are decoded (``estimate``, ``truth``, ``errors``, ``names``, ``lower``,
+    ``upper``, ``trace``, ``options``: lists / dicts, or None), ``strategy`` is the strategy
+    label (the registry name is ``method``), ``stations`` a text label such as ``"18, 60"``,
+    and ``failed`` is True for runs that raised.
+
+    Raises
+    ------
+    ValueError
+        If the database does not exist or holds no runs (of ``spec_hash``).
+    """
+    pd = _pandas()
+    with ResultStore(db_path, create=False) as store:
+        rows = store.rows(spec_hash=spec_hash)
+    if not rows:
+        which = f" of spec {spec_hash}" if spec_hash else ""
+        raise ValueError(f"results database {str(db_path)!r} holds no runs{which}")
+    df = pd.DataFrame(rows)
+    df = df.rename(
+        columns={
+            "strategy": "method",
+            "estimate_json": "estimate",
+            "truth_json": "truth",
+            "errors_json": "errors",
+            "names_json": "names",
+            "interval_lower_json": "lower",
+            "interval_upper_json": "upper",
+            "trace_json": "trace",
+            "options_json": "options",
+        }
+    )
+    df["strategy"] = df["strategy_label"]
+    df["stations"] = df["stations_json"].map(lambda s: ", ".join(f"{x:g}" for x in s))
+    df["failed"] = df["error"].notna()
+    df["success"] = df["success"].astype(bool)
+    df["nfev"] = pd.to_numeric(df["nfev"]).fillna(0).astype(int)
+    for col in ("max_error", "wall_time", "cpu_time", "fun"):
+        df[col] = pd.to_numeric(df[col], errors="coerce")
+    return _ordered(df)
+
+
+def _ordered(df: Any) -> Any:
+    """Sort by scenario and strategy in order of first appearance, then layout and noise."""
+    pd = _pandas()
+    out = df.copy()
+    for col in ("scenario", "strategy"):
+        out[col] = pd.Categorical(out[col], categories=list(dict.fromkeys(out[col])))
+    out = out.sort_values(["scenario", "n_stations", "stations", "noise", "strategy", "seed_index"],
+                          kind="stable")
+    for col in ("scenario", "strategy"):
+        out[col] = out[col].astype(str)
+    return out.reset_index(drop=True)
+
+
+def _groups(df: Any, keys: Sequence[str] = CONDITION) -> Any:
+    return df.groupby(list(keys), sort=False, observed=True)
+
+
+def _long_errors(df: Any) -> Any:
+    """One row per (run, parameter) of the runs without error."""
+    pd = _pandas()
+    ok = df[~df["failed"]]
+    records = []
+    for _, r in ok.iterrows():
+        lower, upper = r["lower"], r["upper"]
+        for i, name in enumerate(r["names"]):
+            t, x = r["truth"][i], r["estimate"][i]
+            covered = (
+                None if lower is None or upper is None else bool(lower[i] <= t <= upper[i])
+            )
+            records.append({
+                **{k: r[k] for k in CONDITION},
+                "seed_index": r["seed_index"],
+                "parameter": name,
+                "index": i,
+                "true": t,
+                "estimate": x,
+                "error": r["errors"][i],
+                "signed_error": (x - t) / t * 100.0,
+                "covered": covered,
+            })
+    return pd.DataFrame.from_records(records)
+
+
+# ------------------------------------------------------------------------------ tables
+def _iqr(values: Any) -> float:
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return math.nan
+    q75, q25 = np.percentile(v, [75.0, 25.0])
+    return float(q75 - q25)
+
+
+def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
+    """Per condition and strategy: runs, failures, max error, RMSE, success rates, cost.
+
+    Columns: the :data:`CONDITION` columns, ``runs``, ``failed`` (runs that raised),
+    ``converged`` (fraction whose strategy reported success), ``max_err_median`` and
+    ``max_err_iqr`` (%), ``rmse`` (% over every parameter and run), ``success@τ%`` per target,
+    ``nfev_median``, ``wall_median_s``, ``cpu_median_s``.
+    """
+    pd = _pandas()
+    targets = _check_targets(targets)
+    out = []
+    for key, g in _groups(df):
+        ok = g[~g["failed"]]
+        errs = np.array([e for e in ok["errors"]], dtype=np.float64).ravel()
+        row: dict[str, Any] = dict(zip(CONDITION, key, strict=True))
+        row.update(
+            runs=len(g),
+            failed=int(g["failed"].sum()),
+            converged=float(ok["success"].mean()) if len(ok) else math.nan,
+            max_err_median=float(ok["max_error"].median()) if len(ok) else math.nan,
+            max_err_iqr=_iqr(ok["max_error"]),
+            rmse=float(np.sqrt(np.mean(errs**2))) if errs.size else math.nan,
+        )
+        for tau in targets:
+            row[f"success@{tau:g}%"] = float(
+                ((~g["failed"]) & (g["max_error"] <= tau)).sum() / len(g)
+            )
+        row.update(
+            nfev_median=float(ok["nfev"].median()) if len(ok) else math.nan,
+            wall_median_s=float(ok["wall_time"].median()) if len(ok) else math.nan,
+            cpu_median_s=float(ok["cpu_time"].median()) if len(ok) else math.nan,
+        )
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def _clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    from scipy.stats import beta
+
+    if n == 0:
+        return math.nan, math.nan
+    a = (1.0 - level) / 2.0
+    lo = 0.0 if k == 0 else float(beta.ppf(a, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1.0 - a, k + 1, n - k))
+    return lo, hi
+
+
+def accuracy_table(df: Any, crlb: CrlbProvider | None = None) -> Any:
+    """Per condition, strategy and parameter: error statistics and interval coverage.
+
+    Columns: the :data:`CONDITION` columns, ``parameter``, ``true``, ``n`` (runs without
+    error), ``median_estimate``, ``bias`` (mean signed error, %), ``median_err``, ``iqr_err``,
+    ``rmse`` (%), then ``n_intervals``, ``coverage90`` and its Clopper–Pearson 95 % bounds
+    ``coverage_lo`` / ``coverage_hi`` (NaN without intervals), and, with a ``crlb`` provider,
+    ``crlb`` (%) and ``rmse_over_crlb``.
+    """
+    pd = _pandas()
+    long = _long_errors(df)
+    if long.empty:
+        return pd.DataFrame()
+    bounds = _crlb_lookup(df, crlb) if crlb is not None else {}
+    out = []
+    for key, g in _groups(long, (*CONDITION, "parameter")):
+        row: dict[str, Any] = dict(zip((*CONDITION, "parameter"), key, strict=True))
+        cov = g["covered"].dropna()
+        k, n = int(cov.sum()), len(cov)
+        lo, hi = _clopper_pearson(k, n)
+        row.update(
+            true=float(g["true"].iloc[0]),
+            n=len(g),
+            median_estimate=float(g["estimate"].median()),
+            bias=float(g["signed_error"].mean()),
+            median_err=float(g["error"].median()),
+            iqr_err=_iqr(g["error"]),
+            rmse=float(np.sqrt(np.mean(g["error"] ** 2))),
+            n_intervals=n,
+            coverage90=k / n if n else math.nan,
+            coverage_lo=lo,
+            coverage_hi=hi,
+        )
+        if crlb is not None:
+            cond = tuple(key[:4])
+            b = bounds.get(cond)
+            value = float(b[int(g["index"].iloc[0])]) if b is not None else math.nan
+            row["crlb"] = value
+            row["rmse_over_crlb"] = row["rmse"] / value if value > 0 else math.nan
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def _crlb_lookup(df: Any, crlb: CrlbProvider) -> dict[tuple[Any, ...], Any]:
+    """CRLB (% per parameter) of every condition (scenario, n_stations, stations, noise)."""
+    out: dict[tuple[Any, ...], Any] = {}
+    for key, g in _groups(df, CONDITION[:4]):
+        r = g.iloc[0]
+        cond = {
+            "scenario_json": r["scenario_json"],
+            "stations": r["stations_json"],
+            "noise": r["noise"],
+            "truth": r["truth"],
+            "names": r["names"],
+            "cost_form": r["cost_form"],
+        }
+        out[tuple(key)] = np.asarray(crlb(cond), dtype=np.float64)
+    return out
+
+
+def _ert(nfev: Any, success: Any) -> float:
+    k = int(np.sum(success))
+    return float(np.sum(nfev)) / k if k else math.inf
+
+
+def ert_table(
+    df: Any, targets: Sequence[float] = TARGETS, n_boot: int = 1000, seed: int = 0
+) -> Any:
+    """Expected running time (COCO) per condition, strategy and target, with a bootstrap CI.
+
+    Columns: the :data:`CONDITION` columns, ``target`` (%), ``runs``, ``successes``, ``ert``
+    (forward evaluations; inf without success), ``ert_lo`` / ``ert_hi`` (2.5 and 97.5 %
+    percentiles of ``n_boot`` resamples of the runs with ``numpy.random.default_rng(seed)``).
+    """
+    pd = _pandas()
+    targets = _check_targets(targets)
+    if isinstance(n_boot, bool) or not isinstance(n_boot, int) or n_boot < 1:
+        raise ValueError(f"n_boot must be an integer >= 1, got {n_boot!r}")
+    rng = np.random.default_rng(seed)
+    out = []
+    for key, g in _groups(df):
+        nfev = g["nfev"].to_numpy(dtype=np.float64)
+        max_err = g["max_error"].to_numpy(dtype=np.float64)
+        ok = ~g["failed"].to_numpy()
+        idx = rng.integers(0, len(g), size=(n_boot, len(g)))
+        for tau in targets:
+            succ = ok & (np.nan_to_num(max_err, nan=np.inf) <= tau)
+            k = succ[idx].sum(axis=1)
+            total = nfev[idx].sum(axis=1)
+            boot = np.where(k > 0, total / np.maximum(k, 1), np.inf)
+            lo, hi = np.quantile(boot, [0.025, 0.975], method="inverted_cdf")
+            out.append({
+                **dict(zip(CONDITION, key, strict=True)),
+                "target": tau,
+                "runs": len(g),
+                "successes": int(succ.sum()),
+                "ert": _ert(nfev, succ),
+                "ert_lo": float(lo),
+                "ert_hi": float(hi),
+            })
+    return pd.DataFrame(out)
+
+
+def _paper_label(case: int, noise: float, stations: Sequence[float], options: Mapping[str, Any]
+                 ) -> str | None:
+    """The PAPER_RESULTS condition label matching a run, or None."""
+    from vehid.cases import STATION_LAYOUTS
+
+    n = len(stations)
+    if tuple(stations) != STATION_LAYOUTS.get(n):
+        return None
+    pct = f"{noise:.0%}"
+    if case == 1:
+        return "noise-free" if noise == 0.0 else None
+    if case == 2:
+        return f"pop={options.get('population_size', 30)}" if noise == 0.05 else None
+    if case == 3:
+        return f"noise={pct}"
+    if case == 4:
+        return f"stations={n} noise={pct}"
+    if case == 5:
+        return f"stations={n}" if noise == 0.10 else None
+    return None
+
+
+def paper_tables(df: Any) -> dict[int, Any]:
+    """The layout of the paper's Tables 2, 4, 5, 7 and 9 for the runs on paper cases.
+
+    For each case (key) a DataFrame with one row per condition, strategy and parameter:
+    ``table`` (the paper's table), ``condition`` (the paper's label), ``strategy``,
+    ``parameter``, ``true``, ``paper`` (identified value printed in the paper), ``paper_err``
+    (%, eq. 34 recomputed), ``n`` (runs), ``estimate`` (median over the seeds), ``err_median``
+    and ``err_iqr`` (%), ``err_max`` (%). Conditions the paper did not study are left out.
+    """
+    pd = _pandas()
+    from .paper_tables import PAPER_RESULTS
+
+    cases = df[df["case_number"].notna() & ~df["failed"]]
+    out: dict[int, Any] = {}
+    for case in sorted({int(c) for c in cases["case_number"]}):
+        sub = cases[cases["case_number"] == case]
+        labels = [
+            _paper_label(case, r["noise"], r["stations_json"], r["options"])
+            for _, r in sub.iterrows()
+        ]
+        sub = sub.assign(condition=labels)
+        sub = sub[sub["condition"].notna()]
+        records = []
+        for (cond, strat), g in _groups(sub, ("condition", "strategy")):
+            paper = PAPER_RESULTS.get((case, cond))
+            truth = g["truth"].iloc[0]
+            est = np.array(list(g["estimate"]), dtype=np.float64)
+            err = np.array(list(g["errors"]), dtype=np.float64)
+            for i, name in enumerate(g["names"].iloc[0]):
+                pv = paper.values[i] if paper else math.nan
+                records.append({
+                    "table": paper.table if paper else "",
+                    "condition": cond,
+                    "strategy": strat,
+                    "parameter": name,
+                    "true": truth[i],
+                    "paper": pv,
+                    "paper_err": abs(pv - truth[i]) / truth[i] * 100.0,
+                    "n": len(g),
+                    "estimate": float(np.median(est[:, i])),
+                    "err_median": float(np.median(err[:, i])),
+                    "err_iqr": _iqr(err[:, i]),
+                    "err_max": float(np.max(err[:, i])),
+                })
+        if records:
+            out[case] = pd.DataFrame(records)
+    return out
+
+
+# --------------------------------------------------------------------------- formatting
+def _cell(value: Any, latex: bool = False) -> str:
+    if value is None:
+        return "--" if latex else "–"
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
+            return "--" if latex else "–"
+        if math.isinf(v):
+            return ("$\\infty$" if latex else "∞") if v > 0 else ("$-\\infty$" if latex else "-∞")
+        return f"{v:.0f}" if abs(v) >= 1000 else f"{v:.3g}"
+    return _latex_escape(str(value)) if latex else str(value).replace("|", "\\|")
+
+
+def _is_numeric(series: Any) -> bool:
+    pd = _pandas()
+    return bool(pd.api.types.is_numeric_dtype(series)) and not pd.api.types.is_bool_dtype(series)
+
+
+def to_markdown(df: Any) -> str:
+    """A GitHub-flavoured Markdown pipe table (numbers right-aligned, 3 significant digits)."""
+    cols = [str(c) for c in df.columns]
+    align = ["---:" if _is_numeric(df[c]) else ":---" for c in df.columns]
+    lines = [
+        "| " + " | ".join(c.replace("|", "\\|") for c in cols) + " |",
+        "| " + " | ".join(align) + " |",
+    ]
+    for row in df.itertuples(index=False):
+        lines.append("| " + " | ".join(_cell(v) for v in row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+_LATEX_SPECIAL = {
+    "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+    "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+}
+
+
+def _latex_escape(text: str) -> str:
+    return "".join(_LATEX_SPECIAL.get(ch, ch) for ch in text)
+
+
+def to_latex(df: Any) -> str:
+    """A booktabs ``tabular`` (needs ``\\usepackage{booktabs}``)."""
+    spec = "".join("r" if _is_numeric(df[c]) else "l" for c in df.columns)
+    lines = [
+        f"\\begin{{tabular}}{{{spec}}}",
+        "\\toprule",
+        " & ".join(_latex_escape(str(c)) for c in df.columns) + " \\\\",
+        "\\midrule",
+    ]
+    for row in df.itertuples(index=False):
+        lines.append(" & ".join(_cell(v, latex=True) for v in row) + " \\\\")
+    lines += ["\\bottomrule", "\\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_table(df: Any, out_dir: str | os.PathLike[str], stem: str) -> list[Path]:
+    """Write ``stem``.csv, .md and .tex into ``out_dir``; the paths written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{stem}.csv", out / f"{stem}.md", out / f"{stem}.tex"]
+    _atomic(paths[0], df.to_csv(index=False))
+    _atomic(paths[1], to_markdown(df))
+    _atomic(paths[2], to_latex(df))
+    return paths
+
+
+def _atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _check_targets(targets: Sequence[float]) -> tuple[float, ...]:
+    try:
+        out = tuple(float(t) for t in targets)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"targets must be a sequence of numbers (%), got {targets!r}") from exc
+    if not out or any(not (math.isfinite(t) and t > 0) for t in out):
+        raise ValueError(f"targets must be positive finite error levels (%), got {targets!r}")
+    return out
+
+
+# ------------------------------------------------------------------------------ report
+def write_report(
+    db_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    targets: Sequence[float] = TARGETS,
+    figures: bool = True,
+    crlb: CrlbProvider | None = None,
+    spec_hash: str | None = None,
+    n_boot: int = 1000,
+) -> list[Path]:
+    """Write every table (CSV, Markdown, LaTeX) and figure (PNG) of a results database.
+
+    Parameters
+    ----------
+    db_path : path
+        Results database written by :func:`vehid.experiments.runner.run_study`.
+    out_dir : path
+        Output folder (created).
+    targets : sequence of float
+        Error targets, %.
+    figures : bool
+        Also draw the figures of :mod:`vehid.experiments.figures` (needs matplotlib).
+    crlb : callable, optional
+        CRLB provider (see :data:`CrlbProvider`) adding ``crlb`` and ``rmse_over_crlb`` to the
+        accuracy table.
+    spec_hash : str, optional
+        Only the runs of this spec.
+    n_boot : int
+        Bootstrap resamples of the ERT intervals.
+
+    Returns
+    -------
+    list of Path
+        The files written: ``summary``, ``accuracy``, ``ert`` and ``paper_case<K>`` tables,
+        ``runs.csv`` (one row per run, flat) and the figures.
+    """
+    df = load_runs(db_path, spec_hash)
+    out = Path(out_dir)
+    written: list[Path] = []
+    written += write_table(summary_table(df, targets), out, "summary")
+    acc = accuracy_table(df, crlb)
+    if not acc.empty:
+        written += write_table(acc, out, "accuracy")
+    written += write_table(ert_table(df, targets, n_boot=n_boot), out, "ert")
+    for case, table in paper_tables(df).items():
+        written += write_table(table, out, f"paper_case{case}")
+    written.append(_write_runs_csv(df, out))
+    if figures:
+        from .figures import write_figures
+
+        written += write_figures(df, out / "figures", targets=targets)
+    return written
+
+
+def _write_runs_csv(df: Any, out: Path) -> Path:
+    """Flat per-run CSV: one column per parameter estimate and error."""
+    flat = df.drop(columns=["trace", "error", "scenario_json", "extras_json", "bounds_json"])
+    for col in ("estimate", "errors", "lower", "upper", "options", "truth", "names",
+                "stations_json"):
+        flat[col] = flat[col].map(lambda v: json.dumps(v) if v is not None else "")
+    path = out / "runs.csv"
+    out.mkdir(parents=True, exist_ok=True)
+    _atomic(path, flat.to_csv(index=False))
+    return path

@@ -1,0 +1,607 @@
+"""Plan, execute and resume the identifications of an experiment spec.
+
+:func:`run_study` validates a spec (:mod:`vehid.experiments.spec`), plans one task per
+(scenario, station layout, noise level, strategy variant, seed index), drops the tasks whose
+run key is already in the results database (:mod:`vehid.experiments.store`), and executes the
+rest with one function, :func:`execute_run`, on one of three executors:
+
+- in-process (``workers=1``),
+- local processes (``concurrent.futures.ProcessPoolExecutor``, spawn start method),
+- a Dask distributed cluster (``scheduler="tcp://host:port"``).
+
+Workers only compute: :func:`execute_run` returns a flat row and never raises for a failing
+identification (the error text goes in the row, as nevergrad's experiments do); the parent
+process writes every row to SQLite as soon as it arrives. Interrupting the study (Ctrl-C, a
+killed process) loses only the runs in flight; running the spec again computes only the
+missing runs.
+
+Seeds
+-----
+Every run has two 63-bit seeds, stored in its row, drawn from ``numpy.random.SeedSequence``
+with the spec's root seed as entropy and a spawn key made of stable hashes of the condition:
+
+- the noise seed from (scenario label, noise level, station layout, seed index), so every
+  strategy of a condition sees the same noisy measurements (common random numbers);
+- the strategy seed from the same key plus the strategy label.
+
+They do not depend on the order of the spec's tables or on which runs are already stored, so
+a resumed study draws identical seeds, and ``numpy.random.default_rng(seed)`` repeats any
+single run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import math
+import os
+import socket
+import sys
+import time
+import traceback
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import vehid
+from vehid import Objective, ParameterSpace, add_noise, simulate
+from vehid.result import IdentificationResult
+
+from .spec import StudySpec, canonical_json, load_spec, scenario_from_dict, scenario_to_dict
+from .store import COLUMNS, ResultStore
+
+__all__ = [
+    "downsample_trace",
+    "execute_run",
+    "plan_runs",
+    "result_interval",
+    "run_seeds",
+    "run_study",
+]
+
+#: Level of the uncertainty intervals stored per run.
+INTERVAL_LEVEL = 0.9
+#: Longest string extra stored in ``extras_json``.
+_MAX_EXTRA_TEXT = 200
+
+
+# --------------------------------------------------------------------------------- seeds
+def _stable_int(text: str) -> int:
+    """A 64-bit integer hash of ``text`` that does not change between processes."""
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")
+
+
+def _fmt_float(v: float) -> str:
+    return f"{float(v):.12g}"
+
+
+def run_seeds(
+    root_seed: int,
+    scenario: str,
+    noise: float,
+    stations: Sequence[float],
+    seed_index: int,
+    strategy: str,
+) -> tuple[int, int]:
+    """Noise seed and strategy seed of one run (non-negative 63-bit integers).
+
+    Parameters
+    ----------
+    root_seed : int
+        The spec's root seed, >= 0.
+    scenario : str
+        Scenario label.
+    noise : float
+        Noise level (fraction).
+    stations : sequence of float
+        Station layout, m.
+    seed_index : int
+        Seed index 0 .. n_seeds - 1.
+    strategy : str
+        Strategy label.
+
+    Returns
+    -------
+    noise_seed, strategy_seed : int
+    """
+    if isinstance(root_seed, bool) or not isinstance(root_seed, int) or root_seed < 0:
+        raise ValueError(f"root_seed must be an integer >= 0, got {root_seed!r}")
+    if isinstance(seed_index, bool) or not isinstance(seed_index, int) or seed_index < 0:
+        raise ValueError(f"seed_index must be an integer >= 0, got {seed_index!r}")
+    layout = ",".join(_fmt_float(s) for s in stations)
+    key = (_stable_int(scenario), _stable_int(_fmt_float(noise)), _stable_int(layout), seed_index)
+    noise_ss = np.random.SeedSequence(root_seed, spawn_key=key)
+    strat_ss = np.random.SeedSequence(root_seed, spawn_key=(*key, _stable_int(strategy)))
+    return (
+        int(noise_ss.generate_state(1, np.uint64)[0] >> np.uint64(1)),
+        int(strat_ss.generate_state(1, np.uint64)[0] >> np.uint64(1)),
+    )
+
+
+# --------------------------------------------------------------------------------- plan
+def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
+    """One task per planned run, seed index outermost (early seeds of every condition first).
+
+    A task is a JSON-friendly dict: the metadata columns of its row plus ``strategy_target``
+    and ``trace_points``. Its ``run_key`` hashes everything that determines the result (the
+    scenario as physical data, the layout, the noise level, the bounds, the strategy and its
+    options, the cost form and both seeds), so editing a spec re-runs exactly the runs whose
+    definition changed.
+    """
+    if not isinstance(spec, StudySpec):
+        raise ValueError(f"spec must be a StudySpec, got {type(spec).__name__}")
+    conditions = []
+    for sc in spec.scenarios:
+        for layout in sc.station_layouts:
+            scenario = sc.scenario.replace(stations=layout)
+            space = sc.bounds.space(scenario)
+            scen_json = canonical_json(scenario_to_dict(scenario))
+            bounds = {
+                "kind": sc.bounds.kind,
+                "lower": [float(v) for v in space.lower],
+                "upper": [float(v) for v in space.upper],
+            }
+            for noise in sc.noise_levels:
+                for label in sc.strategies:
+                    conditions.append((sc, scenario, layout, scen_json, bounds, noise, label))
+    tasks = []
+    for seed_index in range(spec.n_seeds):
+        for sc, scenario, layout, scen_json, bounds, noise, label in conditions:
+            strat = spec.strategy(label)
+            noise_seed, strategy_seed = run_seeds(
+                spec.root_seed, sc.label, noise, layout, seed_index, label
+            )
+            options_json = canonical_json(strat.options)
+            definition = {
+                "scenario": scen_json,
+                "noise": _fmt_float(noise),
+                "bounds": bounds,
+                "strategy": strat.name,
+                "options": options_json,
+                "cost_form": spec.cost_form,
+                "seeds": [noise_seed, strategy_seed],
+            }
+            tasks.append({
+                "run_key": hashlib.sha256(canonical_json(definition).encode()).hexdigest()[:32],
+                "spec_hash": spec.spec_hash,
+                "study": spec.name,
+                "scenario": sc.label,
+                "case_number": sc.case,
+                "scenario_json": scen_json,
+                "strategy": strat.name,
+                "strategy_label": label,
+                "options_json": options_json,
+                "budget": strat.budget,
+                "noise": float(noise),
+                "stations_json": json.dumps([float(s) for s in layout]),
+                "n_stations": len(layout),
+                "n_vehicles": scenario.n_vehicles,
+                "bounds_json": canonical_json(bounds),
+                "cost_form": spec.cost_form,
+                "root_seed": spec.root_seed,
+                "seed_index": seed_index,
+                "noise_seed": noise_seed,
+                "strategy_seed": strategy_seed,
+                "names_json": json.dumps(ParameterSpace.names_for(4 * scenario.n_vehicles)),
+                "truth_json": json.dumps([float(v) for v in scenario.theta()]),
+                "strategy_target": strat.target,
+                "trace_points": spec.trace_points,
+            })
+    return tasks
+
+
+# ------------------------------------------------------------------------ one run
+def _load_class(target: str, name: str) -> type[vehid.Strategy]:
+    """The strategy class from "module:QualName", or from the registry as a fallback."""
+    module, _, qualname = target.partition(":")
+    try:
+        obj: Any = importlib.import_module(module)
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError):
+        from vehid.strategy import strategy_class
+
+        return strategy_class(name)
+    return obj
+
+
+def _tupled(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_tupled(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _tupled(v) for k, v in value.items()}
+    return value
+
+
+def _finite_list(values: Any) -> list[float] | None:
+    arr = np.asarray(values, dtype=np.float64).ravel()
+    return [float(v) for v in arr] if np.all(np.isfinite(arr)) else None
+
+
+def result_interval(
+    result: IdentificationResult, level: float = INTERVAL_LEVEL
+) -> tuple[list[float], list[float], str] | None:
+    """The ``level`` uncertainty interval of every parameter a result provides, if any.
+
+    Looks, in order, for ``extras["credible_interval_90"]`` (shape (p, 2), MCMC; only for
+    ``level`` 0.9), a posterior sample ``extras["chain"]`` (shape (n, p); central quantiles),
+    ``extras["standard_errors"]`` (shape (p,)) or ``extras["covariance"]`` (shape (p, p)); the
+    last two give the normal interval ``x ± z σ`` (least squares, Kalman filters).
+
+    Returns
+    -------
+    (lower, upper, source) or None
+        Bounds as lists of p floats (SI units) and the extras key used; None when the result
+        has no (finite) uncertainty.
+    """
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    from scipy.stats import norm
+
+    ex = result.extras
+    p = np.asarray(result.x).size
+    ci = ex.get("credible_interval_90")
+    if ci is not None and math.isclose(level, 0.9):
+        arr = np.asarray(ci, dtype=np.float64)
+        if arr.shape == (p, 2):
+            lo, hi = _finite_list(arr[:, 0]), _finite_list(arr[:, 1])
+            if lo is not None and hi is not None:
+                return lo, hi, "credible_interval_90"
+    chain = ex.get("chain")
+    if chain is not None:
+        arr = np.asarray(chain, dtype=np.float64)
+        if arr.ndim >= 2 and arr.shape[-1] == p:
+            flat = arr.reshape(-1, p)
+            q = np.quantile(flat, [0.5 - level / 2, 0.5 + level / 2], axis=0)
+            lo, hi = _finite_list(q[0]), _finite_list(q[1])
+            if lo is not None and hi is not None:
+                return lo, hi, "chain"
+    z = float(norm.ppf(0.5 + level / 2))
+    for key in ("standard_errors", "covariance"):
+        if key not in ex:
+            continue
+        arr = np.asarray(ex[key], dtype=np.float64)
+        if key == "covariance":
+            if arr.shape != (p, p):
+                continue
+            arr = np.sqrt(np.diag(arr))
+        if arr.shape != (p,):
+            continue
+        x = np.asarray(result.x, dtype=np.float64)
+        lo, hi = _finite_list(x - z * arr), _finite_list(x + z * arr)
+        if lo is not None and hi is not None:
+            return lo, hi, key
+    return None
+
+
+def downsample_trace(trace: Any, max_points: int) -> list[list[float]]:
+    """A best-cost-vs-nfev trace reduced to at most ``max_points`` points of its step function.
+
+    Keeps the first point, every improvement (log-spaced in nfev when there are too many)
+    and the last point, so the step function best(nfev) is exact at every kept point.
+
+    Parameters
+    ----------
+    trace : array_like, shape (m, 2)
+        (nfev, best cost so far) rows, nfev non-decreasing.
+    max_points : int
+        >= 2.
+
+    Returns
+    -------
+    list of [nfev, best cost]
+    """
+    arr = np.asarray(trace, dtype=np.float64)
+    if arr.size == 0:
+        return []
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"trace must have shape (m, 2), got {arr.shape}")
+    if isinstance(max_points, bool) or not isinstance(max_points, int) or max_points < 2:
+        raise ValueError(f"max_points must be an integer >= 2, got {max_points!r}")
+    best = arr[:, 1]
+    keep = np.flatnonzero(np.concatenate([[True], best[1:] < best[:-1]]))
+    last = arr.shape[0] - 1
+    if keep.size + 1 > max_points:
+        nfev = np.maximum(arr[keep, 0], 1.0)
+        grid = np.geomspace(nfev[0], nfev[-1], max_points - 1)
+        pos = np.searchsorted(nfev, grid, side="right") - 1
+        keep = keep[np.unique(np.clip(pos, 0, keep.size - 1))]
+    idx = np.unique(np.concatenate([keep, [last]]))
+    return [[float(arr[i, 0]), float(arr[i, 1])] for i in idx]
+
+
+def _scalar_extras(extras: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in extras.items():
+        if isinstance(v, np.generic):
+            v = v.item()
+        if isinstance(v, bool) or v is None:
+            out[k] = v
+        elif isinstance(v, (int, float)):
+            out[k] = v if math.isfinite(v) else str(v)
+        elif isinstance(v, str):
+            out[k] = v[:_MAX_EXTRA_TEXT]
+    return out
+
+
+def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
+    """Simulate, add noise, identify and summarise one planned run (see :func:`plan_runs`).
+
+    Never raises for a failing identification: the row then has ``success`` 0, the one-line
+    ``message`` and the traceback in ``error``. (KeyboardInterrupt and SystemExit pass.)
+
+    Returns
+    -------
+    dict
+        One row of the ``runs`` table (every key a column of :data:`store.COLUMNS`).
+    """
+    row = {k: v for k, v in task.items() if k in COLUMNS}
+    row.update(
+        worker=f"{socket.gethostname()}:{os.getpid()}",
+        vehid_version=vehid.__version__,
+        success=False,
+    )
+    t_start = time.perf_counter()
+    try:
+        row.update(_identify(task))
+    except Exception as exc:
+        row["message"] = " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
+        row["error"] = traceback.format_exc()
+    row["total_time"] = time.perf_counter() - t_start
+    row["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    return row
+
+
+def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
+    scenario = scenario_from_dict(json.loads(task["scenario_json"]))
+    clean = simulate(scenario).acceleration
+    noise = float(task["noise"])
+    measured = (
+        add_noise(clean, noise, np.random.default_rng(task["noise_seed"])) if noise > 0 else clean
+    )
+    bounds = json.loads(task["bounds_json"])
+    space = ParameterSpace(np.array(bounds["lower"]), np.array(bounds["upper"]))
+    objective = Objective(scenario, measured, space, task["cost_form"])
+    cls = _load_class(task["strategy_target"], task["strategy"])
+    strategy = cls(**_tupled(json.loads(task["options_json"])))
+    cpu0 = time.thread_time()
+    res = strategy.identify(objective, rng=np.random.default_rng(task["strategy_seed"]))
+    cpu = time.thread_time() - cpu0
+    truth = np.array(json.loads(task["truth_json"]))
+    errors = res.errors(truth)
+    out: dict[str, Any] = {
+        "estimate_json": json.dumps([float(v) for v in res.x]),
+        "errors_json": json.dumps([float(v) for v in errors]),
+        "max_error": float(np.max(errors)),
+        "fun": float(res.fun),
+        "nfev": int(res.nfev),
+        "nit": int(res.nit),
+        "wall_time": float(res.wall_time),
+        "cpu_time": float(cpu),
+        "success": bool(res.success),
+        "message": " ".join(str(res.message).split())[:2000],
+        "trace_json": json.dumps(downsample_trace(res.trace, int(task["trace_points"]))),
+        "extras_json": json.dumps(_scalar_extras(res.extras)),
+    }
+    interval = result_interval(res, INTERVAL_LEVEL)
+    if interval is not None:
+        out.update(
+            interval_level=INTERVAL_LEVEL,
+            interval_lower_json=json.dumps(interval[0]),
+            interval_upper_json=json.dumps(interval[1]),
+            interval_source=interval[2],
+        )
+    return out
+
+
+def _execute_json(text: str) -> dict[str, Any]:
+    """:func:`execute_run` on a JSON-encoded task (what Dask ships, opaque to its graph)."""
+    return execute_run(json.loads(text))
+
+
+# ------------------------------------------------------------------------ executors
+def _in_process(tasks: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
+    for task in tasks:
+        yield execute_run(task)
+
+
+def _mp_context(modules: Sequence[str]) -> Any:
+    """forkserver (workers fork from a server that has imported the runner and ``modules``)
+    where available, else spawn; never plain fork, which is unsafe in a process with threads.
+    """
+    import multiprocessing
+
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["vehid.experiments.runner", *modules])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def _process_pool(tasks: list[dict[str, Any]], workers: int) -> Iterator[dict[str, Any]]:
+    modules = sorted({t["strategy_target"].partition(":")[0] for t in tasks})
+    pool = ProcessPoolExecutor(workers, mp_context=_mp_context(modules))
+    pending: set[Future[dict[str, Any]]] = set()
+    try:
+        pending = {pool.submit(execute_run, t) for t in tasks}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                try:
+                    row = fut.result()
+                except BrokenProcessPool as exc:
+                    raise RuntimeError(
+                        "a worker process died (killed, or crashed inside a native library); "
+                        "finished runs are stored: run the study again to resume"
+                    ) from exc
+                yield row
+    finally:
+        pool.shutdown(wait=not pending, cancel_futures=True)
+
+
+def _dask(tasks: list[dict[str, Any]], address: str) -> Iterator[dict[str, Any]]:
+    from vehid._optional import require
+
+    require("distributed", "dask")
+    from distributed import Client, as_completed
+
+    by_key = {f"vehid-run-{t['run_key']}": t for t in tasks}
+    with Client(address, timeout=30) as client:
+        futures = client.map(
+            _execute_json,
+            [json.dumps(t) for t in tasks],
+            key=list(by_key),
+            pure=False,
+        )
+        try:
+            for fut in as_completed(futures):
+                if fut.status == "finished":
+                    yield fut.result()
+                else:  # the task itself never raises: this is the cluster (KilledWorker, ...)
+                    exc = fut.exception()
+                    task = by_key[fut.key]
+                    row = {k: v for k, v in task.items() if k in COLUMNS}
+                    row.update(
+                        success=False,
+                        message=" ".join(f"dask: {type(exc).__name__}: {exc}".split())[:500],
+                        error="".join(traceback.format_exception(exc)),
+                        vehid_version=vehid.__version__,
+                        finished_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                    )
+                    yield row
+        finally:
+            client.cancel(futures)
+
+
+# ------------------------------------------------------------------------ the study
+class _NoBar:
+    """Stands in for a tqdm bar when there is no terminal (or no progress wanted)."""
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_postfix(self, **kwargs: Any) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress_bar(total: int, name: str, enabled: bool) -> Any:
+    """A tqdm bar with ETA on stderr when ``enabled`` and stderr is a terminal."""
+    if not (enabled and sys.stderr.isatty()):
+        return _NoBar()
+    from vehid._optional import require
+
+    require("tqdm", "experiments")
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=name, unit="run", dynamic_ncols=True)
+
+
+def _check_workers(workers: Any) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    return workers
+
+
+def run_study(
+    spec_path: str | os.PathLike[str] | StudySpec,
+    db_path: str | os.PathLike[str] | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    retry_errors: bool = False,
+) -> dict[str, Any]:
+    """Run (or resume) every identification of a spec that the database does not hold yet.
+
+    Parameters
+    ----------
+    spec_path : path or StudySpec
+        The TOML spec (validated first: :class:`~vehid.experiments.spec.SpecError`).
+    db_path : path, optional
+        Results database; default the spec's ``database`` key, else ``<spec stem>.db`` in
+        the working directory.
+    workers : int, optional
+        Local processes (>= 1; 1 runs in this process); default the spec's ``workers``, else
+        ``os.cpu_count()``. Ignored with a scheduler.
+    scheduler : str, optional
+        Address of a Dask distributed scheduler; default the spec's ``scheduler``.
+    progress : bool
+        Show a tqdm progress bar (only when stderr is a terminal).
+    retry_errors : bool
+        Delete the stored rows of failed runs of this spec first, so they run again.
+
+    Returns
+    -------
+    dict
+        ``study``, ``spec_hash``, ``database``, ``executor``, ``planned``, ``stored_before``
+        (planned runs already in the database), ``ran`` (rows written now), ``failed`` (of
+        those, runs with an error), ``elapsed_s`` and ``runs_per_minute``.
+
+    Raises
+    ------
+    SpecError
+        For an invalid spec, before anything runs.
+    KeyboardInterrupt
+        Re-raised after the finished runs are stored.
+    """
+    spec = spec_path if isinstance(spec_path, StudySpec) else load_spec(spec_path)
+    if db_path is None:
+        db_path = spec.database or Path.cwd() / f"{Path(spec.path).stem}.db"
+    scheduler = scheduler if scheduler is not None else spec.scheduler
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise ValueError(f"scheduler must be a scheduler address string, got {scheduler!r}")
+    n_workers = _check_workers(
+        workers if workers is not None else spec.workers or os.cpu_count() or 1
+    )
+    tasks = plan_runs(spec)
+    t0 = time.perf_counter()
+    with ResultStore(db_path) as store:
+        store.record_study(spec.spec_hash, spec.name, spec.path, spec.text, len(tasks))
+        if retry_errors:
+            store.delete_errors([t["run_key"] for t in tasks])
+        stored = store.keys()
+        todo = [t for t in tasks if t["run_key"] not in stored]
+        rows: Iterator[dict[str, Any]]
+        if not todo:
+            executor, rows = "none (all runs stored)", iter(())
+        elif scheduler is not None:
+            executor, rows = f"dask({scheduler})", _dask(todo, scheduler)
+        elif n_workers == 1 or len(todo) <= 1:
+            executor, rows = "in-process", _in_process(todo)
+        else:
+            n_workers = min(n_workers, len(todo))
+            executor, rows = f"processes({n_workers})", _process_pool(todo, n_workers)
+        ran = failed = 0
+        bar = _progress_bar(len(todo), spec.name, progress)
+        try:
+            for row in rows:
+                if store.insert(row):
+                    ran += 1
+                    failed += row.get("error") is not None
+                bar.update(1)
+                if failed:
+                    bar.set_postfix(failed=failed, refresh=False)
+        finally:
+            if hasattr(rows, "close"):
+                rows.close()
+            bar.close()
+    elapsed = time.perf_counter() - t0
+    return {
+        "study": spec.name,
+        "spec_hash": spec.spec_hash,
+        "database": str(db_path),
+        "executor": executor,
+        "planned": len(tasks),
+        "stored_before": len(tasks) - len(todo),
+        "ran": ran,
+        "failed": failed,
+        "elapsed_s": elapsed,
+        "runs_per_minute": 60.0 * ran / elapsed if elapsed > 0 and ran else 0.0,
+    }

@@ -1,0 +1,853 @@
+"""Experiment specifications in TOML: a grid of identifications, validated before anything runs.
+
+A spec describes the grid scenarios × strategies × noise levels × station layouts × seeds::
+
+    name = "demo"                 # optional (default: the file name)
+    root_seed = 2004              # every per-run seed derives from it
+    n_seeds = 10                  # noise realisations per condition
+    noise_levels = [0.0, 0.05]    # fractions (eq. 27); a scenario may override
+    # station_layouts = [[60.0], [18.0, 60.0]]   # optional; ints name Table 6 layouts
+    # cost_form = "eq30"          # "eq30" (default) or "sse"
+    # trace_points = 100          # convergence points kept per run
+    # database = "demo.db"        # default: <name>.db in the working directory
+    # workers = 2                 # default: all cores
+    # scheduler = "tcp://host:8786"   # run on a Dask cluster
+
+    [bounds]                      # optional; "paper" (default), "around_truth" or "config"
+    kind = "around_truth"
+    lower_factor = 0.5
+    upper_factor = 1.5
+
+    [[scenarios]]
+    case = 1                      # a paper case (1..5) ...
+    [[scenarios]]
+    config = "my_bridge.toml"     # ... or a forward configuration file (vehid.config)
+    label = "mine"
+    noise_levels = "paper"        # per-scenario override ("paper": the case's own levels)
+    station_layouts = [2, 6]      # Table 6 layouts with 2 and 6 stations
+    strategies = ["ls"]           # only these strategy labels on this scenario
+    overrides = { n_steps = 100 } # Scenario fields replaced
+
+    [[strategies]]
+    name = "least_squares"        # registry name
+    label = "ls"                  # optional, unique (default: the name)
+    options = { n_starts = 4 }    # hyper-parameters, checked by instantiating the strategy
+    budgets = [50, 200]           # optional: one variant per value of ``budget_option``
+    budget_option = "max_nfev"    # default "max_nfev"
+
+Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
+table and key, and the problem: an unknown key, strategy, case or option, a bad value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import os
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vehid import ParameterSpace, Scenario, paper_case
+from vehid.bridge import Bridge
+from vehid.cases import STATION_LAYOUTS
+from vehid.strategy import strategy_class
+from vehid.vehicle import Vehicle
+
+__all__ = [
+    "BoundsSpec",
+    "ScenarioSpec",
+    "SpecError",
+    "StrategySpec",
+    "StudySpec",
+    "load_spec",
+    "scenario_from_dict",
+    "scenario_to_dict",
+]
+
+_TOP_KEYS = (
+    "name", "description", "root_seed", "n_seeds", "noise_levels", "station_layouts",
+    "cost_form", "trace_points", "database", "workers", "scheduler", "bounds", "scenarios",
+    "strategies",
+)
+_SCENARIO_KEYS = (
+    "case", "config", "label", "noise_levels", "station_layouts", "strategies", "bounds",
+    "overrides",
+)
+_STRATEGY_KEYS = ("name", "label", "options", "budgets", "budget_option")
+_BOUNDS_KEYS = ("kind", "lower_factor", "upper_factor", "path")
+_BOUNDS_KINDS = ("paper", "around_truth", "config")
+_OVERRIDE_KEYS = (
+    "speed", "spacing", "acceleration", "n_modes", "n_steps", "beta", "gamma", "gravity",
+)
+_COST_FORMS = ("eq30", "sse")
+_BRIDGE_PROPS = ("E", "density", "area", "inertia")
+
+
+class SpecError(ValueError):
+    """An experiment spec that cannot be run; the message is one line.
+
+    Attributes
+    ----------
+    path : str
+        The spec file.
+    location : str
+        Table and key, e.g. ``"[[strategies]] #2 options"`` (empty for file-level problems).
+    problem : str
+        What is wrong and what was expected.
+    """
+
+    def __init__(self, path: str, location: str, problem: str) -> None:
+        self.path = path
+        self.location = location
+        self.problem = " ".join(str(problem).split())
+        where = f"{path}: {location}: " if location else f"{path}: "
+        super().__init__(" ".join((where + self.problem).split()))
+
+
+# ---------------------------------------------------------------------------- spec types
+@dataclass(frozen=True)
+class BoundsSpec:
+    """How the search bounds of a scenario are chosen.
+
+    Attributes
+    ----------
+    kind : {"paper", "around_truth", "config"}
+        ``paper``: the §4.2 initial domains; ``around_truth``: ``(lower_factor θ,
+        upper_factor θ)`` around the true vehicles; ``config``: the bounds of an
+        identification configuration file ``path``.
+    lower_factor, upper_factor : float
+        Factors of ``around_truth`` (0 <= lower < 1 < upper).
+    path : str or None
+        Absolute path of the identification configuration of ``config``.
+    """
+
+    kind: str = "paper"
+    lower_factor: float = 0.5
+    upper_factor: float = 1.5
+    path: str | None = None
+
+    def space(self, scenario: Scenario) -> ParameterSpace:
+        """The ParameterSpace for ``scenario`` (which must carry the true vehicles)."""
+        if self.kind == "paper":
+            return ParameterSpace.paper_initial(scenario.n_vehicles)
+        if self.kind == "around_truth":
+            assert isinstance(scenario.vehicles, tuple)
+            return ParameterSpace.around(scenario.vehicles, self.lower_factor, self.upper_factor)
+        from vehid.config import load_identification
+
+        assert self.path is not None
+        _, space = load_identification(self.path)
+        if space.n_vehicles != scenario.n_vehicles:
+            raise ValueError(
+                f"bounds file {self.path} has {space.n_vehicles} vehicle(s) but the scenario "
+                f"has {scenario.n_vehicles}"
+            )
+        return space
+
+
+@dataclass(frozen=True)
+class StrategySpec:
+    """One strategy variant of a study.
+
+    Attributes
+    ----------
+    label : str
+        Unique label (the strategy's name in tables).
+    name : str
+        Registry name.
+    options : dict
+        Hyper-parameters passed to the constructor (including the budget, if any).
+    base_label : str
+        Label of the ``[[strategies]]`` table it came from (budget variants share it).
+    budget : int or float or None
+        The value of the budget option of this variant.
+    target : str
+        ``"module:QualifiedName"`` of the class, so a worker process can import it.
+    """
+
+    label: str
+    name: str
+    options: dict[str, Any]
+    base_label: str
+    budget: int | float | None
+    target: str
+
+
+@dataclass(frozen=True, eq=False)
+class ScenarioSpec:
+    """One scenario of a study with its conditions.
+
+    Attributes
+    ----------
+    label : str
+        Unique label.
+    case : int or None
+        The paper case number, if it is one.
+    config : str or None
+        Absolute path of the configuration file, if it came from one.
+    scenario : Scenario
+        The crossing with the true vehicles (overrides applied, first layout).
+    noise_levels : tuple of float
+        Noise levels (fractions).
+    station_layouts : tuple of tuple of float
+        Station layouts, m.
+    strategies : tuple of str
+        Labels of the strategy variants run on this scenario.
+    bounds : BoundsSpec
+        Search bounds.
+    """
+
+    label: str
+    case: int | None
+    config: str | None
+    scenario: Scenario
+    noise_levels: tuple[float, ...]
+    station_layouts: tuple[tuple[float, ...], ...]
+    strategies: tuple[str, ...]
+    bounds: BoundsSpec
+
+
+@dataclass(frozen=True, eq=False)
+class StudySpec:
+    """A validated experiment spec.
+
+    Attributes
+    ----------
+    path : str
+        The spec file.
+    name, description : str
+        Study name (default the file stem) and free text.
+    spec_hash : str
+        16 hex digits of SHA-256 over the resolved content (scenarios as physical data,
+        strategies with options, conditions, seeds); comments and formatting do not count.
+    root_seed : int
+        Root of every per-run seed.
+    n_seeds : int
+        Noise realisations (and strategy seeds) per condition.
+    cost_form : str
+        The objective's cost form.
+    trace_points : int
+        Maximum number of convergence points stored per run.
+    database : str or None
+        Results database from the spec (absolute), if given.
+    workers : int or None
+        Local worker processes from the spec, if given.
+    scheduler : str or None
+        Dask scheduler address from the spec, if given.
+    scenarios : tuple of ScenarioSpec
+    strategies : tuple of StrategySpec
+    text : str
+        The spec file's text.
+    """
+
+    path: str
+    name: str
+    description: str
+    spec_hash: str
+    root_seed: int
+    n_seeds: int
+    cost_form: str
+    trace_points: int
+    database: str | None
+    workers: int | None
+    scheduler: str | None
+    scenarios: tuple[ScenarioSpec, ...]
+    strategies: tuple[StrategySpec, ...]
+    text: str = field(repr=False, default="")
+
+    def strategy(self, label: str) -> StrategySpec:
+        """The strategy variant labelled ``label``."""
+        for s in self.strategies:
+            if s.label == label:
+                return s
+        labels = [s.label for s in self.strategies]
+        raise ValueError(f"no strategy labelled {label!r}; labels: {labels}")
+
+    @property
+    def n_runs(self) -> int:
+        """Number of identifications the spec plans."""
+        return sum(
+            len(s.noise_levels) * len(s.station_layouts) * len(s.strategies) * self.n_seeds
+            for s in self.scenarios
+        )
+
+
+# ---------------------------------------------------------------------- scenario as data
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """A JSON-friendly description of a scenario with vehicles (plain numbers only).
+
+    Raises
+    ------
+    ValueError
+        If the scenario has no vehicle parameters or a bridge property is a callable.
+    """
+    if not isinstance(scenario, Scenario) or not scenario.has_vehicles:
+        raise ValueError("scenario must be a vehid.Scenario with vehicle parameters")
+    bridge = scenario.bridge
+    props: dict[str, float] = {}
+    for name in _BRIDGE_PROPS:
+        value = getattr(bridge, name)
+        if callable(value):
+            raise ValueError(
+                f"bridge property {name} is a function of x; a study needs constant properties"
+            )
+        props[name] = float(value)
+    return {
+        "bridge": {"spans": [float(s) for s in bridge.spans], **props},
+        "vehicles": [[float(v) for v in veh.as_array()] for veh in scenario.vehicles],  # type: ignore[union-attr]
+        "speed": float(scenario.speed),
+        "spacing": float(scenario.spacing),
+        "acceleration": float(scenario.acceleration),
+        "stations": [float(s) for s in scenario.stations],
+        "n_modes": int(scenario.n_modes),
+        "n_steps": int(scenario.n_steps),
+        "beta": float(scenario.beta),
+        "gamma": float(scenario.gamma),
+        "gravity": float(scenario.gravity),
+    }
+
+
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
+    """Rebuild the Scenario described by :func:`scenario_to_dict`."""
+    b = data["bridge"]
+    bridge = Bridge(
+        spans=b["spans"], E=b["E"], density=b["density"], area=b["area"], inertia=b["inertia"]
+    )
+    vehicles = tuple(Vehicle.from_array(v) for v in data["vehicles"])
+    return Scenario(
+        bridge=bridge,
+        vehicles=vehicles,
+        speed=data["speed"],
+        spacing=data["spacing"],
+        acceleration=data["acceleration"],
+        stations=tuple(data["stations"]),
+        n_modes=data["n_modes"],
+        n_steps=data["n_steps"],
+        beta=data["beta"],
+        gamma=data["gamma"],
+        gravity=data["gravity"],
+    )
+
+
+# ---------------------------------------------------------------------------- loading
+def load_spec(path: str | os.PathLike[str]) -> StudySpec:
+    """Load and validate an experiment spec.
+
+    Every strategy variant is instantiated once (so a bad option fails here, not in a worker),
+    every scenario is built and every station layout is checked against its bridge.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The TOML file.
+
+    Returns
+    -------
+    StudySpec
+
+    Raises
+    ------
+    SpecError
+        For any problem with the content (one line naming file, key, problem).
+    OSError
+        If the file cannot be read.
+    """
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"path must be a str or os.PathLike, got {path!r}")
+    p = Path(path)
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError(str(p), "", f"not UTF-8 text (byte {exc.start})") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(str(p), "", f"TOML syntax error: {exc}") from exc
+    return _Loader(p, data, text).load()
+
+
+# ------------------------------------------------------------------------------ helpers
+def _suggest(word: str, choices: Sequence[str]) -> str:
+    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def _type_name(value: Any) -> str:
+    for kind, text in (
+        (bool, "a boolean"), (int, "an integer"), (float, "a float"), (str, "a string"),
+        (list, "an array"), (dict, "a table"),
+    ):
+        if isinstance(value, kind):
+            return text
+    return f"a {type(value).__name__}"
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _tupled(value: Any) -> Any:
+    """TOML arrays as tuples (frozen dataclass fields), recursively; tables stay dicts."""
+    if isinstance(value, list):
+        return tuple(_tupled(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _tupled(v) for k, v in value.items()}
+    return value
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (np.integer, np.floating)):
+        return value.item()
+    return value
+
+
+def canonical_json(value: Any) -> str:
+    """Deterministic JSON (sorted keys, no spaces) of plain data."""
+    return json.dumps(_jsonable(value), sort_keys=True, separators=(",", ":"))
+
+
+def _class_target(cls: type) -> str:
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+class _Loader:
+    """Validate one parsed spec document and build the spec objects."""
+
+    def __init__(self, path: Path, data: dict[str, Any], text: str) -> None:
+        self.path = path
+        self.name = str(path)
+        self.base = path.resolve().parent
+        self.data = data
+        self.text = text
+
+    def error(self, location: str, problem: str) -> SpecError:
+        return SpecError(self.name, location, problem)
+
+    # ---------------------------------------------------------------- generic checks
+    def _keys(self, location: str, table: Any, allowed: Sequence[str]) -> dict[str, Any]:
+        if not isinstance(table, dict):
+            raise self.error(location, f"must be a table, got {_type_name(table)} {_show(table)}")
+        for key in table:
+            if key not in allowed:
+                where = f"{location} {key}".strip()
+                raise self.error(
+                    where,
+                    f"unknown key{_suggest(key, allowed)}; allowed keys: {', '.join(allowed)}",
+                )
+        return table
+
+    def _int(self, loc: str, value: Any, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(loc, f"must be an integer, got {_type_name(value)} {_show(value)}")
+        if value < minimum:
+            raise self.error(loc, f"must be >= {minimum}, got {value}")
+        return value
+
+    def _float(self, loc: str, value: Any) -> float:
+        if not _is_number(value):
+            raise self.error(loc, f"must be a number, got {_type_name(value)} {_show(value)}")
+        out = float(value)
+        if not math.isfinite(out):
+            raise self.error(loc, f"must be finite, got {out!r}")
+        return out
+
+    def _str(self, loc: str, value: Any) -> str:
+        if not isinstance(value, str) or not value.strip():
+            raise self.error(loc, f"must be a non-empty string, got {_show(value)}")
+        return value
+
+    def _resolve(self, loc: str, value: Any) -> str:
+        p = Path(self._str(loc, value)).expanduser()
+        p = p if p.is_absolute() else self.base / p
+        if not p.is_file():
+            raise self.error(loc, f"file not found: {p}")
+        return str(p)
+
+    # ---------------------------------------------------------------- the document
+    def load(self) -> StudySpec:
+        top = self._keys("", self.data, _TOP_KEYS)
+        for key in ("root_seed", "n_seeds", "scenarios", "strategies"):
+            if key not in top:
+                raise self.error(key, "missing required key")
+        root_seed = self._int("root_seed", top["root_seed"], 0)
+        n_seeds = self._int("n_seeds", top["n_seeds"], 1)
+        cost_form = top.get("cost_form", "eq30")
+        if cost_form not in _COST_FORMS:
+            raise self.error(
+                "cost_form", f"must be one of {', '.join(_COST_FORMS)}, got {_show(cost_form)}"
+            )
+        trace_points = self._int("trace_points", top.get("trace_points", 100), 2)
+        name = self._str("name", top.get("name", self.path.stem))
+        description = top.get("description", "")
+        if not isinstance(description, str):
+            raise self.error("description", f"must be a string, got {_type_name(description)}")
+        database = None
+        if "database" in top:
+            db = Path(self._str("database", top["database"])).expanduser()
+            database = str(db if db.is_absolute() else self.base / db)
+        workers = self._int("workers", top["workers"], 1) if "workers" in top else None
+        scheduler = self._str("scheduler", top["scheduler"]) if "scheduler" in top else None
+        default_noise = (
+            self._noise_levels("noise_levels", top["noise_levels"], None)
+            if "noise_levels" in top
+            else None
+        )
+        default_layouts = top.get("station_layouts")
+        default_bounds = self._bounds("[bounds]", top.get("bounds", {}))
+        strategies = self._strategies(top["strategies"])
+        scenarios = self._scenarios(
+            top["scenarios"], strategies, default_noise, default_layouts, default_bounds
+        )
+        spec_hash = self._hash(root_seed, n_seeds, cost_form, scenarios, strategies)
+        return StudySpec(
+            path=self.name, name=name, description=description, spec_hash=spec_hash,
+            root_seed=root_seed, n_seeds=n_seeds, cost_form=cost_form,
+            trace_points=trace_points, database=database, workers=workers,
+            scheduler=scheduler, scenarios=tuple(scenarios), strategies=tuple(strategies),
+            text=self.text,
+        )
+
+    @staticmethod
+    def _hash(
+        root_seed: int, n_seeds: int, cost_form: str,
+        scenarios: list[ScenarioSpec], strategies: list[StrategySpec],
+    ) -> str:
+        content = {
+            "root_seed": root_seed,
+            "n_seeds": n_seeds,
+            "cost_form": cost_form,
+            "strategies": [[s.label, s.name, s.options] for s in strategies],
+            "scenarios": [
+                [
+                    s.label, scenario_to_dict(s.scenario), s.noise_levels, s.station_layouts,
+                    s.strategies, dataclasses.asdict(s.bounds),
+                ]
+                for s in scenarios
+            ],
+        }
+        return hashlib.sha256(canonical_json(content).encode()).hexdigest()[:16]
+
+    # ---------------------------------------------------------------- strategies
+    def _strategies(self, value: Any) -> list[StrategySpec]:
+        if not isinstance(value, list) or not value or not all(isinstance(v, dict) for v in value):
+            raise self.error(
+                "[[strategies]]", "must be a non-empty array of tables: write [[strategies]]"
+            )
+        out: list[StrategySpec] = []
+        for i, table in enumerate(value):
+            out.extend(self._strategy(f"[[strategies]] #{i + 1}", table))
+        labels = [s.label for s in out]
+        for label in labels:
+            if labels.count(label) > 1:
+                raise self.error(
+                    "[[strategies]]",
+                    f"label {label!r} is used more than once; give each variant its own label",
+                )
+        return out
+
+    def _strategy(self, loc: str, table: dict[str, Any]) -> list[StrategySpec]:
+        self._keys(loc, table, _STRATEGY_KEYS)
+        if "name" not in table:
+            raise self.error(f"{loc} name", "missing required key")
+        name = self._str(f"{loc} name", table["name"])
+        try:
+            cls = strategy_class(name)
+        except ValueError as exc:
+            raise self.error(f"{loc} name", str(exc)) from exc
+        except ImportError as exc:
+            raise self.error(
+                f"{loc} name", f"strategy {name!r} cannot be loaded ({type(exc).__name__}: {exc})"
+            ) from exc
+        label = self._str(f"{loc} label", table.get("label", name))
+        options = table.get("options", {})
+        if not isinstance(options, dict):
+            raise self.error(f"{loc} options", f"must be a table, got {_type_name(options)}")
+        allowed = [f.name for f in dataclasses.fields(cls)]
+        for key in options:
+            if key not in allowed:
+                raise self.error(
+                    f"{loc} options {key}",
+                    f"unknown option{_suggest(key, allowed)} of strategy {name!r}; allowed: "
+                    f"{', '.join(allowed)}",
+                )
+        budgets: list[int | float | None] = [None]
+        budget_option = table.get("budget_option", "max_nfev")
+        if "budgets" in table:
+            budget_option = self._str(f"{loc} budget_option", budget_option)
+            if budget_option not in allowed:
+                raise self.error(
+                    f"{loc} budget_option",
+                    f"strategy {name!r} has no option {budget_option!r}; allowed: "
+                    f"{', '.join(allowed)}",
+                )
+            if budget_option in options:
+                raise self.error(
+                    f"{loc} budgets", f"{budget_option!r} is also given in options; give one"
+                )
+            raw = table["budgets"]
+            if not isinstance(raw, list) or not raw or not all(_is_number(b) for b in raw):
+                raise self.error(f"{loc} budgets", f"must be a non-empty array of numbers, got "
+                                 f"{_show(raw)}")
+            budgets = list(raw)
+        elif "budget_option" in table:
+            raise self.error(f"{loc} budget_option", "given without budgets")
+        out = []
+        for budget in budgets:
+            opts = dict(_tupled(options))
+            var_label = label
+            if budget is not None:
+                opts[budget_option] = budget
+                var_label = f"{label}@{budget}"
+            try:
+                cls(**opts)
+            except (ValueError, TypeError) as exc:
+                raise self.error(
+                    f"{loc} options", f"strategy {name!r} ({var_label}) rejects its options: {exc}"
+                ) from exc
+            out.append(
+                StrategySpec(var_label, name, opts, label, budget, _class_target(cls))
+            )
+        return out
+
+    # ---------------------------------------------------------------- scenarios
+    def _scenarios(
+        self,
+        value: Any,
+        strategies: list[StrategySpec],
+        default_noise: tuple[float, ...] | None,
+        default_layouts: Any,
+        default_bounds: BoundsSpec,
+    ) -> list[ScenarioSpec]:
+        if not isinstance(value, list) or not value or not all(isinstance(v, dict) for v in value):
+            raise self.error(
+                "[[scenarios]]", "must be a non-empty array of tables: write [[scenarios]]"
+            )
+        out = []
+        for i, table in enumerate(value):
+            out.append(
+                self._scenario(
+                    f"[[scenarios]] #{i + 1}", table, strategies, default_noise,
+                    default_layouts, default_bounds,
+                )
+            )
+        labels = [s.label for s in out]
+        for label in labels:
+            if labels.count(label) > 1:
+                raise self.error(
+                    "[[scenarios]]", f"label {label!r} is used more than once; set label ="
+                )
+        return out
+
+    def _scenario(
+        self,
+        loc: str,
+        table: dict[str, Any],
+        strategies: list[StrategySpec],
+        default_noise: tuple[float, ...] | None,
+        default_layouts: Any,
+        default_bounds: BoundsSpec,
+    ) -> ScenarioSpec:
+        self._keys(loc, table, _SCENARIO_KEYS)
+        if ("case" in table) == ("config" in table):
+            raise self.error(loc, "give exactly one of case = K (a paper case) or config = FILE")
+        case_no: int | None = None
+        config: str | None = None
+        paper_noise: tuple[float, ...] | None = None
+        paper_layouts: tuple[tuple[float, ...], ...] | None = None
+        if "case" in table:
+            case_no = table["case"]
+            try:
+                pc = paper_case(case_no)
+            except ValueError as exc:
+                raise self.error(f"{loc} case", str(exc)) from exc
+            scenario = pc.scenario
+            paper_noise, paper_layouts = pc.noise_levels, pc.station_layouts
+            default_label = f"case{case_no}"
+        else:
+            config = self._resolve(f"{loc} config", table["config"])
+            scenario = self._load_config(f"{loc} config", config)
+            default_label = Path(config).stem
+        label = self._str(f"{loc} label", table.get("label", default_label))
+        loc = f"{loc} ({label})"
+        scenario = self._overrides(f"{loc} overrides", scenario, table.get("overrides", {}))
+        if "noise_levels" in table:
+            noise = self._noise_levels(f"{loc} noise_levels", table["noise_levels"], paper_noise)
+        elif default_noise is not None:
+            noise = default_noise
+        else:
+            raise self.error(
+                f"{loc} noise_levels", "missing: set noise_levels at the top or in the scenario"
+            )
+        raw_layouts = table.get("station_layouts", default_layouts)
+        layouts = (
+            (scenario.stations,)
+            if raw_layouts is None
+            else self._layouts(f"{loc} station_layouts", raw_layouts, paper_layouts)
+        )
+        for layout in layouts:
+            try:
+                scenario.replace(stations=layout)
+            except ValueError as exc:
+                raise self.error(f"{loc} station_layouts", f"layout {list(layout)}: {exc}") from exc
+        scenario = scenario.replace(stations=layouts[0])
+        chosen = self._chosen(f"{loc} strategies", table.get("strategies"), strategies)
+        bounds = (
+            self._bounds(f"{loc} bounds", table["bounds"]) if "bounds" in table else default_bounds
+        )
+        try:
+            bounds.space(scenario)
+        except ValueError as exc:
+            raise self.error(f"{loc} bounds", str(exc)) from exc
+        return ScenarioSpec(
+            label, case_no, config, scenario, noise, layouts, chosen, bounds
+        )
+
+    def _load_config(self, loc: str, path: str) -> Scenario:
+        try:
+            from vehid.config import load_scenario
+        except ImportError as exc:  # pragma: no cover - config module missing
+            raise self.error(loc, f"configuration files need vehid.config ({exc})") from exc
+        try:
+            scenario = load_scenario(path)
+        except ValueError as exc:
+            raise self.error(loc, str(exc)) from exc
+        try:
+            scenario_to_dict(scenario)
+        except ValueError as exc:
+            raise self.error(loc, str(exc)) from exc
+        return scenario
+
+    def _overrides(self, loc: str, scenario: Scenario, value: Any) -> Scenario:
+        table = self._keys(loc, value, _OVERRIDE_KEYS)
+        for key, v in table.items():
+            if not _is_number(v):
+                raise self.error(f"{loc} {key}", f"must be a number, got {_type_name(v)}")
+        try:
+            return scenario.replace(**table) if table else scenario
+        except ValueError as exc:
+            raise self.error(loc, str(exc)) from exc
+
+    def _noise_levels(
+        self, loc: str, value: Any, paper: tuple[float, ...] | None
+    ) -> tuple[float, ...]:
+        if value == "paper":
+            if paper is None:
+                raise self.error(loc, '"paper" is only allowed for a paper case (case = K)')
+            return tuple(paper)
+        if not isinstance(value, list) or not value:
+            raise self.error(
+                loc, f"must be a non-empty array of fractions or \"paper\", got {_show(value)}"
+            )
+        out = []
+        for j, v in enumerate(value):
+            lvl = self._float(f"{loc}[{j}]", v)
+            if not 0.0 <= lvl <= 1.0:
+                raise self.error(f"{loc}[{j}]", f"must be a fraction in [0, 1], got {lvl!r}")
+            out.append(lvl)
+        if len(set(out)) != len(out):
+            raise self.error(loc, f"repeats a noise level: {out}")
+        return tuple(out)
+
+    def _layouts(
+        self, loc: str, value: Any, paper: tuple[tuple[float, ...], ...] | None
+    ) -> tuple[tuple[float, ...], ...]:
+        if value == "paper":
+            if paper is None:
+                raise self.error(loc, '"paper" is only allowed for a paper case (case = K)')
+            return tuple(paper)
+        if not isinstance(value, list) or not value:
+            raise self.error(
+                loc,
+                "must be a non-empty array of layouts (arrays of positions in m, or the number "
+                f"of stations of a Table 6 layout), got {_show(value)}",
+            )
+        out: list[tuple[float, ...]] = []
+        for j, v in enumerate(value):
+            if isinstance(v, int) and not isinstance(v, bool):
+                if v not in STATION_LAYOUTS:
+                    raise self.error(
+                        f"{loc}[{j}]",
+                        f"no Table 6 layout with {v} stations; available: "
+                        f"{', '.join(map(str, STATION_LAYOUTS))}",
+                    )
+                out.append(tuple(STATION_LAYOUTS[v]))
+            elif isinstance(v, list) and v:
+                out.append(tuple(self._float(f"{loc}[{j}]", x) for x in v))
+            else:
+                raise self.error(
+                    f"{loc}[{j}]",
+                    f"must be an array of positions (m) or a Table 6 station count, got {_show(v)}",
+                )
+        if len(set(out)) != len(out):
+            raise self.error(loc, "repeats a station layout")
+        return tuple(out)
+
+    def _chosen(
+        self, loc: str, value: Any, strategies: list[StrategySpec]
+    ) -> tuple[str, ...]:
+        if value is None:
+            return tuple(s.label for s in strategies)
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise self.error(
+                loc, f"must be a non-empty array of strategy labels, got {_show(value)}"
+            )
+        known = list(dict.fromkeys([*(s.base_label for s in strategies),
+                                    *(s.label for s in strategies)]))
+        chosen: list[str] = []
+        for v in value:
+            if v not in known:
+                raise self.error(
+                    loc,
+                    f"unknown strategy label {v!r}{_suggest(v, known)}; labels: {', '.join(known)}",
+                )
+            chosen.extend(s.label for s in strategies if v in (s.label, s.base_label))
+        return tuple(dict.fromkeys(chosen))
+
+    def _bounds(self, loc: str, value: Any) -> BoundsSpec:
+        table = self._keys(loc, value, _BOUNDS_KEYS)
+        kind = table.get("kind", "paper")
+        if kind not in _BOUNDS_KINDS:
+            raise self.error(
+                f"{loc} kind",
+                f"unknown bounds kind {_show(kind)}{_suggest(str(kind), _BOUNDS_KINDS)}; "
+                f"allowed: {', '.join(_BOUNDS_KINDS)}",
+            )
+        for key, kinds in (("lower_factor", ("around_truth",)), ("upper_factor", ("around_truth",)),
+                           ("path", ("config",))):
+            if key in table and kind not in kinds:
+                raise self.error(f"{loc} {key}", f"only used with kind = \"{kinds[0]}\"")
+        lo = self._float(f"{loc} lower_factor", table.get("lower_factor", 0.5))
+        hi = self._float(f"{loc} upper_factor", table.get("upper_factor", 1.5))
+        if not 0.0 <= lo < 1.0 < hi:
+            raise self.error(loc, f"factors must satisfy 0 <= lower_factor < 1 < upper_factor, "
+                             f"got ({lo}, {hi})")
+        path = None
+        if kind == "config":
+            if "path" not in table:
+                raise self.error(f"{loc} path", "missing: kind = \"config\" needs path = FILE")
+            path = self._resolve(f"{loc} path", table["path"])
+            from vehid.config import load_identification
+
+            try:
+                load_identification(path)
+            except ValueError as exc:
+                raise self.error(f"{loc} path", str(exc)) from exc
+        return BoundsSpec(kind, lo, hi, path)

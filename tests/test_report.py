@@ -1,0 +1,224 @@
+"""Report tables against hand computations on a database of known rows; files and figures."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.stats import binomtest
+
+from vehid.experiments.paper_tables import PAPER_RESULTS
+from vehid.experiments.report import (
+    accuracy_table,
+    ert_table,
+    load_runs,
+    paper_tables,
+    summary_table,
+    to_latex,
+    to_markdown,
+    write_report,
+)
+from vehid.experiments.runner import plan_runs, run_study
+from vehid.experiments.spec import load_spec
+from vehid.experiments.store import ResultStore
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _study_helpers as helpers
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _test_strategy():
+    with helpers.registered():
+        yield
+
+
+#: ls: per-run scale a of the parameter errors (a, 2a, a/2, a) %, and its nfev.
+LS_SCALE = (0.5, 1.5, 3.0, 20.0)
+LS_NFEV = (100, 200, 300, 400)
+SLOW_SCALE = 0.1
+SLOW_NFEV = 50
+
+
+def _fake_row(task: dict, scale: float | None, nfev: int, interval: bool) -> dict:
+    row = {k: v for k, v in task.items() if k not in ("strategy_target", "trace_points")}
+    if scale is None:
+        row.update(success=False, message="RuntimeError: boom", error="Traceback: boom")
+        return row
+    truth = np.array(json.loads(task["truth_json"]))
+    err = scale * np.array([1.0, 2.0, 0.5, 1.0])
+    est = truth * (1.0 + err / 100.0)
+    row.update(
+        estimate_json=json.dumps(est.tolist()),
+        errors_json=json.dumps(err.tolist()),
+        max_error=float(err.max()),
+        fun=1.0,
+        nfev=nfev,
+        nit=1,
+        wall_time=0.01 * nfev,
+        cpu_time=0.01 * nfev,
+        success=True,
+        message="ok",
+        trace_json=json.dumps([[1.0, 2.0], [float(nfev), 1.0]]),
+    )
+    if interval:  # covers the truth iff the error is <= 2 %
+        half = 0.02 * truth
+        row.update(
+            interval_level=0.9,
+            interval_lower_json=json.dumps((est - half).tolist()),
+            interval_upper_json=json.dumps((est + half).tolist()),
+            interval_source="test",
+        )
+    return row
+
+
+@pytest.fixture(scope="module")
+def fake_db(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("report")
+    spec = load_spec(helpers.write_spec(tmp / "s.toml", n_seeds=4, noise_levels=(0.0,)))
+    db = tmp / "fake.db"
+    with ResultStore(db) as store:
+        for task in plan_runs(spec):
+            j = task["seed_index"]
+            if task["strategy_label"] == "ls":
+                row = _fake_row(task, LS_SCALE[j], LS_NFEV[j], interval=True)
+            else:
+                row = _fake_row(task, None if j == 3 else SLOW_SCALE, SLOW_NFEV, interval=False)
+            store.insert(row)
+    return db
+
+
+def _only(df: pd.DataFrame, **where) -> pd.Series:
+    sel = df
+    for k, v in where.items():
+        sel = sel[sel[k] == v]
+    assert len(sel) == 1, sel
+    return sel.iloc[0]
+
+
+def test_summary_matches_hand_computation(fake_db):
+    table = summary_table(load_runs(fake_db))
+    ls = _only(table, strategy="ls")
+    max_err = 2.0 * np.array(LS_SCALE)  # [1, 3, 6, 40]
+    assert (ls["runs"], ls["failed"]) == (4, 0)
+    assert ls["max_err_median"] == pytest.approx(4.5)
+    assert ls["max_err_iqr"] == pytest.approx(14.5 - 2.5)
+    all_err = np.concatenate([a * np.array([1.0, 2.0, 0.5, 1.0]) for a in LS_SCALE])
+    assert ls["rmse"] == pytest.approx(np.sqrt(np.mean(all_err**2)))
+    for tau, rate in ((10, 3 / 4), (5, 2 / 4), (2, 1 / 4), (1, 1 / 4)):
+        assert ls[f"success@{tau}%"] == pytest.approx(rate)
+        assert rate == np.mean(max_err <= tau)
+    assert ls["nfev_median"] == 250
+    slow = _only(table, strategy="slow")
+    assert (slow["runs"], slow["failed"]) == (4, 1)
+    assert slow["success@1%"] == pytest.approx(3 / 4)  # the failed run counts as a miss
+
+
+def test_ert_is_total_evaluations_over_successes(fake_db):
+    df = load_runs(fake_db)
+    table = ert_table(df, n_boot=500, seed=3)
+    assert _only(table, strategy="ls", target=5.0)["ert"] == pytest.approx(sum(LS_NFEV) / 2)
+    assert _only(table, strategy="ls", target=1.0)["ert"] == pytest.approx(sum(LS_NFEV) / 1)
+    assert _only(table, strategy="slow", target=1.0)["ert"] == pytest.approx(3 * SLOW_NFEV / 3)
+    row = _only(table, strategy="ls", target=5.0)
+    assert row["ert_lo"] <= row["ert"] <= row["ert_hi"]
+    again = ert_table(df, n_boot=500, seed=3)
+    pd.testing.assert_frame_equal(table, again)  # fixed bootstrap seed
+    never = ert_table(df, targets=(0.01,), n_boot=50)
+    assert np.isinf(never["ert"]).all() and np.isinf(never["ert_hi"]).all()
+
+
+def test_accuracy_and_coverage(fake_db):
+    table = accuracy_table(load_runs(fake_db))
+    m1 = _only(table, strategy="ls", parameter="M1_1")
+    errs = np.array(LS_SCALE)
+    assert m1["median_err"] == pytest.approx(np.median(errs))
+    assert m1["rmse"] == pytest.approx(np.sqrt(np.mean(errs**2)))
+    assert m1["bias"] == pytest.approx(np.mean(errs))  # estimates above the truth
+    k = int(np.sum(errs <= 2.0))  # the interval covers the truth iff the error <= 2 %
+    assert (m1["n_intervals"], m1["coverage90"]) == (4, k / 4)
+    ci = binomtest(k, 4).proportion_ci(confidence_level=0.95, method="exact")
+    assert (m1["coverage_lo"], m1["coverage_hi"]) == pytest.approx((ci.low, ci.high))
+    slow = _only(table, strategy="slow", parameter="M1_1")
+    assert slow["n"] == 3 and slow["n_intervals"] == 0 and np.isnan(slow["coverage90"])
+
+
+def test_crlb_hook_adds_efficiency_columns(fake_db):
+    seen = []
+
+    def crlb(cond):
+        seen.append(cond)
+        return [2.0, 2.0, 2.0, 2.0]
+
+    table = accuracy_table(load_runs(fake_db), crlb=crlb)
+    assert len(seen) == 1 and seen[0]["names"] == ["M1_1", "M2_1", "c_1", "k_1"]
+    assert (table["crlb"] == 2.0).all()
+    np.testing.assert_allclose(table["rmse_over_crlb"], table["rmse"] / 2.0)
+
+
+def test_paper_table_layout(fake_db):
+    tables = paper_tables(load_runs(fake_db))
+    assert list(tables) == [1]
+    t = tables[1]
+    paper = PAPER_RESULTS[(1, "noise-free")]
+    ls = t[t["strategy"] == "ls"]
+    assert list(ls["parameter"]) == ["M1_1", "M2_1", "c_1", "k_1"]
+    assert list(ls["paper"]) == list(paper.values)
+    assert set(t["table"]) == {"Table 2"}
+    assert ls.iloc[0]["err_median"] == pytest.approx(np.median(LS_SCALE))
+    truth = ls["true"].to_numpy()
+    expected = np.abs(np.array(paper.values) - truth) / truth * 100
+    np.testing.assert_allclose(ls["paper_err"], expected)
+
+
+def test_markdown_and_latex_formatters():
+    df = pd.DataFrame({"name": ["a|b", "x_1"], "err %": [1.23456, np.inf], "n": [3, 4]})
+    md = to_markdown(df).splitlines()
+    assert md[0] == "| name | err % | n |"
+    assert md[1] == "| :--- | ---: | ---: |"
+    assert md[2] == "| a\\|b | 1.23 | 3 |"
+    assert md[3] == "| x_1 | ∞ | 4 |"
+    tex = to_latex(df)
+    assert tex.startswith("\\begin{tabular}{lrr}\n\\toprule\nname & err \\% & n \\\\\n\\midrule")
+    assert "x\\_1 & $\\infty$ & 4 \\\\" in tex
+    assert tex.rstrip().endswith("\\bottomrule\n\\end{tabular}")
+
+
+def test_write_report_on_a_real_study(tmp_path):
+    spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=2)
+    db = tmp_path / "r.db"
+    run_study(spec, db_path=db, workers=1, progress=False)
+    written = write_report(db, tmp_path / "out", n_boot=100)
+    names = {p.name for p in written}
+    for stem in ("summary", "accuracy", "ert", "paper_case1"):
+        assert {f"{stem}.csv", f"{stem}.md", f"{stem}.tex"} <= names
+    for fig in ("accuracy_vs_cost", "ecdf", "convergence", "error_vs_noise", "contact_force"):
+        path = tmp_path / "out" / "figures" / f"{fig}_case1.png"
+        assert path in written
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+    summary = pd.read_csv(tmp_path / "out" / "summary.csv")
+    assert summary["runs"].sum() == 8
+    with pytest.raises(ValueError, match="does not exist"):
+        write_report(tmp_path / "nothing.db", tmp_path / "out2")
+
+
+def test_tables_survive_a_condition_where_every_run_failed(tmp_path):
+    extra = f"""
+[[strategies]]
+name = "{helpers.TEST_STRATEGY}"
+label = "broken"
+options = {{ fail = true }}
+"""
+    spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=2, noise_levels=(0.05,), extra=extra)
+    db = tmp_path / "r.db"
+    run_study(spec, db_path=db, workers=1, progress=False)
+    df = load_runs(db)
+    broken = _only(summary_table(df), strategy="broken")
+    assert (broken["runs"], broken["failed"]) == (2, 2)
+    assert np.isnan(broken["max_err_median"]) and broken["success@10%"] == 0.0
+    assert np.isinf(_only(ert_table(df, n_boot=20), strategy="broken", target=10.0)["ert"])
+    assert "broken" not in set(accuracy_table(df)["strategy"])
+    assert write_report(db, tmp_path / "out", n_boot=20)

@@ -1,0 +1,209 @@
+"""Experiment specs: validated before anything runs, one-line errors naming the problem."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+import vehid
+from vehid.cases import STATION_LAYOUTS
+from vehid.experiments.runner import plan_runs
+from vehid.experiments.spec import SpecError, load_spec, scenario_from_dict, scenario_to_dict
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _study_helpers as helpers
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _test_strategy():
+    with helpers.registered():
+        yield
+
+
+SPECS = Path(vehid.__file__).resolve().parent.parent / "experiments" / "specs"
+CONFIGS = Path(vehid.__file__).resolve().parent.parent / "experiments" / "configs"
+
+BASE = """
+root_seed = 1
+n_seeds = 2
+noise_levels = [0.0, 0.05]
+
+[[scenarios]]
+case = 1
+
+[[strategies]]
+name = "least_squares"
+options = { n_starts = 2 }
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _error(tmp_path: Path, text: str) -> str:
+    with pytest.raises(SpecError) as info:
+        load_spec(_write(tmp_path, text))
+    message = str(info.value)
+    assert "\n" not in message
+    assert "spec.toml" in message
+    return message
+
+
+def test_minimal_spec_loads_with_defaults(tmp_path):
+    spec = load_spec(_write(tmp_path, BASE))
+    assert spec.name == "spec" and spec.root_seed == 1 and spec.n_seeds == 2
+    (sc,) = spec.scenarios
+    assert sc.label == "case1" and sc.case == 1
+    assert sc.station_layouts == ((60.0,),)
+    assert sc.bounds.kind == "paper"
+    assert [s.label for s in spec.strategies] == ["least_squares"]
+    assert spec.strategies[0].options == {"n_starts": 2}
+    assert spec.n_runs == 2 * 2 == len(plan_runs(spec))
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (("n_seeds = 2", "n_sedes = 2"), "n_sedes: unknown key (did you mean 'n_seeds'?)"),
+        (("case = 1", "case = 9"), "case must be one of 1, 2, 3, 4, 5, got 9"),
+        (('name = "least_squares"', 'name = "least_square"'), "unknown strategy 'least_square'"),
+        (("n_starts = 2", "n_strats = 2"), "options n_strats: unknown option (did you mean"),
+        (("n_starts = 2", "n_starts = 0"), "rejects its options: n_starts must be >= 1"),
+        (("case = 1", "case = 1\nlabel = 3"), "label: must be a non-empty string"),
+        (("noise_levels = [0.0, 0.05]", "noise_levels = [0.0, 5]"), "must be a fraction in [0, 1]"),
+        (("n_seeds = 2", "n_seeds = 0"), "n_seeds: must be >= 1, got 0"),
+        (("root_seed = 1\n", ""), "root_seed: missing required key"),
+        (("case = 1", "case = 1\nstation_layouts = [[130.0]]"), "layout [130.0]"),
+        (("case = 1", "case = 1\nstation_layouts = [5]"), "no Table 6 layout with 5 stations"),
+        (("case = 1", "case = 1\nstrategies = [\"lsq\"]"), "unknown strategy label 'lsq'"),
+        (("case = 1", "case = 1\noverrides = { n_step = 10 }"), "overrides n_step: unknown key"),
+        (("case = 1", "case = 1\nbounds = { kind = \"truth\" }"), "unknown bounds kind 'truth'"),
+        (("noise_levels = [0.0, 0.05]\n", ""), "noise_levels: missing"),
+    ],
+)
+def test_bad_specs_fail_with_one_line_naming_the_problem(tmp_path, edit, needle):
+    old, new = edit
+    assert old in BASE
+    message = _error(tmp_path, BASE.replace(old, new, 1))
+    assert needle in message
+
+
+def test_duplicate_labels_and_syntax_errors(tmp_path):
+    twice = BASE + '\n[[strategies]]\nname = "least_squares"\n'
+    assert "label 'least_squares' is used more than once" in _error(tmp_path, twice)
+    assert "TOML syntax error" in _error(tmp_path, BASE + "\n[[strategies]\n")
+    two_scen = BASE.replace("case = 1", "case = 1\nconfig = \"x.toml\"")
+    assert "exactly one of case" in _error(tmp_path, two_scen)
+
+
+def test_paper_conditions_budgets_and_strategy_subsets(tmp_path):
+    text = """
+root_seed = 0
+n_seeds = 1
+noise_levels = [0.1]
+
+[[scenarios]]
+case = 4
+noise_levels = "paper"
+station_layouts = "paper"
+strategies = ["ls"]
+
+[[scenarios]]
+case = 5
+station_layouts = [2, [12.0, 108.0]]
+
+[[strategies]]
+name = "least_squares"
+label = "ls"
+budgets = [5, 20]
+
+[[strategies]]
+name = "differential_evolution"
+label = "de"
+"""
+    spec = load_spec(_write(tmp_path, text))
+    c4, c5 = spec.scenarios
+    assert c4.noise_levels == vehid.paper_case(4).noise_levels
+    assert c4.station_layouts == vehid.paper_case(4).station_layouts
+    assert c4.strategies == ("ls@5", "ls@20")
+    assert c5.station_layouts == (STATION_LAYOUTS[2], (12.0, 108.0))
+    assert c5.strategies == ("ls@5", "ls@20", "de")
+    assert spec.strategy("ls@20").options == {"max_nfev": 20}
+    assert spec.strategy("ls@20").budget == 20
+    assert spec.n_runs == 3 * 5 * 2 + 1 * 2 * 3
+    assert "paper\" is only allowed" in _error(
+        tmp_path, text.replace("case = 5", f"config = \"{CONFIGS / 'case5.toml'}\"\nnoise_levels "
+                               "= \"paper\"")
+    )
+
+
+def test_config_scenario_equals_paper_case_and_gives_the_same_runs(tmp_path):
+    by_case = load_spec(_write(tmp_path, BASE, "a.toml"))
+    by_config = load_spec(
+        _write(tmp_path, BASE.replace("case = 1", f"config = \"{CONFIGS / 'case1.toml'}\""),
+               "b.toml")
+    )
+    sc = by_config.scenarios[0]
+    assert sc.case is None and sc.label == "case1"
+    assert scenario_to_dict(sc.scenario) == scenario_to_dict(by_case.scenarios[0].scenario)
+    assert [t["run_key"] for t in plan_runs(by_config)] == [
+        t["run_key"] for t in plan_runs(by_case)
+    ]
+    missing = BASE.replace("case = 1", 'config = "nowhere.toml"')
+    assert "config: file not found" in _error(tmp_path, missing)
+
+
+def test_bounds_kinds(tmp_path):
+    around = load_spec(_write(tmp_path, BASE + "\n[bounds]\nkind = \"around_truth\"\n"
+                              "lower_factor = 0.8\nupper_factor = 1.25\n"))
+    space = around.scenarios[0].bounds.space(around.scenarios[0].scenario)
+    truth = vehid.paper_case(1).scenario.theta()
+    assert list(space.lower) == pytest.approx(list(0.8 * truth))
+    assert list(space.upper) == pytest.approx(list(1.25 * truth))
+    ident = CONFIGS / "case1_identify.toml"
+    from_file = load_spec(
+        _write(tmp_path, BASE + f'\n[bounds]\nkind = "config"\npath = "{ident}"\n')
+    )
+    assert from_file.scenarios[0].bounds.kind == "config"
+    bad = BASE + "\n[bounds]\nkind = \"paper\"\nlower_factor = 0.8\n"
+    assert "only used with kind = \"around_truth\"" in _error(tmp_path, bad)
+
+
+def test_spec_hash_ignores_formatting_and_follows_content(tmp_path):
+    a = load_spec(_write(tmp_path, BASE, "a.toml"))
+    b = load_spec(_write(tmp_path, "# a comment\n" + BASE.replace(" = ", "="), "b.toml"))
+    c = load_spec(_write(tmp_path, BASE.replace("n_starts = 2", "n_starts = 3"), "c.toml"))
+    assert a.spec_hash == b.spec_hash != c.spec_hash
+
+
+def test_scenario_dict_round_trip():
+    scen = vehid.paper_case(5).scenario
+    again = scenario_from_dict(scenario_to_dict(scen))
+    assert scenario_to_dict(again) == scenario_to_dict(scen)
+    with pytest.raises(ValueError, match="vehicle parameters"):
+        scenario_to_dict(scen.with_vehicles(3))
+
+
+def test_registered_strategy_is_usable_in_a_spec(tmp_path):
+    spec = load_spec(helpers.write_spec(tmp_path / "s.toml"))
+    assert spec.strategy("slow").target == "_study_helpers:SlowRandomSearch"
+    message = _error(tmp_path, BASE.replace('name = "least_squares"\noptions = { n_starts = 2 }',
+                                            f'name = "{helpers.TEST_STRATEGY}"\n'
+                                            'options = { delay = -1 }'))
+    assert "delay must be a number >= 0" in message
+
+
+@pytest.mark.parametrize("name", ["smoke.toml", "paper_table1.toml", "method_comparison.toml"])
+def test_shipped_specs_validate(name):
+    try:
+        spec = load_spec(SPECS / name)
+    except SpecError as exc:
+        if "cannot be loaded" in str(exc):
+            pytest.skip(f"a strategy module of {name} is not available yet: {exc}")
+        raise
+    assert spec.n_runs == len(plan_runs(spec)) > 0

@@ -1,0 +1,235 @@
+"""Results store and runner: resumable after a real kill, no duplicate, failures are rows."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vehid
+from vehid.experiments.runner import (
+    downsample_trace,
+    execute_run,
+    plan_runs,
+    result_interval,
+    run_seeds,
+    run_study,
+)
+from vehid.experiments.spec import load_spec
+from vehid.experiments.store import ResultStore
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _study_helpers as helpers
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _test_strategy():
+    with helpers.registered():
+        yield
+
+
+HERE = Path(__file__).parent
+
+
+
+
+# ------------------------------------------------------------------------------ store
+def _task(tmp_path: Path) -> dict:
+    spec = load_spec(helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.0,)))
+    return plan_runs(spec)[0]
+
+
+def test_store_ignores_a_second_insert_of_the_same_run(tmp_path):
+    row = execute_run(_task(tmp_path))
+    with ResultStore(tmp_path / "r.db") as store:
+        assert store.insert(row) is True
+        changed = {**row, "max_error": -1.0}
+        assert store.insert(changed) is False
+        assert store.count() == 1
+        assert store.rows()[0]["max_error"] == row["max_error"]
+        mode = store._con.execute("PRAGMA journal_mode").fetchone()[0]
+    assert mode == "wal"
+
+
+def test_store_rejects_unknown_and_missing_columns(tmp_path):
+    row = execute_run(_task(tmp_path))
+    with ResultStore(tmp_path / "r.db") as store:
+        with pytest.raises(ValueError, match="unknown column"):
+            store.insert({**row, "bogus": 1})
+        partial = dict(row)
+        del partial["spec_hash"]
+        with pytest.raises(ValueError, match="spec_hash"):
+            store.insert(partial)
+    with pytest.raises(ValueError, match="does not exist"):
+        ResultStore(tmp_path / "missing.db", create=False)
+
+
+# ------------------------------------------------------------------------------ one run
+def test_execute_run_records_truth_errors_and_seeds(tmp_path):
+    task = _task(tmp_path)
+    row = execute_run(task)
+    assert row.get("error") is None
+    truth = np.array(json.loads(row["truth_json"]))
+    est = np.array(json.loads(row["estimate_json"]))
+    errs = np.array(json.loads(row["errors_json"]))
+    np.testing.assert_allclose(errs, np.abs(est - truth) / truth * 100, rtol=1e-12)
+    assert row["max_error"] == pytest.approx(errs.max())
+    np.testing.assert_array_equal(truth, vehid.paper_case(1).scenario.theta())
+    assert row["nfev"] > 0 and row["wall_time"] > 0
+    assert (row["noise_seed"], row["strategy_seed"]) == run_seeds(
+        11, "case1", 0.0, (60.0,), 0, row["strategy_label"]
+    )
+
+
+def test_failing_run_is_a_row_and_the_study_goes_on(tmp_path):
+    extra = f"""
+[[strategies]]
+name = "{helpers.TEST_STRATEGY}"
+label = "broken"
+options = {{ fail = true }}
+"""
+    spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.0,), extra=extra)
+    db = tmp_path / "r.db"
+    summary = run_study(spec, db_path=db, workers=1, progress=False)
+    assert (summary["planned"], summary["ran"], summary["failed"]) == (3, 3, 1)
+    with ResultStore(db) as store:
+        rows = {r["strategy_label"]: r for r in store.rows()}
+    assert rows["broken"]["success"] == 0
+    assert "deliberate failure" in rows["broken"]["message"]
+    assert "Traceback" in rows["broken"]["error"]
+    assert rows["ls"]["error"] is None and rows["slow"]["error"] is None
+    again = run_study(spec, db_path=db, workers=1, progress=False)
+    assert again["ran"] == 0 and again["stored_before"] == 3
+    retried = run_study(spec, db_path=db, workers=1, progress=False, retry_errors=True)
+    assert (retried["ran"], retried["failed"]) == (1, 1)
+
+
+def test_result_interval_adapter():
+    res = vehid.IdentificationResult(x=np.array([1.0, 2.0]), fun=0.0, success=True, message="")
+    assert result_interval(res) is None
+    res.extras = {"standard_errors": np.array([0.1, 0.2])}
+    lo, hi, src = result_interval(res)
+    np.testing.assert_allclose(hi, [1.0 + 1.6448536 * 0.1, 2.0 + 1.6448536 * 0.2], rtol=1e-6)
+    assert src == "standard_errors"
+    res.extras = {"covariance": np.diag([np.nan, 1.0])}
+    assert result_interval(res) is None
+    res.extras = {"credible_interval_90": np.array([[0.5, 1.5], [1.0, 3.0]])}
+    assert result_interval(res) == ([0.5, 1.0], [1.5, 3.0], "credible_interval_90")
+    chain = np.random.default_rng(0).normal(size=(20000, 2))
+    res.extras = {"chain": chain}
+    lo, hi, _ = result_interval(res)
+    np.testing.assert_allclose(lo, [-1.645, -1.645], atol=0.05)
+    np.testing.assert_allclose(hi, [1.645, 1.645], atol=0.05)
+
+
+def test_downsample_trace_keeps_the_step_function():
+    nfev = np.arange(1, 1001, dtype=float)
+    best = 1.0 / nfev  # improves at every point
+    out = np.array(downsample_trace(np.column_stack([nfev, best]), 30))
+    assert len(out) <= 30
+    assert out[0, 0] == 1 and out[-1, 0] == 1000
+    np.testing.assert_allclose(out[:, 1], 1.0 / out[:, 0])  # kept points are exact
+    flat = np.column_stack([nfev, np.ones_like(nfev)])
+    assert downsample_trace(flat, 10) == [[1.0, 1.0], [1000.0, 1.0]]
+
+
+# ------------------------------------------------------------------------------ planning
+def test_plan_keys_are_unique_and_survive_adding_seeds(tmp_path):
+    few = plan_runs(load_spec(helpers.write_spec(tmp_path / "a.toml", n_seeds=2)))
+    more = plan_runs(load_spec(helpers.write_spec(tmp_path / "b.toml", n_seeds=3)))
+    keys_few = [t["run_key"] for t in few]
+    keys_more = [t["run_key"] for t in more]
+    assert len(set(keys_more)) == len(keys_more) == 2 * 2 * 3
+    assert set(keys_few) <= set(keys_more)
+    # every strategy of a condition sees the same noise; strategies draw their own seeds
+    by = {(t["noise"], t["seed_index"], t["strategy_label"]): t for t in more}
+    assert by[(0.05, 1, "ls")]["noise_seed"] == by[(0.05, 1, "slow")]["noise_seed"]
+    assert by[(0.05, 1, "ls")]["strategy_seed"] != by[(0.05, 1, "slow")]["strategy_seed"]
+    assert by[(0.05, 1, "ls")]["noise_seed"] != by[(0.05, 2, "ls")]["noise_seed"]
+    other_root = plan_runs(load_spec(helpers.write_spec(tmp_path / "c.toml", root_seed=12)))
+    assert not {t["run_key"] for t in other_root} & set(keys_more)
+
+
+# ------------------------------------------------------------------------------ kill + resume
+def _launch(spec: Path, db: Path, workers: int) -> subprocess.Popen:
+    code = (
+        f"import sys; sys.path.insert(0, {str(HERE)!r}); import _study_helpers as h; "
+        "h.register(); from vehid.experiments.runner import run_study; "
+        f"print(run_study({str(spec)!r}, db_path={str(db)!r}, workers={workers}, "
+        "progress=False))"
+    )
+    return subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,  # its own process group: the signal reaches its workers too
+    )
+
+
+def _count(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(db, timeout=5)
+        try:
+            return int(con.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.OperationalError:  # table not created yet
+        return 0
+
+
+def _kill_after(proc: subprocess.Popen, db: Path, n_rows: int, sig: int, timeout: float = 60):
+    t0 = time.monotonic()
+    while _count(db) < n_rows:
+        if proc.poll() is not None:
+            _, err = proc.communicate()
+            pytest.fail(f"study ended before it was interrupted: {err.decode()[-2000:]}")
+        if time.monotonic() - t0 > timeout:
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail("study made no progress")
+        time.sleep(0.02)
+    os.killpg(proc.pid, sig)
+    proc.communicate(timeout=30)
+    return proc.returncode
+
+
+def _finish(spec: Path, db: Path, workers: int) -> dict:
+    proc = _launch(spec, db, workers)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err.decode()[-3000:]
+    return eval(out.decode().strip().splitlines()[-1])  # the printed summary dict
+
+
+@pytest.mark.parametrize(
+    ("workers", "sig"), [(1, signal.SIGKILL), (2, signal.SIGINT)], ids=["kill", "ctrl-c"]
+)
+def test_interrupted_study_resumes_to_the_uninterrupted_result(tmp_path, workers, sig):
+    spec = helpers.write_spec(tmp_path / "study.toml", n_seeds=3, delay=0.25)
+    planned = {t["run_key"] for t in plan_runs(load_spec(spec))}
+    assert len(planned) == 12
+    db = tmp_path / "interrupted.db"
+    code = _kill_after(_launch(spec, db, workers), db, 3, sig)
+    assert code != 0  # it really died
+    stored = _count(db)
+    assert 3 <= stored < len(planned), f"{stored} rows: not interrupted partway"
+    summary = _finish(spec, db, workers)
+    assert summary["stored_before"] == stored
+    assert summary["ran"] == len(planned) - stored
+    with ResultStore(db) as store:
+        rows = store.rows(decode=False)
+    keys = [r["run_key"] for r in rows]
+    assert sorted(keys) == sorted(planned)  # every planned run exactly once
+    reference_db = tmp_path / "reference.db"
+    run_study(spec, db_path=reference_db, workers=1, progress=False)
+    with ResultStore(reference_db) as store:
+        reference = store.rows(decode=False)
+    assert helpers.deterministic_rows(rows) == helpers.deterministic_rows(reference)
