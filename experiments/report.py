@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .store import ResultStore
 
@@ -39,6 +40,7 @@ __all__ = [
     "TARGETS",
     "accuracy_table",
     "ert_table",
+    "fisher_crlb",
     "load_runs",
     "paper_tables",
     "summary_table",
@@ -57,6 +59,32 @@ CONDITION: tuple[str, ...] = ("scenario", "n_stations", "stations", "noise", "st
 #: ``truth``, ``names``, ``cost_form``) it returns the bound on the relative standard deviation
 #: of every parameter, % (array of shape (p,)).
 CrlbProvider = Callable[[Mapping[str, Any]], Sequence[float]]
+
+
+def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
+    """The default :data:`CrlbProvider`: vehid's Cramér–Rao bound of a condition, %.
+
+    The scenario is rebuilt from the stored JSON with the condition's stations and truth;
+    the noise level is the eq. (27) level of the condition. A noise-free condition has no
+    bound (NaN).
+    """
+    from vehid.fisher import crlb as _crlb
+
+    from .spec import scenario_from_dict
+
+    noise = float(condition["noise"])
+    truth = np.asarray(_maybe_json(condition["truth"]), dtype=np.float64)
+    if noise <= 0.0:
+        return np.full(truth.size, np.nan)
+    scenario = scenario_from_dict(_maybe_json(condition["scenario_json"]))
+    stations = _maybe_json(condition["stations"])
+    scenario = scenario.replace(stations=tuple(float(x) for x in stations))
+    res = _crlb(scenario, theta=truth, noise_level=noise)
+    return np.asarray(res.relative_std, dtype=np.float64) * 100.0
+
+
+def _maybe_json(value: Any) -> Any:
+    return json.loads(value) if isinstance(value, str) else value
 
 
 def _pandas() -> Any:

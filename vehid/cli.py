@@ -349,6 +349,59 @@ def _crlb_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- run / report
+def _run_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", metavar="SPEC.toml", help="experiment spec (see experiments/specs)")
+    p.add_argument("--db", default=None, metavar="RESULTS.db",
+                   help="results database (default: the spec's, else <spec name>.db)")
+    p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                   help="local worker processes (default: all cores; 1 runs in-process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask distributed scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="run again the stored runs that failed with an error")
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    from vehid.experiments.runner import run_study
+
+    summary = run_study(
+        args.spec, db_path=args.db, workers=args.workers, scheduler=args.scheduler,
+        progress=not args.no_progress, retry_errors=args.retry_errors,
+    )
+    print(
+        f"study {summary['study']}: {summary['planned']} planned, "
+        f"{summary['stored_before']} already stored, {summary['ran']} run now "
+        f"({summary['failed']} failed) on {summary['executor']} in "
+        f"{summary['elapsed_s']:.1f} s; results in {summary['database']}"
+    )
+    return 0
+
+
+def _report_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("db", metavar="RESULTS.db", help="database written by 'vehid run'")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for tables and figures")
+    p.add_argument("--no-figures", action="store_true", help="tables only")
+    p.add_argument("--no-crlb", action="store_true",
+                   help="skip the Cramer-Rao bound columns")
+
+
+def _report_run(args: argparse.Namespace) -> int:
+    import os
+
+    from vehid.experiments.report import fisher_crlb, write_report
+
+    if not os.path.exists(args.db):
+        raise ValueError(f"results database {args.db!r} does not exist")
+    files = write_report(
+        args.db, args.out, figures=not args.no_figures,
+        crlb=None if args.no_crlb else fisher_crlb,
+    )
+    print(f"wrote {len(files)} files to {args.out}")
+    return 0
+
+
 # ---------------------------------------------------------------------- registry and main
 #: Every subcommand, in the order of ``vehid --help``. Add new ones here.
 COMMANDS: tuple[Command, ...] = (
@@ -364,6 +417,10 @@ COMMANDS: tuple[Command, ...] = (
             _reproduce_args, _reproduce_run),
     Command("crlb", "Cramer-Rao bound, correlations and weakest direction of a scenario",
             _crlb_args, _crlb_run),
+    Command("run", "run or resume an experiment spec into a results database",
+            _run_args, _run_run),
+    Command("report", "tables (CSV, Markdown, LaTeX) and figures of a results database",
+            _report_args, _report_run),
 )
 
 
