@@ -24,7 +24,9 @@ from vehid.cases import STATION_LAYOUTS
 
 from .paper_tables import PAPER_RESULTS, PaperResult
 
-__all__ = ["Condition", "RunRecord", "conditions", "reproduce", "run_condition"]
+__all__ = [
+    "Condition", "RunRecord", "condition_crlb", "conditions", "reproduce", "run_condition",
+]
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,7 @@ class RunRecord:
     seed_index: int
     truth: np.ndarray
     result: vehid.IdentificationResult
+    cost_truth: float = float("nan")
 
     @property
     def errors(self) -> np.ndarray:
@@ -106,7 +109,17 @@ def run_condition(
     options.update(ga_options)
     strategy = vehid.get_strategy("multistage_ga", **options)
     result = strategy.identify(objective, rng=ga_rng)
-    return RunRecord(cond, seed_index, scenario.theta(), result)
+    cost_truth = objective.cost(scenario.theta())
+    return RunRecord(cond, seed_index, scenario.theta(), result, cost_truth)
+
+
+def condition_crlb(cond: Condition) -> np.ndarray:
+    """Cramér–Rao bound on the relative std of each parameter of ``cond``, % (NaN if
+    noise-free)."""
+    scenario = vehid.paper_case(cond.case).scenario.replace(stations=cond.stations)
+    if cond.noise <= 0.0:
+        return np.full(4 * scenario.n_vehicles, np.nan)
+    return np.asarray(vehid.crlb(scenario, noise_level=cond.noise).relative_std) * 100.0
 
 
 # ---------------------------------------------------------------------------------- output
@@ -126,7 +139,11 @@ def _block(records: Sequence[RunRecord]) -> list[str]:
         f"  {cond.label}: stations {list(cond.stations)} m, noise {cond.noise:.0%}, "
         f"population {cond.population_size}"
     ]
-    head = f"    {'parameter':<10}{'true':>12}{'paper':>12}{'err %':>8}{'vehid':>12}{'err %':>8}"
+    bound = condition_crlb(cond)
+    head = (
+        f"    {'parameter':<10}{'true':>12}{'paper':>12}{'err %':>8}{'vehid':>12}{'err %':>8}"
+        f"{'CRLB %':>8}"
+    )
     if multi:
         head += f"{'mean err %':>12}{'sd':>7}{'max':>7}"
     lines.append(head)
@@ -136,6 +153,7 @@ def _block(records: Sequence[RunRecord]) -> list[str]:
         row = (
             f"    {name:<10}{_fmt(truth[i]):>12}{_fmt(p_val) if paper else '-':>12}"
             f"{p_err:>8.2f}{_fmt(vals[0, i]):>12}{errs[0, i]:>8.2f}"
+            + ("       -" if np.isnan(bound[i]) else f"{bound[i]:>8.2f}")
         )
         if multi:
             e = errs[:, i]
@@ -156,6 +174,18 @@ def _block(records: Sequence[RunRecord]) -> list[str]:
         + f"; forward evaluations {int(np.mean(nfev)):,}; wall time {np.mean(wall):.2f} s"
         + (" per run" if multi else "")
     )
+    ratio = np.array([r.result.fun / r.cost_truth if r.cost_truth > 0 else np.nan
+                      for r in records])
+    if np.all(np.isfinite(ratio)):
+        verdict = (
+            "the search found a fit at least as good as the truth's: the error is the data's"
+            if np.all(ratio <= 1.0 + 1e-9)
+            else "the search stopped at a worse fit than the truth's in some run(s)"
+        )
+        lines.append(
+            f"    cost at estimate / cost at truth: {np.max(ratio):.4f}"
+            + (" (max over seeds)" if multi else "") + f" -> {verdict}"
+        )
     return lines
 
 
@@ -175,8 +205,11 @@ NOTES = (
     "    g; ours are documented in vehid.strategies.multistage_ga. Our forward model includes",
     "    the sprung-mass coupling that the printed eq. (25) drops, so noise-free data are not",
     "    bit-identical to the paper's.",
-    "  - Errors below the Cramer-Rao bound of a scenario are luck of the draw, not accuracy:",
-    "    see `vehid crlb` where available.",
+    "  - CRLB % is the Cramer-Rao bound on the relative standard deviation of any unbiased",
+    "    estimate from data like these (eq. 27 noise at the stated level). An error far below",
+    "    it in one draw is luck, not accuracy; the paper's errors sit 5-20x below the bound",
+    "    for M1 and c at every noise level, which its stated noise model cannot produce",
+    "    (see docs/guide.md).",
 )
 
 
