@@ -105,3 +105,36 @@ def test_registry_rejects_collisions_and_unregisters():
     assert "contract_tmp" in vehid.available_strategies()
     vehid.strategy.unregister_strategy("contract_tmp")
     assert "contract_tmp" not in vehid.available_strategies()
+
+
+def _option_text(key, value):
+    if isinstance(value, tuple):
+        return f"{key}=[{', '.join(str(v) for v in value)}]"
+    return f"{key}={value}"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_cli_identify_runs_every_strategy(name, problem, tmp_path, capsys):
+    import json
+
+    from vehid.cli import main
+    from vehid.io import write_measurements
+
+    scenario, measured, space = problem
+    csv = tmp_path / "m.csv"
+    write_measurements(csv, scenario.time, measured, scenario.stations)
+    cfg = tmp_path / "id.toml"
+    lo, hi = space.lower, space.upper
+    cfg.write_text(
+        "[bridge]\nspans = [36.0, 48.0, 36.0]\nE = 30e9\ndensity = 2400.0\narea = 3.46\n"
+        "inertia = 3.854\n[motion]\nspeed = 17.0\n[measurement]\nstations = [60.0]\n"
+        "[[vehicles]]\n"
+        f"unsprung_mass = [{lo[0]}, {hi[0]}]\nsprung_mass = [{lo[1]}, {hi[1]}]\n"
+        f"damping = [{lo[2]}, {hi[2]}]\nstiffness = [{lo[3]}, {hi[3]}]\n"
+    )
+    opts = [a for k, v in FAST[name].items() for a in ("--option", _option_text(k, v))]
+    argv = ["identify", str(cfg), "--measurements", str(csv), "--strategy", name, "--json"]
+    assert main([*argv, *opts]) == 0, capsys.readouterr().err
+    out = json.loads(capsys.readouterr().out)
+    assert out["strategy"] == name and out["names"] == space.names and out["nfev"] > 0
+    assert space.contains(np.array(out["x"]))
