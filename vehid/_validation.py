@@ -6,6 +6,7 @@ and says what was expected, so that a user can fix the call without reading the 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -16,6 +17,7 @@ __all__ = [
     "as_finite_array",
     "check_int",
     "check_number",
+    "check_path",
 ]
 
 
@@ -101,3 +103,13 @@ def as_finite_array(
     if nonnegative and arr.size and np.min(arr) < 0.0:
         raise ValueError(f"{name} must be >= 0 everywhere, found {float(np.min(arr))!r}")
     return arr
+
+
+def check_path(path: Any) -> str:
+    """Return ``path`` as a str file name; ValueError for anything but str / os.PathLike."""
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"path must be a str or os.PathLike, got {_show(path)}")
+    name = os.fspath(path)
+    if not isinstance(name, str):
+        raise ValueError(f"path must name a file with a str path, got {name!r}")
+    return name

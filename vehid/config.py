@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ._validation import check_path as _path_name
 from .bridge import Bridge
 from .parameters import ParameterSpace
 from .scenario import Scenario
@@ -226,15 +227,6 @@ def load_identification(path: str | os.PathLike[str]) -> tuple[Scenario, Paramet
 # ---------------------------------------------------------------------- helpers
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
-
-
-def _path_name(path: Any) -> str:
-    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
-        raise ValueError(f"path must be a str or os.PathLike, got {path!r}")
-    name = os.fspath(path)
-    if not isinstance(name, str):
-        raise ValueError(f"path must name a file with a str path, got {name!r}")
-    return name
 
 
 def _parse(name: str, raw: bytes) -> dict[str, Any]:

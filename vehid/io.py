@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validation import as_finite_array
+from ._validation import check_path as _path_name
 from .scenario import Scenario
 
 __all__ = [
@@ -56,15 +57,6 @@ class MeasurementError(ValueError):
 
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(str(message).split()))
-
-
-def _path_name(path: Any) -> str:
-    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
-        raise ValueError(f"path must be a str or os.PathLike, got {path!r}")
-    name = os.fspath(path)
-    if not isinstance(name, str):
-        raise ValueError(f"path must name a file with a str path, got {name!r}")
-    return name
 
 
 def _check_rtol(rtol: Any) -> None:
