@@ -57,3 +57,32 @@ def test_run_and_report_reject_bad_input(tmp_path, capsys):
     assert not (tmp_path / "x.db").exists()
     assert main(["report", str(tmp_path / "missing.db"), "--out", str(tmp_path)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_simulate_csv_then_identify_with_the_paper_ga(tmp_path, capsys):
+    """Issue 3: identification from a CSV written by `vehid simulate` (noise-free) <= 0.1 %."""
+    import json
+
+    csv = tmp_path / "case1.csv"
+    assert main(["simulate", str(CONFIGS / "case1.toml"), "--seed", "0", "--out", str(csv)]) == 0
+    capsys.readouterr()
+    argv = ["identify", str(CONFIGS / "case1_identify.toml"), "--measurements", str(csv),
+            "--strategy", "multistage_ga", "--seed", "0", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    truth = vehid.paper_case(1).scenario.theta()
+    err = np.abs(np.array(out["x"]) - truth) / truth
+    assert np.all(err < 1e-3), err
+
+
+def test_third_party_strategy_through_entry_points(monkeypatch):
+    from importlib.metadata import EntryPoint
+
+    import vehid.strategy as registry
+
+    ep = EntryPoint("plugin_lsq", "vehid.strategies.least_squares:LeastSquares",
+                    registry.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(registry, "entry_points", lambda group: [ep] if group == ep.group else [])
+    assert "plugin_lsq" in vehid.available_strategies()
+    strat = vehid.get_strategy("plugin_lsq", n_starts=1)
+    assert type(strat).__name__ == "LeastSquares"
