@@ -178,9 +178,11 @@ def _block(records: Sequence[RunRecord]) -> list[str]:
                       for r in records])
     if np.all(np.isfinite(ratio)):
         verdict = (
-            "the search found a fit at least as good as the truth's: the error is the data's"
+            "the estimate fits the data at least as well as the truth does, so its error "
+            "reflects the data (compare CRLB %), not a failed search"
             if np.all(ratio <= 1.0 + 1e-9)
-            else "the search stopped at a worse fit than the truth's in some run(s)"
+            else "the search stopped at a worse fit than the truth's in some run(s): "
+            "a search failure, not a limit of the data"
         )
         lines.append(
             f"    cost at estimate / cost at truth: {np.max(ratio):.4f}"
