@@ -38,6 +38,7 @@ class Condition:
     population_size: int
     noise: float
     stations: tuple[float, ...]
+    ga_options: tuple[tuple[str, Any], ...] = ()
 
     @property
     def paper(self) -> PaperResult | None:
@@ -81,8 +82,12 @@ def conditions(case: int) -> list[Condition]:
                 label = f"stations={len(layout)} noise={lvl:.0%}"
                 out.append(Condition(4, label, 30, lvl, layout))
     else:
+        # 12 parameters: the paper's 800-generation first stage (§4.2, Table 3) and a longer
+        # stagnation window; with the 1-vehicle defaults the search stops short of the
+        # optimum in some seeds (measured: cost 0.4 % above the least-squares optimum).
+        longer = (("max_generations", (800, 300)), ("stagnation_generations", 300))
         for layout in pc.station_layouts:
-            out.append(Condition(5, f"stations={len(layout)}", 60, 0.10, layout))
+            out.append(Condition(5, f"stations={len(layout)}", 60, 0.10, layout, longer))
     return out
 
 
@@ -105,7 +110,11 @@ def run_condition(
     objective = vehid.Objective(scenario, measured, vehid.ParameterSpace.from_bounds(
         pc.initial_bounds
     ))
-    options = {"population_size": cond.population_size, "string_lengths": pc.string_lengths}
+    options: dict[str, Any] = {
+        "population_size": cond.population_size,
+        "string_lengths": pc.string_lengths,
+        **dict(cond.ga_options),
+    }
     options.update(ga_options)
     strategy = vehid.get_strategy("multistage_ga", **options)
     result = strategy.identify(objective, rng=ga_rng)
@@ -135,9 +144,10 @@ def _block(records: Sequence[RunRecord]) -> list[str]:
     errs = np.array([r.errors for r in records])
     vals = np.array([r.result.x for r in records])
     multi = len(records) > 1
+    extra = "".join(f", {k} {v}" for k, v in cond.ga_options)
     lines = [
         f"  {cond.label}: stations {list(cond.stations)} m, noise {cond.noise:.0%}, "
-        f"population {cond.population_size}"
+        f"population {cond.population_size}{extra}"
     ]
     bound = condition_crlb(cond)
     head = (
