@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .store import ResultStore
 
@@ -58,7 +58,7 @@ CONDITION: tuple[str, ...] = ("scenario", "n_stations", "stations", "noise", "st
 #: A CRLB provider: given a condition (keys ``scenario_json``, ``stations``, ``noise``,
 #: ``truth``, ``names``, ``cost_form``) it returns the bound on the relative standard deviation
 #: of every parameter, % (array of shape (p,)).
-CrlbProvider = Callable[[Mapping[str, Any]], Sequence[float]]
+CrlbProvider = Callable[[Mapping[str, Any]], ArrayLike]
 
 
 def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:

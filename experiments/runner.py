@@ -49,10 +49,18 @@ from typing import Any
 import numpy as np
 
 import vehid
-from vehid import Objective, ParameterSpace, add_noise, simulate
+from vehid import Objective, ParameterSpace, add_noise, noise_sigma, simulate
 from vehid.result import IdentificationResult
 
-from .spec import StudySpec, canonical_json, load_spec, scenario_from_dict, scenario_to_dict
+from .spec import (
+    PLACEHOLDERS,
+    StudySpec,
+    canonical_json,
+    load_spec,
+    resolve_placeholders,
+    scenario_from_dict,
+    scenario_to_dict,
+)
 from .store import COLUMNS, ResultStore
 
 __all__ = [
@@ -368,7 +376,14 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     space = ParameterSpace(np.array(bounds["lower"]), np.array(bounds["upper"]))
     objective = Objective(scenario, measured, space, task["cost_form"])
     cls = _load_class(task["strategy_target"], task["strategy"])
-    strategy = cls(**_tupled(json.loads(task["options_json"])))
+    options = _tupled(json.loads(task["options_json"]))
+    if any(isinstance(v, str) and v in PLACEHOLDERS for v in options.values()):
+        if noise > 0.0:
+            options = resolve_placeholders(options, noise, noise_sigma(clean, noise))
+        else:  # noise-free records: the strategy's own default applies
+            options = {k: v for k, v in options.items() if not (isinstance(v, str)
+                                                                  and v in PLACEHOLDERS)}
+    strategy = cls(**options)
     cpu0 = time.thread_time()
     res = strategy.identify(objective, rng=np.random.default_rng(task["strategy_seed"]))
     cpu = time.thread_time() - cpu0
@@ -423,8 +438,18 @@ def _mp_context(modules: Sequence[str]) -> Any:
     return multiprocessing.get_context("spawn")
 
 
+#: Thread pools of the BLAS / OpenMP runtimes in worker processes. Each worker is one process
+#: per core already; a multi-threaded BLAS on top oversubscribes the cores (measured: least
+#: squares on Case 5 with 6 stations 12.8 s instead of 0.21 s per run with 2 workers).
+WORKER_THREAD_VARS: tuple[str, ...] = (
+    "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+)
+
+
 def _process_pool(tasks: list[dict[str, Any]], workers: int) -> Iterator[dict[str, Any]]:
     modules = sorted({t["strategy_target"].partition(":")[0] for t in tasks})
+    for var in WORKER_THREAD_VARS:  # inherited by the forkserver / spawned workers
+        os.environ.setdefault(var, "1")
     pool = ProcessPoolExecutor(workers, mp_context=_mp_context(modules))
     pending: set[Future[dict[str, Any]]] = set()
     try:

@@ -337,6 +337,23 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     )
 
 
+# ---------------------------------------------------------------------------- placeholders
+#: Option values a spec may give as strings, replaced per run by the runner: ``"$noise"`` is the
+#: run's noise level (fraction) and ``"$sigma"`` the eq. (27) noise standard deviation of the
+#: run's noise-free record (m/s²). They let a filter or a sampler be told the noise of each
+#: condition (e.g. ``options = { noise_level = "$noise" }``). On a noise-free condition the
+#: option is dropped, so the strategy's default applies.
+PLACEHOLDERS: tuple[str, ...] = ("$noise", "$sigma")
+
+
+def resolve_placeholders(
+    options: Mapping[str, Any], noise: float, sigma: float
+) -> dict[str, Any]:
+    """Options with ``"$noise"`` / ``"$sigma"`` replaced by the given values."""
+    values = {"$noise": float(noise), "$sigma": float(sigma)}
+    return {k: values.get(v, v) if isinstance(v, str) else v for k, v in options.items()}
+
+
 # ---------------------------------------------------------------------------- loading
 def load_spec(path: str | os.PathLike[str]) -> StudySpec:
     """Load and validate an experiment spec.
@@ -617,7 +634,7 @@ class _Loader:
                 opts[budget_option] = budget
                 var_label = f"{label}@{budget}"
             try:
-                cls(**opts)
+                cls(**resolve_placeholders(opts, 0.05, 1.0))  # representative values
             except (ValueError, TypeError) as exc:
                 raise self.error(
                     f"{loc} options", f"strategy {name!r} ({var_label}) rejects its options: {exc}"

@@ -198,7 +198,7 @@ def test_registered_strategy_is_usable_in_a_spec(tmp_path):
     assert "delay must be a number >= 0" in message
 
 
-@pytest.mark.parametrize("name", ["smoke.toml", "paper_table1.toml", "method_comparison.toml"])
+@pytest.mark.parametrize("name", sorted(p.name for p in SPECS.glob("*.toml")))
 def test_shipped_specs_validate(name):
     try:
         spec = load_spec(SPECS / name)
@@ -207,3 +207,23 @@ def test_shipped_specs_validate(name):
             pytest.skip(f"a strategy module of {name} is not available yet: {exc}")
         raise
     assert spec.n_runs == len(plan_runs(spec)) > 0
+
+
+def test_noise_placeholders_reach_the_strategy(tmp_path):
+    from vehid.experiments.runner import _identify, plan_runs
+    from vehid.experiments.spec import resolve_placeholders
+
+    assert resolve_placeholders({"a": "$noise", "b": "$sigma", "c": "x"}, 0.1, 2.0) == {
+        "a": 0.1, "b": 2.0, "c": "x"}
+    spec_file = tmp_path / "ph.toml"
+    spec_file.write_text(
+        'name = "ph"\nroot_seed = 1\nn_seeds = 1\nnoise_levels = [0.0, 0.10]\n'
+        '[bounds]\nkind = "around_truth"\nlower_factor = 0.8\nupper_factor = 1.25\n'
+        '[[scenarios]]\ncase = 1\noverrides = { n_steps = 60 }\n'
+        '[[strategies]]\nname = "ekf"\noptions = { noise_level = "$noise", n_passes = 1 }\n'
+    )
+    tasks = plan_runs(load_spec(spec_file))
+    assert len(tasks) == 2
+    for task in tasks:
+        out = _identify(task)  # runs: "$noise" became a number (or was dropped at 0 noise)
+        assert out["nfev"] > 0
