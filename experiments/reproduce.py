@@ -82,10 +82,12 @@ def conditions(case: int) -> list[Condition]:
                 label = f"stations={len(layout)} noise={lvl:.0%}"
                 out.append(Condition(4, label, 30, lvl, layout))
     else:
-        # 12 parameters: the paper's 800-generation first stage (§4.2, Table 3) and a longer
-        # stagnation window; with the 1-vehicle defaults the search stops short of the
-        # optimum in some seeds (measured: cost 0.4 % above the least-squares optimum).
-        longer = (("max_generations", (800, 300)), ("stagnation_generations", 300))
+        # 12 parameters: the paper's 800-generation first stage (§4.2, Table 3) with a longer
+        # stagnation window, then shorter (150-generation) later stages, of which the default
+        # max_stages gives 24 here. Measured over 6 GA x 3 noise seeds x both layouts: eq. 30
+        # cost within 0.01 % of the least-squares optimum in 36/36 runs, ~10 s per run (see
+        # vehid.strategies.multistage_ga, "edge_growth").
+        longer = (("max_generations", (800, 150)), ("stagnation_generations", 300))
         for layout in pc.station_layouts:
             out.append(Condition(5, f"stations={len(layout)}", 60, 0.10, layout, longer))
     return out

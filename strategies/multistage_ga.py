@@ -9,7 +9,8 @@ has not improved for ``stagnation_generations`` generations or after its maximum
 generations.
 
 Stage ``s >= 2`` searches the domain of eq. (33), ``x_{s-1} * (C_l, C_u)`` around the previous
-stage's best. The run stops when two consecutive stage estimates agree within
+stage's best, widened for a parameter whose estimate sits at an end of its domain (``edge_growth``,
+an extension, see below). The run stops when two consecutive stage estimates agree within
 ``stage_tolerance`` (relative, every parameter) or after ``max_stages`` stages.
 
 Choices the paper leaves open (measured on Case 1, noise-free, 24 seeds; see the report)
@@ -26,6 +27,43 @@ Choices the paper leaves open (measured on Case 1, noise-free, 24 seeds; see the
 - ``stage_tolerance = 2e-4``: with 1e-3 two consecutive stages sometimes agreed while still
   0.1-0.3 % from the truth (the GA of the later stage found nothing better).
 - Default sharing radius ``SHARING_RADIUS / n_params`` (= Carroll's 0.1 for one vehicle).
+
+Extension: growing the domain of a sliding parameter (``edge_growth``)
+----------------------------------------------------------------------
+Diagnosis (the paper's Case 5: three vehicles, 12 parameters, 10 % noise, N_pop = 60; data as
+in ``vehid reproduce --case 5``, references from ``least_squares`` with 16 starts). Stage 1
+always lands in the basin of the least-squares optimum (a local least-squares polish from any
+stage-1 estimate reaches it), but 9-40 % above its cost and along a flat valley: single
+parameters sit at 0-2.6 times their optimum (an unsprung mass at 0.02-0.12 times is typical).
+Neither the coding (the stage-1 grid point nearest the optimum costs 1.0006 times the
+optimum) nor sharing (off or ``sigma_share = 0.01``: stage-1 costs 1.01-1.34 instead of
+1.09-1.42, deviations as large) is the cause. Eq. (33) boxes are relative, so a parameter
+stuck at a tenth of its optimum gets a box a tenth as wide in absolute terms: with ±10 % it
+needs ~25 stages to travel, and inside such a box the cost hardly changes, so the GA's best
+does not even reach the box's edge and ``hold_on_edge`` rarely fires. Runs ended 0.1-6 %
+above the optimum in 13 of 36 runs (6 GA seeds x 2 layouts x 3 noise seeds, 800/300
+generations, 12 stages; 22 of 36 with the default 300/150). A straight line from such an end
+point to the optimum descends monotonically: it is a slow search, not a local minimum.
+
+Fix (a trust-region rule; the paper: "C_l and C_u may be varied at different stages"): a
+parameter whose stage estimate lies within ``slide_fraction`` (0.15) of either end of its
+domain is *sliding*, and its next domain is the eq. (33) one widened to at least
+``edge_growth`` (2) times its current width, centred on the estimate (clipped to the
+objective's bounds). Repeated slides grow the box geometrically, so any distance is covered
+in a few stages; once the estimate lands inside, eq. (33) narrows it again. Ends that are
+ends of the objective's bounds count too: an estimate pinned near 0 by a coarse stage 1 is a
+parameter the stage did not resolve, and eq. (33) around it would collapse the box. Every
+other parameter follows eq. (33). Measured after the fix (same 36 runs, failure = eq. 30
+cost more than 0.1 % above the optimum's): 0 of 36, worst 1.0000 times the optimum, both with
+800/150 generations (~10 s per run) and with the defaults (300/150, ~9 s); 24 stages. Case 1
+is unchanged (24 seeds, noise-free: worst error 0.030 % vs 0.034 % before), and so are
+Cases 3-4 (6 GA x 2 noise seeds each); Case 2 with N_pop = 5 goes from 6/12 to 0/12 failures.
+``edge_growth = 1`` restores the plain eq. (33) schedule.
+
+The default ``max_stages`` scales with the problem (``max(12, 2 n_params)``: 12 for one
+vehicle, 24 for three): the 12-parameter valley needs more, shorter stages; with 12 stages
+the defaults plus ``edge_growth`` still left 1 of 36 runs 0.16 % short. More stages alone
+(24 x 150 generations, no growth) changed nothing: 7 of 12 runs still failed.
 
 Order of the fitness transformations
 ------------------------------------
@@ -60,7 +98,13 @@ from vehid.strategy import Strategy
 
 from . import ga_operators as ops
 
-__all__ = ["DEFAULT_STAGE_COEFFICIENTS", "EDGE_FRACTION", "SHARING_RADIUS", "MultiStageGA"]
+__all__ = [
+    "DEFAULT_STAGE_COEFFICIENTS",
+    "EDGE_FRACTION",
+    "SHARING_RADIUS",
+    "SLIDE_FRACTION",
+    "MultiStageGA",
+]
 
 #: (C_l, C_u) of eq. (33) for stages 2, 3, ...; the paper gives 0.9/1.1 and 0.95/1.05 (Table 2);
 #: the later pairs continue the narrowing. The last pair repeats for further stages.
@@ -84,6 +128,14 @@ SHARING_RADIUS = 0.4
 #: A stage estimate this close to an inner end of its domain (as a fraction of the width)
 #: counts as "on the edge" for ``hold_on_edge``.
 EDGE_FRACTION = 0.05
+
+#: Default ``slide_fraction``: a parameter whose stage estimate lies this close to either end of
+#: its domain (as a fraction of the width) is sliding, and ``edge_growth`` widens its next domain.
+SLIDE_FRACTION = 0.15
+
+#: Default ``max_stages`` is ``max(MIN_STAGES, STAGES_PER_PARAMETER * n_params)``.
+MIN_STAGES = 12
+STAGES_PER_PARAMETER = 2
 
 
 @dataclass
@@ -140,8 +192,17 @@ class MultiStageGA(Strategy):
         Reuse the current coefficients instead of moving on to the next pair when the stage
         estimate lies within ``EDGE_FRACTION`` of an end of its domain that is not an end of
         the objective's bounds.
-    max_stages : int
-        Upper limit on the number of stages, >= 1.
+    edge_growth : float
+        >= 1. A parameter whose stage estimate lies within ``slide_fraction`` of either end
+        of its domain gets a next domain at least ``edge_growth`` times as wide as its
+        current one, centred on the estimate (an extension; see the module notes). 1 gives
+        plain eq. (33).
+    slide_fraction : float
+        In (0, 0.5): the edge zone, as a fraction of the domain width, that makes a
+        parameter "sliding" for ``edge_growth`` (default ``SLIDE_FRACTION`` = 0.15).
+    max_stages : int or None
+        Upper limit on the number of stages, >= 1; None gives ``max(12, 2 n_params)``
+        (12 for one vehicle, 24 for three).
     stage_tolerance : float
         The run stops when every parameter of a stage estimate differs from the previous
         stage's by at most this fraction of it, >= 0.
@@ -152,7 +213,8 @@ class MultiStageGA(Strategy):
     Notes
     -----
     ``nit`` counts generations over all stages. ``history`` holds one dict per stage (stage,
-    c_low, c_high, bounds, x, cost, generations, stop, relative_change, nfev so far).
+    c_low, c_high, bounds, grown, x, cost, generations, stop, relative_change, nfev so far;
+    ``grown`` lists the parameters whose domain ``edge_growth`` widened for that stage).
     ``extras`` holds ``stage1_best_x`` / ``stage1_best_cost`` (best of each generation of
     stage 1, like the paper's Table 3), ``best_cost_per_generation`` (one array per stage),
     ``stage_x``, ``stage_cost`` and ``cached_evaluations``. The returned estimate is the stage
@@ -176,7 +238,9 @@ class MultiStageGA(Strategy):
     c_mult: float = 2.0
     stage_coefficients: Sequence[tuple[float, float]] = DEFAULT_STAGE_COEFFICIENTS
     hold_on_edge: bool = True
-    max_stages: int = 12
+    edge_growth: float = 2.0
+    slide_fraction: float = SLIDE_FRACTION
+    max_stages: int | None = None
     stage_tolerance: float = 2e-4
     initial_bounds: ParameterSpace | Sequence[Sequence[float]] | None = None
 
@@ -200,7 +264,12 @@ class MultiStageGA(Strategy):
         if check_number("c_mult", self.c_mult) <= 1.0:
             raise ValueError(f"c_mult must be > 1, got {self.c_mult!r}")
         self._set("stage_coefficients", self._check_coefficients(self.stage_coefficients))
-        check_int("max_stages", self.max_stages, minimum=1)
+        if check_number("edge_growth", self.edge_growth) < 1.0:
+            raise ValueError(f"edge_growth must be >= 1, got {self.edge_growth!r}")
+        if not 0.0 < check_number("slide_fraction", self.slide_fraction) < 0.5:
+            raise ValueError(f"slide_fraction must lie in (0, 0.5), got {self.slide_fraction!r}")
+        if self.max_stages is not None:
+            check_int("max_stages", self.max_stages, minimum=1)
         check_number("stage_tolerance", self.stage_tolerance, nonnegative=True)
         if self.initial_bounds is not None and not isinstance(self.initial_bounds, ParameterSpace):
             try:
@@ -257,6 +326,12 @@ class MultiStageGA(Strategy):
             return g
         return int(g[min(stage, len(g)) - 1])
 
+    def stages_for(self, n_params: int) -> int:
+        """``max_stages``, or by default ``max(12, 2 n_params)``."""
+        if self.max_stages is not None:
+            return int(self.max_stages)
+        return max(MIN_STAGES, STAGES_PER_PARAMETER * n_params)
+
     def sharing_radius(self, n_params: int) -> float:
         """``sigma_share``, or by default ``SHARING_RADIUS / n_params`` (Carroll's 0.1 for
         one vehicle)."""
@@ -304,6 +379,30 @@ class MultiStageGA(Strategy):
         lo = np.maximum(np.minimum(ref.lower, center - step), outer.lower)
         hi = np.minimum(np.maximum(ref.upper, center + step), outer.upper)
         return ParameterSpace(lo, hi)
+
+    @staticmethod
+    def _grow(
+        new: ParameterSpace,
+        domain: ParameterSpace,
+        center: NDArray[np.float64],
+        sliding: NDArray[np.bool_],
+        growth: float,
+        outer: ParameterSpace,
+    ) -> ParameterSpace:
+        """``new`` widened, for the ``sliding`` parameters, to at least ``growth`` times the
+        width of ``domain`` centred on ``center``, clipped to ``outer``."""
+        half = 0.5 * growth * domain.width
+        lo = np.where(sliding, np.maximum(np.minimum(new.lower, center - half), outer.lower),
+                      new.lower)
+        hi = np.where(sliding, np.minimum(np.maximum(new.upper, center + half), outer.upper),
+                      new.upper)
+        return ParameterSpace(lo, hi)
+
+    def _sliding(self, run: _Stage) -> NDArray[np.bool_]:
+        """(n_params,) True where the stage's best lies within ``slide_fraction`` of an end of
+        its domain (either end, see the module notes)."""
+        f = self.slide_fraction
+        return (run.position <= f) | (run.position >= 1.0 - f)
 
     # ------------------------------------------------------------------ one generation
     def _evaluate(
@@ -422,13 +521,21 @@ class MultiStageGA(Strategy):
         stages: list[_Stage] = []
         converged = False
         schedule = 0  # index into stage_coefficients
-        for stage in range(1, self.max_stages + 1):
+        max_stages = self.stages_for(outer.n_params)
+        for stage in range(1, max_stages + 1):
             coeffs: tuple[float, float] | None = None
+            grown: list[int] = []
             if stage > 1:
-                if stage > 2 and not (self.hold_on_edge and self._slid(stages[-1], domain, outer)):
+                prev = stages[-1]
+                if stage > 2 and not (self.hold_on_edge and self._slid(prev, domain, outer)):
                     schedule += 1
                 coeffs = self.stage_coefficients[min(schedule, len(self.stage_coefficients) - 1)]
-                domain = self._refine(domain, stages[-1].x, coeffs, outer, lengths)
+                new = self._refine(domain, prev.x, coeffs, outer, lengths)
+                if self.edge_growth > 1.0:
+                    sliding = self._sliding(prev)
+                    grown = [int(i) for i in np.flatnonzero(sliding)]
+                    new = self._grow(new, domain, prev.x, sliding, self.edge_growth, outer)
+                domain = new
             run = self._run_stage(objective, domain, lengths, self.generations_for(stage), rng)
             change = self._relative_change(run.x, stages[-1].x, outer) if stages else None
             stages.append(run)
@@ -438,6 +545,7 @@ class MultiStageGA(Strategy):
                     "c_low": None if coeffs is None else coeffs[0],
                     "c_high": None if coeffs is None else coeffs[1],
                     "bounds": domain.bounds,
+                    "grown": grown,
                     "x": run.x.copy(),
                     "cost": run.cost,
                     "generations": run.generations,
@@ -449,7 +557,7 @@ class MultiStageGA(Strategy):
             if change is not None and change <= self.stage_tolerance:
                 converged = True
                 break
-        return self._result(stages, history, converged)
+        return self._result(stages, history, converged, max_stages)
 
     @staticmethod
     def _slid(run: _Stage, domain: ParameterSpace, outer: ParameterSpace) -> bool:
@@ -468,7 +576,7 @@ class MultiStageGA(Strategy):
         return float(np.max(np.abs(x - prev) / denom))
 
     def _result(
-        self, stages: list[_Stage], history: list[dict[str, Any]], converged: bool
+        self, stages: list[_Stage], history: list[dict[str, Any]], converged: bool, max_stages: int
     ) -> IdentificationResult:
         costs = np.array([s.cost for s in stages])
         best = int(np.argmin(costs))
@@ -478,7 +586,7 @@ class MultiStageGA(Strategy):
                 f"stages {n - 1} and {n} agree within stage_tolerance={self.stage_tolerance:g}"
             )
         else:
-            message = f"max_stages={self.max_stages} reached before two stages agreed"
+            message = f"max_stages={max_stages} reached before two stages agreed"
         if best != n - 1:
             message += f"; returning stage {best + 1}, whose cost is lowest"
         return IdentificationResult(

@@ -4,9 +4,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 import vehid
 from vehid.cases import INITIAL_BOUNDS
+from vehid.experiments import reproduce
 from vehid.strategies.multistage_ga import DEFAULT_STAGE_COEFFICIENTS, MultiStageGA
 
 #: A cheap configuration for behaviour tests (not for accuracy).
@@ -80,6 +82,31 @@ def test_elitism_best_of_each_generation_never_gets_worse(case1_result):
     _, res = case1_result
     for costs in res.extras["best_cost_per_generation"]:
         assert np.all(np.diff(costs) <= 0.0)
+
+
+def test_case5_six_stations_reaches_the_least_squares_optimum():
+    # The data and GA stream of `vehid reproduce --case 5` (six stations, root seed 0) with
+    # its Case 5 options. Before `edge_growth` this run stopped 1.5 % above the optimum's
+    # cost, worse than the truth's fit (an unsprung mass stuck at a quarter of its value).
+    index = 1
+    cond = reproduce.conditions(5)[index]
+    assert len(cond.stations) == 6
+    pc = vehid.paper_case(5)
+    scenario = pc.scenario.replace(stations=cond.stations)
+    noise_rng, ga_rng = reproduce._seeds(0, 5, index, 0)
+    measured = vehid.add_noise(vehid.simulate(scenario).acceleration, cond.noise, noise_rng)
+    obj = vehid.Objective(scenario, measured)
+    res = MultiStageGA(population_size=cond.population_size, **dict(cond.ga_options)).identify(
+        obj, rng=ga_rng
+    )
+    # Reference: Gauss-Newton (scipy trust-region least squares) from the truth.
+    truth = scenario.theta()
+    bounds = (obj.space.lower, obj.space.upper)
+    ref = least_squares(obj.residual, truth, x_scale=truth, bounds=bounds)
+    optimum = obj.cost(ref.x)
+    assert optimum < obj.cost(truth)
+    assert res.fun <= 1.001 * optimum, f"cost / optimum = {res.fun / optimum:.5f}"
+    assert res.wall_time < 30.0
 
 
 # ---------------------------------------------------------------------- operators in the loop
@@ -199,6 +226,69 @@ def test_hold_on_edge_keeps_the_width_while_the_estimate_slides(case1):
     assert held.history[0]["bounds"] == bounds
 
 
+def test_sliding_parameter_gets_a_domain_twice_as_wide_centred_on_its_estimate(case1):
+    # As above: M1 searched in (2000, 3500) kg, truth 4800 kg. The stage-2 estimate ends at
+    # the upper end of its domain, so with edge_growth=2 stage 3 searches twice that width
+    # around it; with edge_growth=1 stage 3 is plain eq. (33).
+    bounds = [(2000.0, 3500.0), *INITIAL_BOUNDS[1:]]
+    kw = {
+        "initial_bounds": bounds,
+        "max_generations": (60, 40),
+        "max_stages": 3,
+        "stage_tolerance": 0.0,
+    }
+    grown = MultiStageGA(edge_growth=2.0, **kw).identify(_objective(case1), rng=0)
+    plain = MultiStageGA(edge_growth=1.0, **kw).identify(_objective(case1), rng=0)
+    lo2, hi2 = grown.history[1]["bounds"][0]
+    x2 = grown.history[1]["x"][0]
+    assert x2 >= hi2 - 0.15 * (hi2 - lo2)  # sliding
+    assert 0 in grown.history[2]["grown"]
+    lo3, hi3 = grown.history[2]["bounds"][0]
+    assert lo3 == pytest.approx(x2 - (hi2 - lo2))
+    assert hi3 == pytest.approx(x2 + (hi2 - lo2))
+    assert all(h["grown"] == [] for h in plain.history)
+    np.testing.assert_allclose(plain.history[2]["bounds"][0], [0.9 * x2, 1.1 * x2])
+    # The widened domain lets M1 move further towards the truth than eq. (33) allows.
+    assert grown.history[2]["x"][0] > 1.1 * x2 >= plain.history[2]["x"][0]
+
+
+def test_grow_widens_only_sliding_parameters_centred_and_clipped():
+    outer = vehid.ParameterSpace([0.0, 0.0, 0.0, 0.0], [100.0, 100.0, 100.0, 100.0])
+    domain = vehid.ParameterSpace([10.0, 40.0, 1.0, 90.0], [20.0, 60.0, 3.0, 99.0])
+    new = vehid.ParameterSpace([18.0, 45.0, 0.9, 92.0], [22.0, 55.0, 1.1, 100.0])
+    center = np.array([20.0, 50.0, 1.0, 98.0])
+    sliding = np.array([True, False, True, True])
+    out = MultiStageGA._grow(new, domain, center, sliding, 2.0, outer)
+    # 20 -/+ 10; not sliding; clipped at 0 and 1 + 2; 98 - 9 and clipped at 100
+    np.testing.assert_allclose(out.lower, [10.0, 45.0, 0.0, 89.0])
+    np.testing.assert_allclose(out.upper, [30.0, 55.0, 3.0, 100.0])
+    # growth ~1: at least the current width centred on the estimate, never narrower than new
+    same = MultiStageGA._grow(new, domain, center, sliding, 1.0 + 1e-12, outer)
+    np.testing.assert_allclose(same.lower, [15.0, 45.0, 0.0, 92.0])
+    np.testing.assert_allclose(same.upper, [25.0, 55.0, 2.0, 100.0])
+
+
+def test_sliding_means_within_slide_fraction_of_either_end():
+    from vehid.strategies.multistage_ga import _Stage
+
+    run = _Stage(
+        x=np.zeros(5), cost=0.0, generations=1, stop="", best_x=np.zeros((1, 5)),
+        best_cost=np.zeros(1), cached=0, position=np.array([0.0, 0.1, 0.5, 0.86, 1.0]),
+    )
+    np.testing.assert_array_equal(
+        MultiStageGA()._sliding(run), [True, True, False, True, True]
+    )
+    np.testing.assert_array_equal(
+        MultiStageGA(slide_fraction=0.05)._sliding(run), [True, False, False, False, True]
+    )
+
+
+def test_default_max_stages_scales_with_the_number_of_parameters():
+    assert MultiStageGA().stages_for(4) == 12
+    assert MultiStageGA().stages_for(12) == 24
+    assert MultiStageGA(max_stages=5).stages_for(12) == 5
+
+
 def test_refine_is_eq33_widened_near_zero_and_clipped():
     outer = vehid.ParameterSpace([0.0, 0.0, 0.0, 0.0], [10.0, 10.0, 10.0, 10.0])
     domain = vehid.ParameterSpace([0.0, 0.0, 0.0, 0.0], [10.0, 10.0, 10.0, 10.0])
@@ -269,6 +359,10 @@ def test_sequences_are_stored_as_tuples():
         ({"stage_coefficients": ((1.1, 0.9),)}, r"stage_coefficients\[0\]"),
         ({"stage_coefficients": ((0.9, 1.1, 1.2),)}, r"stage_coefficients\[0\]"),
         ({"max_stages": 0}, "max_stages"),
+        ({"edge_growth": 0.5}, "edge_growth"),
+        ({"edge_growth": "2"}, "edge_growth"),
+        ({"slide_fraction": 0.0}, "slide_fraction"),
+        ({"slide_fraction": 0.5}, "slide_fraction"),
         ({"stage_tolerance": -1e-3}, "stage_tolerance"),
         ({"initial_bounds": [(1.0, 0.0)] * 4}, "initial_bounds"),
     ],
