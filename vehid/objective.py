@@ -127,11 +127,13 @@ class Objective:
 
     # ------------------------------------------------------------------ model evaluations
     def predict_batch(self, thetas: Any) -> NDArray[np.float64]:
-        """Model accelerations for a batch, shape (m, Q, n_steps + 1). Counts m evaluations."""
-        arr = self.space.check(thetas, "thetas")
-        if arr.ndim == 1:
-            arr = arr[None, :]
-        phys = self.space.physical(arr)
+        """Model accelerations for a batch, shape (m, Q, n_steps + 1). Counts m evaluations.
+
+        This is the one model hook: every other view (residual, cost, log-likelihood) calls
+        it, so a subclass that replaces the model overrides only this method.
+        """
+        arr = self._batch(thetas)
+        phys = self.space._physical(arr)
         t0 = time.perf_counter()
         out = _run_batch(self.scenario, phys)
         self.model_time += time.perf_counter() - t0
@@ -145,35 +147,41 @@ class Objective:
 
     def residual_batch(self, thetas: Any) -> NDArray[np.float64]:
         """Model minus measurement, flattened per candidate, shape (m, Q (n_steps + 1))."""
-        pred = self.predict_batch(thetas)
+        return self._residual(self._batch(thetas))
+
+    def residual(self, theta: Any) -> NDArray[np.float64]:
+        """Model minus measurement for one vector, shape (Q (n_steps + 1),)."""
+        return self._residual(self._one(theta))[0]
+
+    def cost_batch(self, thetas: Any, form: CostForm | None = None) -> NDArray[np.float64]:
+        """Cost of each candidate, shape (m,); ``form`` overrides :attr:`cost_form`."""
+        return self._cost(self._batch(thetas), self._form(form))
+
+    def cost(self, theta: Any, form: CostForm | None = None) -> float:
+        """Cost of one vector (to be minimised)."""
+        return float(self._cost(self._one(theta), self._form(form))[0])
+
+    # the private views take a validated array of shape (m, n_params)
+    def _residual(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+        pred = self.predict_batch(arr)
         res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
         self._record(self._cost_from_residual(res, self.cost_form))
         return res
 
-    def residual(self, theta: Any) -> NDArray[np.float64]:
-        """Model minus measurement for one vector, shape (Q (n_steps + 1),)."""
-        return self.residual_batch(self._one(theta))[0]
-
-    def cost_batch(self, thetas: Any, form: CostForm | None = None) -> NDArray[np.float64]:
-        """Cost of each candidate, shape (m,); ``form`` overrides :attr:`cost_form`."""
-        form = self._form(form)
-        pred = self.predict_batch(thetas)
+    def _cost(self, arr: NDArray[np.float64], form: CostForm) -> NDArray[np.float64]:
+        pred = self.predict_batch(arr)
         res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
         cost = self._cost_from_residual(res, form)
         if form == self.cost_form:
             self._record(cost)
         return cost
 
-    def cost(self, theta: Any, form: CostForm | None = None) -> float:
-        """Cost of one vector (to be minimised)."""
-        return float(self.cost_batch(self._one(theta), form)[0])
-
     def log_likelihood_batch(self, thetas: Any, sigma: Any) -> NDArray[np.float64]:
         """Gaussian log-likelihood of i.i.d. noise with standard deviation ``sigma`` (m/s²).
 
         ``sigma`` is a scalar or an array of shape (m,) (one per candidate).
         """
-        res = self.residual_batch(thetas)
+        res = self._residual(self._batch(thetas))
         sig = np.broadcast_to(as_finite_array("sigma", sigma, positive=True), res.shape[:1])
         sse = np.einsum("ij,ij->i", res, res)
         n = res.shape[1]
@@ -182,9 +190,13 @@ class Objective:
     def log_likelihood(self, theta: Any, sigma: float) -> float:
         """Gaussian log-likelihood of one vector."""
         check_number("sigma", sigma, positive=True)
-        return float(self.log_likelihood_batch(self._one(theta), sigma)[0])
+        return float(self.log_likelihood_batch(self._one(theta)[0], sigma)[0])
 
     # ------------------------------------------------------------------ helpers
+    def _batch(self, thetas: Any) -> NDArray[np.float64]:
+        arr = self.space.check(thetas, "thetas")
+        return arr[None, :] if arr.ndim == 1 else arr
+
     def _one(self, theta: Any) -> NDArray[np.float64]:
         arr = self.space.check(theta)
         if arr.ndim != 1:
@@ -201,7 +213,7 @@ class Objective:
     def _cost_from_residual(self, res: NDArray[np.float64], form: str) -> NDArray[np.float64]:
         if form == "sse":
             return np.einsum("ij,ij->i", res, res)
-        per_station = res.reshape(res.shape[0], self.scenario.n_stations, -1)
+        per_station = res.reshape(res.shape[0], self.measured.shape[0], -1)
         return np.sqrt(np.einsum("iqk,iqk->iq", per_station, per_station)).sum(axis=1)
 
     def _record(self, cost: NDArray[np.float64]) -> None:

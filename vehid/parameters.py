@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -108,7 +109,7 @@ class ParameterSpace:
     def width(self) -> NDArray[np.float64]:
         return self.upper - self.lower
 
-    @property
+    @cached_property
     def mass_floor(self) -> float:
         """Smallest mass handed to the forward model, kg (1e-9 of the largest mass bound)."""
         masses = self.upper.reshape(-1, 4)[:, :2]
@@ -139,7 +140,11 @@ class ParameterSpace:
 
         Raises ValueError for a negative damping or stiffness (outside any valid bounds).
         """
-        arr = np.array(self.check(theta), dtype=np.float64, copy=True, order="C")
+        return self._physical(self.check(theta))
+
+    def _physical(self, checked: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`physical` of an array already validated by :meth:`check`."""
+        arr = np.array(checked, dtype=np.float64, copy=True, order="C")
         view = arr.reshape(*arr.shape[:-1], -1, 4)
         np.maximum(view[..., :2], self.mass_floor, out=view[..., :2])
         if view[..., 2:].min() < 0.0:
