@@ -55,6 +55,7 @@ from vehid.result import IdentificationResult
 from .spec import (
     PLACEHOLDERS,
     StudySpec,
+    _tupled,
     canonical_json,
     load_spec,
     resolve_placeholders,
@@ -216,14 +217,6 @@ def _load_class(target: str, name: str) -> type[vehid.Strategy]:
 
         return strategy_class(name)
     return obj
-
-
-def _tupled(value: Any) -> Any:
-    if isinstance(value, list):
-        return tuple(_tupled(v) for v in value)
-    if isinstance(value, dict):
-        return {k: _tupled(v) for k, v in value.items()}
-    return value
 
 
 def _finite_list(values: Any) -> list[float] | None:

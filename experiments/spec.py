@@ -58,6 +58,7 @@ import numpy as np
 from vehid import ParameterSpace, Scenario, paper_case
 from vehid.bridge import Bridge
 from vehid.cases import STATION_LAYOUTS
+from vehid.config import ConfigError
 from vehid.strategy import strategy_class
 from vehid.vehicle import Vehicle
 
@@ -91,25 +92,12 @@ _COST_FORMS = ("eq30", "sse")
 _BRIDGE_PROPS = ("E", "density", "area", "inertia")
 
 
-class SpecError(ValueError):
+class SpecError(ConfigError):
     """An experiment spec that cannot be run; the message is one line.
 
-    Attributes
-    ----------
-    path : str
-        The spec file.
-    location : str
-        Table and key, e.g. ``"[[strategies]] #2 options"`` (empty for file-level problems).
-    problem : str
-        What is wrong and what was expected.
+    Same fields as :class:`vehid.config.ConfigError` (``path``, ``location`` such as
+    ``"[[strategies]] #2 options"``, ``problem``); a ValueError.
     """
-
-    def __init__(self, path: str, location: str, problem: str) -> None:
-        self.path = path
-        self.location = location
-        self.problem = " ".join(str(problem).split())
-        where = f"{path}: {location}: " if location else f"{path}: "
-        super().__init__(" ".join((where + self.problem).split()))
 
 
 # ---------------------------------------------------------------------------- spec types
