@@ -36,6 +36,7 @@ import importlib
 import json
 import math
 import os
+import signal
 import socket
 import sys
 import time
@@ -439,12 +440,46 @@ WORKER_THREAD_VARS: tuple[str, ...] = (
 )
 
 
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group, but only the parent acts on
+    it (it stores what finished, then stops its workers in :func:`_stop_workers`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_workers(pool: ProcessPoolExecutor, processes: Mapping[int, Any]) -> None:
+    """Shut a pool down without waiting for its queued or running work, and end its workers.
+
+    ``shutdown(wait=False)`` alone leaves the executor's manager thread to join the workers at
+    interpreter exit, which can hang when a worker was killed or interrupted holding a queue
+    lock (seen in CI: the study process never exited after Ctrl-C). Terminating the workers
+    first lets the manager thread see their sentinels and finish. (Python 3.14's
+    ``ProcessPoolExecutor.terminate_workers`` does the same.)
+    """
+    workers = list(processes.values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in workers:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in workers:
+        proc.join(timeout=5.0)
+        if proc.is_alive():  # pragma: no cover - a worker that ignores SIGTERM
+            proc.kill()
+            proc.join(timeout=5.0)
+
+
 def _process_pool(tasks: list[dict[str, Any]], workers: int) -> Iterator[dict[str, Any]]:
     modules = sorted({t["strategy_target"].partition(":")[0] for t in tasks})
     for var in WORKER_THREAD_VARS:  # inherited by the forkserver / spawned workers
         os.environ.setdefault(var, "1")
-    pool = ProcessPoolExecutor(workers, mp_context=_mp_context(modules))
+    pool = ProcessPoolExecutor(
+        workers, mp_context=_mp_context(modules), initializer=_ignore_sigint
+    )
+    # the executor's own {pid: process} table, filled as it starts workers; kept to end them
+    # on an interrupt (shutdown() drops the executor's reference to it)
+    table = getattr(pool, "_processes", None)
+    processes: Mapping[int, Any] = table if table is not None else {}
     pending: set[Future[dict[str, Any]]] = set()
+    finished = False
     try:
         pending = {pool.submit(execute_run, t) for t in tasks}
         while pending:
@@ -458,8 +493,12 @@ def _process_pool(tasks: list[dict[str, Any]], workers: int) -> Iterator[dict[st
                         "finished runs are stored: run the study again to resume"
                     ) from exc
                 yield row
+        finished = True
     finally:
-        pool.shutdown(wait=not pending, cancel_futures=True)
+        if finished:
+            pool.shutdown(wait=True)
+        else:  # interrupted, a worker died, or the consumer stopped early
+            _stop_workers(pool, processes)
 
 
 def _dask(tasks: list[dict[str, Any]], address: str) -> Iterator[dict[str, Any]]:

@@ -199,6 +199,16 @@ def _kill_after(proc: subprocess.Popen, db: Path, n_rows: int, sig: int, timeout
         time.sleep(0.02)
     os.killpg(proc.pid, sig)
     proc.communicate(timeout=30)
+    deadline = time.monotonic() + 10.0  # no worker or fork server outlives the study
+    while True:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        if time.monotonic() > deadline:
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail("processes of the interrupted study are still running")
+        time.sleep(0.05)
     return proc.returncode
 
 
