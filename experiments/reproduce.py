@@ -3,9 +3,12 @@
 Each case is a list of conditions (population size, noise level, station layout). Every
 condition is identified with the paper's multi-stage GA over ``seeds`` noise realisations; the
 paper's identified values and stages are printed beside ours with eq. (34) errors, and with
-several seeds the mean and spread of our errors. Seeds derive from one root seed through
-``numpy.random.SeedSequence(root, spawn_key=(case, condition, seed))``, so any single run can be
-repeated on its own.
+several seeds the mean and spread of our errors. Seeds derive from one root seed exactly as
+the study runner derives them (:func:`vehid.experiments.runner.run_seeds` of the scenario label
+``case<K>``, the noise level, the station layout, the seed index and the strategy label of
+``experiments/specs/paper_table1.toml``). With the default root seed (that spec's, 2004), seed
+``i`` of ``reproduce`` is the run with ``seed_index = i`` of ``vehid run paper_table1.toml``:
+same noise record, same GA seed, same estimate.
 """
 
 from __future__ import annotations
@@ -23,10 +26,15 @@ import vehid
 from vehid.cases import STATION_LAYOUTS
 
 from .paper_tables import PAPER_RESULTS, PaperResult
+from .runner import run_seeds
 
 __all__ = [
-    "Condition", "RunRecord", "condition_crlb", "conditions", "reproduce", "run_condition",
+    "ROOT_SEED", "Condition", "RunRecord", "condition_crlb", "conditions", "reproduce",
+    "run_condition",
 ]
+
+#: Default root seed: the one of ``experiments/specs/paper_table1.toml``, so that both agree.
+ROOT_SEED = 2004
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,11 @@ class Condition:
     @property
     def paper(self) -> PaperResult | None:
         return PAPER_RESULTS.get((self.case, self.label))
+
+    @property
+    def strategy_label(self) -> str:
+        """The GA's label in ``experiments/specs/paper_table1.toml`` (it enters the seeds)."""
+        return f"ga_pop{self.population_size}" + ("_long" if self.ga_options else "")
 
 
 @dataclass
@@ -93,20 +106,20 @@ def conditions(case: int) -> list[Condition]:
     return out
 
 
-def _seeds(root: int, case: int, index: int, seed_index: int) -> tuple[Any, Any]:
-    ss = np.random.SeedSequence(root, spawn_key=(case, index, seed_index))
-    noise_ss, ga_ss = ss.spawn(2)
-    return np.random.default_rng(noise_ss), np.random.default_rng(ga_ss)
+def _seeds(cond: Condition, seed_index: int, root: int) -> tuple[Any, Any]:
+    noise_seed, ga_seed = run_seeds(
+        root, f"case{cond.case}", cond.noise, cond.stations, seed_index, cond.strategy_label
+    )
+    return np.random.default_rng(noise_seed), np.random.default_rng(ga_seed)
 
 
 def run_condition(
-    cond: Condition, seed_index: int = 0, root_seed: int = 0, **ga_options: Any
+    cond: Condition, seed_index: int = 0, root_seed: int = ROOT_SEED, **ga_options: Any
 ) -> RunRecord:
     """Simulate the measurements of ``cond`` for one noise seed and identify them."""
     pc = vehid.paper_case(cond.case)
     scenario = pc.scenario.replace(stations=cond.stations)
-    index = [c.label for c in conditions(cond.case)].index(cond.label)
-    noise_rng, ga_rng = _seeds(root_seed, cond.case, index, seed_index)
+    noise_rng, ga_rng = _seeds(cond, seed_index, root_seed)
     clean = vehid.simulate(scenario).acceleration
     measured = vehid.add_noise(clean, cond.noise, noise_rng) if cond.noise > 0 else clean
     objective = vehid.Objective(scenario, measured, vehid.ParameterSpace.from_bounds(
@@ -292,7 +305,7 @@ def _plot_contact_forces(out: Path, case: int, groups: list[list[RunRecord]]) ->
 def reproduce(
     cases: Sequence[int],
     seeds: int = 1,
-    root_seed: int = 0,
+    root_seed: int = ROOT_SEED,
     out: str | Path | None = None,
     echo: Callable[[str], None] = print,
     **ga_options: Any,
@@ -306,7 +319,7 @@ def reproduce(
     seeds : int
         Noise realisations (and GA runs) per condition, >= 1.
     root_seed : int
-        Root of every seed.
+        Root of every seed (default :data:`ROOT_SEED`, the one of ``paper_table1.toml``).
     out : path, optional
         Folder for ``case<K>_runs.csv``, ``case<K>_summary.md`` and contact-force PNGs.
     echo : callable

@@ -1,5 +1,8 @@
 """The paper reproduction: conditions per case, tables beside the paper's, outputs written."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,6 +10,8 @@ import vehid
 from vehid.cli import main
 from vehid.experiments import reproduce as rep
 from vehid.experiments.paper_tables import PAPER_RESULTS
+from vehid.experiments.runner import execute_run, plan_runs
+from vehid.experiments.spec import load_spec
 
 
 def test_every_condition_has_a_paper_row_and_the_right_setup():
@@ -29,11 +34,46 @@ def test_paper_values_recompute_printed_errors():
 
 
 def test_seeds_are_reproducible_and_distinct():
-    a = rep._seeds(0, 2, 3, 0)[0].standard_normal(3)
-    b = rep._seeds(0, 2, 3, 0)[0].standard_normal(3)
-    c = rep._seeds(0, 2, 3, 1)[0].standard_normal(3)
+    cond = rep.conditions(3)[0]
+    a = rep._seeds(cond, 0, 2004)[0].standard_normal(3)
+    b = rep._seeds(cond, 0, 2004)[0].standard_normal(3)
+    c = rep._seeds(cond, 1, 2004)[0].standard_normal(3)
+    d = rep._seeds(rep.conditions(3)[1], 0, 2004)[0].standard_normal(3)
     np.testing.assert_array_equal(a, b)
-    assert not np.allclose(a, c)
+    assert not np.allclose(a, c) and not np.allclose(a, d)
+
+
+SPECS = Path(__file__).resolve().parents[1] / "experiments" / "specs"
+
+
+def test_every_reproduce_condition_is_a_run_of_the_paper_table1_spec():
+    tasks = plan_runs(load_spec(SPECS / "paper_table1.toml"))
+    index = {
+        (t["case_number"], t["strategy_label"], t["noise"], tuple(json.loads(t["stations_json"])),
+         t["seed_index"]): t for t in tasks
+    }
+    for case in range(1, 6):
+        for cond in rep.conditions(case):
+            task = index[(case, cond.strategy_label, cond.noise, cond.stations, 0)]
+            assert json.loads(task["options_json"]) == {
+                "population_size": cond.population_size,
+                **{k: list(v) if isinstance(v, tuple) else v for k, v in cond.ga_options},
+            }
+    assert len(tasks) == 10 * sum(len(rep.conditions(k)) for k in range(1, 6))
+
+
+def test_reproduce_seed_i_is_the_paper_table1_run_with_seed_index_i():
+    # a noisy condition, so both the noise record and the GA stream must agree
+    cond = next(c for c in rep.conditions(3) if c.noise == 0.05)
+    record = rep.run_condition(cond, seed_index=1)
+    task = next(
+        t for t in plan_runs(load_spec(SPECS / "paper_table1.toml"))
+        if t["case_number"] == 3 and t["noise"] == 0.05 and t["seed_index"] == 1
+    )
+    row = execute_run(task)
+    assert row.get("error") is None, row.get("error")
+    np.testing.assert_array_equal(record.result.x, json.loads(row["estimate_json"]))
+    assert record.result.nfev == row["nfev"]
 
 
 def test_reproduce_case1_writes_tables_and_figures(tmp_path, capsys):

@@ -312,8 +312,10 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
                    help="paper case 1..5, or 'all'")
     p.add_argument("--seeds", type=_positive_int, default=1, metavar="N",
                    help="noise realisations per condition (default 1)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S",
-                   help="root seed of every noise and GA stream (default 0)")
+    p.add_argument("--seed", type=_nonneg_int, default=None, metavar="S",
+                   help="root seed of every noise and GA stream (default 2004, the one of "
+                        "experiments/specs/paper_table1.toml: seed i is that study's "
+                        "seed_index i)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="write CSV/Markdown tables and contact-force PNG figures here")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
@@ -321,11 +323,12 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
 
 
 def _reproduce_run(args: argparse.Namespace) -> int:
-    from vehid.experiments.reproduce import reproduce
+    from vehid.experiments.reproduce import ROOT_SEED, reproduce
 
     options = _options(args.option)
     _load_strategy("multistage_ga", options)  # validate the overrides before any run
-    reproduce(args.case, seeds=args.seeds, root_seed=args.seed, out=args.out, **options)
+    root = ROOT_SEED if args.seed is None else args.seed
+    reproduce(args.case, seeds=args.seeds, root_seed=root, out=args.out, **options)
     return 0
 
 
