@@ -95,13 +95,16 @@ def as_finite_array(
         if not ok:
             want_txt = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
             raise ValueError(f"{name} must have shape {want_txt}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        bad = arr[~np.isfinite(arr)].ravel()[0]
+    # ndarray methods, not np.all / np.min: these checks run on every objective call, where the
+    # module functions' dispatch costs several microseconds
+    finite = np.isfinite(arr)
+    if not finite.all():
+        bad = arr[~finite].ravel()[0]
         raise ValueError(f"{name} must contain only finite values, found {bad!r}")
-    if positive and arr.size and np.min(arr) <= 0.0:
-        raise ValueError(f"{name} must be > 0 everywhere, found {float(np.min(arr))!r}")
-    if nonnegative and arr.size and np.min(arr) < 0.0:
-        raise ValueError(f"{name} must be >= 0 everywhere, found {float(np.min(arr))!r}")
+    if positive and arr.size and arr.min() <= 0.0:
+        raise ValueError(f"{name} must be > 0 everywhere, found {float(arr.min())!r}")
+    if nonnegative and arr.size and arr.min() < 0.0:
+        raise ValueError(f"{name} must be >= 0 everywhere, found {float(arr.min())!r}")
     return arr
 
 

@@ -214,11 +214,11 @@ class Objective:
         if form == "sse":
             return np.einsum("ij,ij->i", res, res)
         per_station = res.reshape(res.shape[0], self.measured.shape[0], -1)
-        return np.sqrt(np.einsum("iqk,iqk->iq", per_station, per_station)).sum(axis=1)
+        return np.sqrt(np.square(per_station).sum(axis=2)).sum(axis=1)
 
     def _record(self, cost: NDArray[np.float64]) -> None:
         if cost.size:
-            self._best = min(self._best, float(np.min(cost)))
+            self._best = min(self._best, float(cost.min()))
         self._trace.append((self.nfev, self._best))
 
     def __repr__(self) -> str:

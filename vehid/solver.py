@@ -419,10 +419,10 @@ def _check_theta(theta: Any, n_vehicles: int) -> NDArray[np.float64]:
             f"for {n_vehicles} vehicle(s)), got {arr.shape}"
         )
     m = arr.reshape(arr.shape[0], n_vehicles, 4)
-    if np.any(m[:, :, :2] <= 0.0):
+    if (m[:, :, :2] <= 0.0).any():
         bad = m[:, :, :2][m[:, :, :2] <= 0.0][0]
         raise ValueError(f"theta masses (M1, M2 columns) must be > 0, got {bad!r}")
-    if np.any(m[:, :, 2:] < 0.0):
+    if (m[:, :, 2:] < 0.0).any():
         bad = m[:, :, 2:][m[:, :, 2:] < 0.0][0]
         raise ValueError(f"theta damping and stiffness (c, k columns) must be >= 0, got {bad!r}")
     return np.ascontiguousarray(arr)
