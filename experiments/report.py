@@ -39,6 +39,7 @@ __all__ = [
     "CONDITION",
     "TARGETS",
     "accuracy_table",
+    "comparison_table",
     "ert_table",
     "fisher_crlb",
     "load_runs",
@@ -227,6 +228,48 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
         )
         out.append(row)
     return pd.DataFrame(out)
+
+
+def _condition_label(row: Mapping[str, Any]) -> str:
+    return f"{row['scenario']} {row['noise']:.0%} {int(row['n_stations'])} st"
+
+
+def comparison_table(summary: Any, value: str = "max_err_median") -> Any:
+    """One row per strategy, one column per condition: ``value`` of :func:`summary_table`.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        Output of :func:`summary_table`.
+    value : str
+        The summary column to spread, e.g. ``"max_err_median"`` (%), ``"nfev_median"`` or
+        ``"wall_median_s"``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Column ``strategy`` then one column per condition, labelled
+        ``"<scenario> <noise %> <n> st"`` in the summary's order; a strategy not run on a
+        condition gets NaN.
+    """
+    pd = _pandas()
+    if value not in summary.columns or value in CONDITION:
+        options = [c for c in summary.columns if c not in CONDITION]
+        raise ValueError(f"value must be a summary column, one of {options}, got {value!r}")
+    if summary.empty:
+        return pd.DataFrame({"strategy": []})
+    labels = [_condition_label(r) for _, r in summary.iterrows()]
+    if len(set(zip(labels, summary["strategy"], strict=True))) < len(labels):
+        # two layouts with the same number of stations: add the positions
+        labels = [f"{lab} ({r['stations']})" for lab, (_, r) in
+                  zip(labels, summary.iterrows(), strict=True)]
+    wide = summary.assign(condition=labels).pivot(
+        index="strategy", columns="condition", values=value
+    )
+    wide = wide.reindex(index=list(dict.fromkeys(summary["strategy"])),
+                        columns=list(dict.fromkeys(labels)))
+    wide.columns.name = None
+    return wide.reset_index()
 
 
 def _clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -536,13 +579,18 @@ def write_report(
     Returns
     -------
     list of Path
-        The files written: ``summary``, ``accuracy``, ``ert`` and ``paper_case<K>`` tables,
+        The files written: ``summary``, ``comparison_error`` and ``comparison_nfev`` (strategies
+        × conditions: median max error %, median forward evaluations), ``accuracy``, ``ert``
+        and ``paper_case<K>`` tables,
         ``runs.csv`` (one row per run, flat) and the figures.
     """
     df = load_runs(db_path, spec_hash)
     out = Path(out_dir)
     written: list[Path] = []
-    written += write_table(summary_table(df, targets), out, "summary")
+    summary = summary_table(df, targets)
+    written += write_table(summary, out, "summary")
+    written += write_table(comparison_table(summary, "max_err_median"), out, "comparison_error")
+    written += write_table(comparison_table(summary, "nfev_median"), out, "comparison_nfev")
     acc = accuracy_table(df, crlb)
     if not acc.empty:
         written += write_table(acc, out, "accuracy")

@@ -14,6 +14,7 @@ from scipy.stats import binomtest
 from vehid.experiments.paper_tables import PAPER_RESULTS
 from vehid.experiments.report import (
     accuracy_table,
+    comparison_table,
     ert_table,
     load_runs,
     paper_tables,
@@ -115,6 +116,31 @@ def test_summary_matches_hand_computation(fake_db):
     slow = _only(table, strategy="slow")
     assert (slow["runs"], slow["failed"]) == (4, 1)
     assert slow["success@1%"] == pytest.approx(3 / 4)  # the failed run counts as a miss
+
+
+def test_comparison_table_spreads_the_summary_over_conditions():
+    summary = pd.DataFrame({
+        "scenario": ["case1", "case1", "case3", "case3", "case3"],
+        "n_stations": [1, 1, 1, 1, 2],
+        "stations": ["60", "60", "60", "60", "18, 60"],
+        "noise": [0.0, 0.0, 0.05, 0.05, 0.05],
+        "strategy": ["ls", "ga", "ls", "ga", "ls"],
+        "max_err_median": [1e-9, 0.02, 3.7, 3.6, 2.5],
+        "nfev_median": [300.0, 40000.0, 350.0, 50000.0, 400.0],
+    })
+    wide = comparison_table(summary)
+    assert list(wide.columns) == ["strategy", "case1 0% 1 st", "case3 5% 1 st", "case3 5% 2 st"]
+    assert list(wide["strategy"]) == ["ls", "ga"]
+    assert wide.loc[wide.strategy == "ga", "case3 5% 1 st"].item() == 3.6
+    assert np.isnan(wide.loc[wide.strategy == "ga", "case3 5% 2 st"].item())  # not run
+    assert comparison_table(summary, "nfev_median").iloc[1, 1] == 40000.0
+    # two layouts with the same number of stations are told apart by their positions
+    other = summary.assign(stations=["60", "60", "60", "60", "102"], n_stations=1)
+    assert "case3 5% 1 st (102)" in comparison_table(other).columns
+    with pytest.raises(ValueError, match=r"value must be a summary column.*'bogus'"):
+        comparison_table(summary, "bogus")
+    with pytest.raises(ValueError, match="value must be a summary column"):
+        comparison_table(summary, "strategy")
 
 
 def test_ert_is_total_evaluations_over_successes(fake_db):
