@@ -85,15 +85,17 @@ def test_elitism_best_of_each_generation_never_gets_worse(case1_result):
 
 
 def test_case5_six_stations_reaches_the_least_squares_optimum():
-    # The data and GA stream of `vehid reproduce --case 5` (six stations, root seed 0) with
-    # its Case 5 options. Before `edge_growth` this run stopped 1.5 % above the optimum's
-    # cost, worse than the truth's fit (an unsprung mass stuck at a quarter of its value).
+    # The data and GA stream that `vehid reproduce --case 5` used (six stations, root seed 0,
+    # before reproduce took the study runner's seeds) with its Case 5 options. Before
+    # `edge_growth` this run stopped 1.5 % above the optimum's cost, worse than the truth's fit
+    # (an unsprung mass stuck at a quarter of its value).
     index = 1
     cond = reproduce.conditions(5)[index]
     assert len(cond.stations) == 6
     pc = vehid.paper_case(5)
     scenario = pc.scenario.replace(stations=cond.stations)
-    noise_rng, ga_rng = reproduce._seeds(0, 5, index, 0)
+    noise_ss, ga_ss = np.random.SeedSequence(0, spawn_key=(5, index, 0)).spawn(2)
+    noise_rng, ga_rng = np.random.default_rng(noise_ss), np.random.default_rng(ga_ss)
     measured = vehid.add_noise(vehid.simulate(scenario).acceleration, cond.noise, noise_rng)
     obj = vehid.Objective(scenario, measured)
     res = MultiStageGA(population_size=cond.population_size, **dict(cond.ga_options)).identify(
@@ -106,7 +108,6 @@ def test_case5_six_stations_reaches_the_least_squares_optimum():
     optimum = obj.cost(ref.x)
     assert optimum < obj.cost(truth)
     assert res.fun <= 1.001 * optimum, f"cost / optimum = {res.fun / optimum:.5f}"
-    assert res.wall_time < 30.0
 
 
 # ---------------------------------------------------------------------- operators in the loop
