@@ -223,7 +223,9 @@ def _finish(spec: Path, db: Path, workers: int) -> dict:
     ("workers", "sig"), [(1, signal.SIGKILL), (2, signal.SIGINT)], ids=["kill", "ctrl-c"]
 )
 def test_interrupted_study_resumes_to_the_uninterrupted_result(tmp_path, workers, sig):
-    spec = helpers.write_spec(tmp_path / "study.toml", n_seeds=3, delay=0.25)
+    # 0.5 s per run: after the 3rd stored row at least ~2 s of work remain, so a loaded machine
+    # that is slow to deliver the signal still interrupts the study partway
+    spec = helpers.write_spec(tmp_path / "study.toml", n_seeds=3, delay=0.5)
     planned = {t["run_key"] for t in plan_runs(load_spec(spec))}
     assert len(planned) == 12
     db = tmp_path / "interrupted.db"
