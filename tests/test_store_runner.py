@@ -160,7 +160,10 @@ def test_plan_keys_are_unique_and_survive_adding_seeds(tmp_path):
 
 # ------------------------------------------------------------------------------ kill + resume
 def _launch(spec: Path, db: Path, workers: int) -> subprocess.Popen:
+    # Ctrl-C as on a terminal, even when this test runs in a background job that ignores SIGINT
+    # (the child would inherit SIG_IGN and never see the signal)
     code = (
+        "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
         f"import sys; sys.path.insert(0, {str(HERE)!r}); import _study_helpers as h; "
         "h.register(); from vehid.experiments.runner import run_study; "
         f"print(run_study({str(spec)!r}, db_path={str(db)!r}, workers={workers}, "
