@@ -49,10 +49,47 @@ def _plt() -> Any:
     return plt
 
 
-def _colors(strategies: Sequence[str]) -> dict[str, Any]:
+_MARKERS = ("o", "s", "^", "D", "v", "P")
+_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def _styles(strategies: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """A colour per strategy, shared by the budget variants of one spec strategy
+    (``"de@2000"``, ``"de@20000"``), which differ by marker and line style instead."""
     plt = _plt()
-    cycle = plt.get_cmap("tab10")
-    return {s: cycle(i % 10) for i, s in enumerate(strategies)}
+    bases = list(dict.fromkeys(s.partition("@")[0] for s in strategies))
+    cmap = plt.get_cmap("tab20")  # the 10 strong colours first, then their light partners
+
+    def colour(i: int) -> Any:
+        return cmap((2 * i) % 20 + (i // 10) % 2)
+
+    seen: dict[str, int] = {}
+    out: dict[str, dict[str, Any]] = {}
+    for s in strategies:
+        base = s.partition("@")[0]
+        k = seen.get(base, 0)
+        seen[base] = k + 1
+        out[s] = {
+            "color": colour(bases.index(base)),
+            "marker": _MARKERS[k % len(_MARKERS)],
+            "ls": _LINESTYLES[k % len(_LINESTYLES)],
+        }
+    return out
+
+
+def _colors(strategies: Sequence[str]) -> dict[str, Any]:
+    return {s: st["color"] for s, st in _styles(strategies).items()}
+
+
+def _figure_legend(fig: Any, axes: Sequence[Any]) -> None:
+    """One legend for the whole figure, right of the panels, with every labelled artist."""
+    entries: dict[str, Any] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            entries.setdefault(label, handle)
+    if entries:
+        fig.legend(list(entries.values()), list(entries), loc="center left",
+                   bbox_to_anchor=(1.0, 0.5), fontsize=7, frameon=False)
 
 
 def _grid(
@@ -73,7 +110,7 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
+    fig.savefig(p, dpi=110, bbox_inches="tight")  # "tight" keeps a legend outside the axes
     plt.close(fig)
     return p
 
@@ -106,26 +143,27 @@ def _ok(df: Any) -> Any:
 def plot_accuracy_vs_cost(df: Any, path: str | os.PathLike[str]) -> Path:
     """Max error (%) against forward evaluations: every run faint, the median bold with IQR
     bars, one panel per condition, one colour per strategy."""
-    colors = _colors(_strategies(df))
+    styles = _styles(_strategies(df))
     conds, title = _limited(_conditions(df), "Accuracy vs cost")
     fig, _, axes = _grid(len(conds))
     for ax, (key, g) in zip(axes, conds, strict=True):
         for strat, s in _ok(g).groupby("strategy", sort=False):
             x = s["nfev"].to_numpy(dtype=float)
             y = np.maximum(s["max_error"].to_numpy(dtype=float), ERROR_FLOOR)
-            ax.scatter(x, y, s=10, alpha=0.3, color=colors[strat])
+            st = styles[strat]
+            ax.scatter(x, y, s=10, alpha=0.3, color=st["color"], marker=st["marker"])
             xm, ym = np.median(x), np.median(y)
             xerr = np.abs(np.percentile(x, [25, 75]) - xm)[:, None]
             yerr = np.abs(np.percentile(y, [25, 75]) - ym)[:, None]
-            ax.errorbar(xm, ym, xerr=xerr, yerr=yerr, fmt="o", ms=7, color=colors[strat],
-                        capsize=3, label=strat)
+            ax.errorbar(xm, ym, xerr=xerr, yerr=yerr, fmt=st["marker"], ms=7,
+                        color=st["color"], capsize=3, label=strat)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("forward evaluations")
         ax.set_ylabel("max parameter error (%)")
         ax.set_title(_cond_title(key), fontsize=9)
         ax.grid(True, which="both", alpha=0.2)
-    axes[0].legend(fontsize=7)
+    _figure_legend(fig, axes)
     fig.suptitle(title)
     return _save(fig, path)
 
@@ -137,9 +175,10 @@ def plot_ecdf(
 
     A run reaches target τ with its ``nfev`` evaluations if it finished without error with
     max error <= τ %; the curve is the fraction of all runs (failures included) that reach τ
-    within x evaluations, so its end height is the success rate.
+    within x evaluations, so its end height is the success rate (also in the summary table's
+    ``success@τ%`` columns).
     """
-    colors = _colors(_strategies(df))
+    styles = _styles(_strategies(df))
     fig, _, axes = _grid(len(targets), width=3.6)
     spent = df["nfev"].to_numpy(dtype=float)
     spent = spent[spent > 0]
@@ -149,12 +188,13 @@ def plot_ecdf(
             ok = (~s["failed"]) & (s["max_error"] <= tau)
             x = np.sort(s.loc[ok, "nfev"].to_numpy(dtype=float))
             if x.size == 0:
-                ax.plot([], [], color=colors[strat], label=f"{strat} (0/{len(s)})")
+                ax.plot([], [], color=styles[strat]["color"], ls=styles[strat]["ls"],
+                        label=strat)
                 continue
             y = np.arange(1, x.size + 1) / len(s)
             ax.step(np.concatenate([[x_lo, x[0]], x, [x_hi]]),
                     np.concatenate([[0.0, 0.0], y, [y[-1]]]), where="post",
-                    color=colors[strat], label=f"{strat} ({x.size}/{len(s)})")
+                    color=styles[strat]["color"], ls=styles[strat]["ls"], label=strat)
         ax.set_xscale("log")
         ax.set_xlim(x_lo, x_hi)
         ax.xaxis.set_minor_formatter(_null_formatter())
@@ -163,7 +203,7 @@ def plot_ecdf(
         ax.set_ylabel("fraction of runs")
         ax.set_title(f"max error <= {tau:g} %", fontsize=9)
         ax.grid(True, which="both", alpha=0.2)
-        ax.legend(fontsize=7)
+    _figure_legend(fig, axes)
     fig.suptitle(f"ECDF of evaluations to reach the error targets ({', '.join(_scen(df))})")
     return _save(fig, path)
 
@@ -192,7 +232,7 @@ def plot_convergence(df: Any, path: str | os.PathLike[str], max_lines: int = 20)
     """Best cost so far against evaluations, one panel per condition: up to ``max_lines``
     runs per strategy faint, the median over the runs bold (a run that stopped keeps its
     final value)."""
-    colors = _colors(_strategies(df))
+    styles = _styles(_strategies(df))
     conds, title = _limited(_conditions(df), "Convergence")
     fig, _, axes = _grid(len(conds))
     for ax, (key, g) in zip(axes, conds, strict=True):
@@ -205,20 +245,22 @@ def plot_convergence(df: Any, path: str | os.PathLike[str], max_lines: int = 20)
             if curves.size == 0:
                 continue
             for c in curves[:max_lines]:
-                ax.plot(grid, c, color=colors[strat], alpha=0.15, lw=0.8)
+                ax.plot(grid, c, color=styles[strat]["color"], ls=styles[strat]["ls"],
+                        alpha=0.15, lw=0.8)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
                 med = np.nanmedian(curves, axis=0)
             enough = np.sum(np.isfinite(curves), axis=0) >= (curves.shape[0] + 1) // 2
             med = np.where(enough, med, np.nan)
-            ax.plot(grid, med, color=colors[strat], lw=2, label=strat)
+            ax.plot(grid, med, color=styles[strat]["color"], ls=styles[strat]["ls"], lw=2,
+                    label=strat)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("forward evaluations")
         ax.set_ylabel(f"best cost ({g['cost_form'].iloc[0]})")
         ax.set_title(_cond_title(key), fontsize=9)
         ax.grid(True, which="both", alpha=0.2)
-    axes[0].legend(fontsize=7)
+    _figure_legend(fig, axes)
     fig.suptitle(title)
     return _save(fig, path)
 
@@ -226,7 +268,7 @@ def plot_convergence(df: Any, path: str | os.PathLike[str], max_lines: int = 20)
 def plot_error_vs_noise(df: Any, path: str | os.PathLike[str]) -> Path:
     """Median max error (%) against the noise level with the interquartile band, one panel
     per station layout."""
-    colors = _colors(_strategies(df))
+    styles = _styles(_strategies(df))
     layouts = list(df.groupby(["scenario", "n_stations", "stations"], sort=False, observed=True))
     layouts, title = _limited(layouts, "Error vs noise")
     fig, _, axes = _grid(len(layouts))
@@ -236,14 +278,15 @@ def plot_error_vs_noise(df: Any, path: str | os.PathLike[str]) -> Path:
             x = stats.index.to_numpy(dtype=float) * 100.0
             lo, med, hi = (np.maximum(stats[q].to_numpy(dtype=float), ERROR_FLOOR)
                            for q in (0.25, 0.5, 0.75))
-            ax.plot(x, med, "o-", color=colors[strat], label=strat)
-            ax.fill_between(x, lo, hi, color=colors[strat], alpha=0.2)
+            st = styles[strat]
+            ax.plot(x, med, marker=st["marker"], ls=st["ls"], color=st["color"], label=strat)
+            ax.fill_between(x, lo, hi, color=st["color"], alpha=0.12)
         ax.set_yscale("log")
         ax.set_xlabel("noise level (%)")
         ax.set_ylabel("max parameter error (%)")
         ax.set_title(f"{scen}: stations {stations} m", fontsize=9)
         ax.grid(True, which="both", alpha=0.2)
-    axes[0].legend(fontsize=7)
+    _figure_legend(fig, axes)
     fig.suptitle(title)
     return _save(fig, path)
 

@@ -248,3 +248,15 @@ options = {{ fail = true }}
     assert np.isinf(_only(ert_table(df, n_boot=20), strategy="broken", target=10.0)["ert"])
     assert "broken" not in set(accuracy_table(df)["strategy"])
     assert write_report(db, tmp_path / "out", n_boot=20)
+
+
+def test_figure_styles_tell_every_strategy_apart():
+    from vehid.experiments.figures import _styles
+
+    labels = [f"s{i}" for i in range(18)] + ["de@2000", "de@20000"]
+    styles = _styles(labels)
+    assert styles["de@2000"]["color"] == styles["de@20000"]["color"]  # one spec strategy
+    assert styles["de@2000"]["marker"] != styles["de@20000"]["marker"]
+    assert styles["de@2000"]["ls"] != styles["de@20000"]["ls"]
+    bases = [styles[f"s{i}"]["color"] for i in range(18)] + [styles["de@2000"]["color"]]
+    assert len(set(bases)) == 19  # 19 spec strategies, 19 colours
