@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -114,6 +115,7 @@ def load_runs(db_path: str | os.PathLike[str], spec_hash: str | None = None) -> 
     pd = _pandas()
     with ResultStore(db_path, create=False) as store:
         rows = store.rows(spec_hash=spec_hash)
+        studies = store.studies()
     if not rows:
         which = f" of spec {spec_hash}" if spec_hash else ""
         raise ValueError(f"results database {str(db_path)!r} holds no runs{which}")
@@ -138,15 +140,66 @@ def load_runs(db_path: str | os.PathLike[str], spec_hash: str | None = None) -> 
     df["nfev"] = pd.to_numeric(df["nfev"]).fillna(0).astype(int)
     for col in ("max_error", "wall_time", "cpu_time", "fun"):
         df[col] = pd.to_numeric(df[col], errors="coerce")
-    return _ordered(df)
+    return _ordered(df, *_spec_orders(studies))
 
 
-def _ordered(df: Any) -> Any:
-    """Sort by scenario and strategy in order of first appearance, then layout and noise."""
+def _natural_key(text: str) -> list[Any]:
+    """Sort key reading digit runs as numbers: ``ga_pop5 < ga_pop10``, ``case2 < case10``."""
+    return [(0, int(part), "") if part.isdigit() else (1, 0, part)
+            for part in re.split(r"(\d+)", text) if part]
+
+
+def _spec_orders(studies: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[str]]:
+    """Scenario and strategy labels in the order the recorded specs list them.
+
+    Read from the spec texts stored with the runs (labels only: the ``[[scenarios]]`` and
+    ``[[strategies]]`` tables, budget variants as ``label@budget``), so that tables do not
+    depend on the order in which parallel workers finished. A text that does not parse
+    contributes nothing.
+    """
+    import tomllib
+
+    scenarios: list[str] = []
+    strategies: list[str] = []
+    for study in studies:
+        try:
+            doc = tomllib.loads(str(study.get("spec_text") or ""))
+        except tomllib.TOMLDecodeError:
+            continue
+        for table in doc.get("scenarios", []) if isinstance(doc.get("scenarios"), list) else []:
+            if not isinstance(table, dict):
+                continue
+            if "label" in table:
+                scenarios.append(str(table["label"]))
+            elif "case" in table:
+                scenarios.append(f"case{table['case']}")
+            elif "config" in table:
+                scenarios.append(Path(str(table["config"])).stem)
+        for table in doc.get("strategies", []) if isinstance(doc.get("strategies"), list) else []:
+            if not isinstance(table, dict) or "name" not in table:
+                continue
+            label = str(table.get("label", table["name"]))
+            budgets = table.get("budgets")
+            if isinstance(budgets, list) and budgets:
+                strategies += [f"{label}@{b}" for b in budgets]
+            else:
+                strategies.append(label)
+    return scenarios, strategies
+
+
+def _ordered(
+    df: Any, scenario_order: Sequence[str] = (), strategy_order: Sequence[str] = ()
+) -> Any:
+    """Sort by scenario and strategy in the given orders (labels not in them after, in
+    natural order), then by layout, noise and seed: the same tables however the runs were
+    scheduled."""
     pd = _pandas()
     out = df.copy()
-    for col in ("scenario", "strategy"):
-        out[col] = pd.Categorical(out[col], categories=list(dict.fromkeys(out[col])))
+    for col, order in (("scenario", scenario_order), ("strategy", strategy_order)):
+        present = set(out[col])
+        known = [v for v in dict.fromkeys(order) if v in present]
+        rest = sorted(present - set(known), key=_natural_key)
+        out[col] = pd.Categorical(out[col], categories=known + rest)
     out = out.sort_values(["scenario", "n_stations", "stations", "noise", "strategy", "seed_index"],
                           kind="stable")
     for col in ("scenario", "strategy"):

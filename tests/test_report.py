@@ -260,3 +260,28 @@ def test_figure_styles_tell_every_strategy_apart():
     assert styles["de@2000"]["ls"] != styles["de@20000"]["ls"]
     bases = [styles[f"s{i}"]["color"] for i in range(18)] + [styles["de@2000"]["color"]]
     assert len(set(bases)) == 19  # 19 spec strategies, 19 colours
+
+
+def test_tables_follow_the_spec_order_not_the_order_runs_finished(tmp_path):
+    extra = '\n[[strategies]]\nname = "least_squares"\nlabel = "aa"\nbudgets = [5, 10]\n' \
+            'budget_option = "max_nfev"\noptions = { n_starts = 1 }\n'
+    spec = load_spec(helpers.write_spec(tmp_path / "s.toml", n_seeds=2, noise_levels=(0.0,),
+                                        extra=extra))
+    tasks = plan_runs(spec)
+    rows = [_fake_row(t, 1.0, 10, interval=False) for t in tasks]
+    listed = ["ls", "slow", "aa@5", "aa@10"]  # [[strategies]] order, budget variants expanded
+    assert {t["strategy_label"] for t in tasks} == set(listed)
+    db = tmp_path / "reversed.db"
+    with ResultStore(db) as store:
+        store.record_study(spec.spec_hash, spec.name, spec.path, spec.text, len(tasks))
+        for row in reversed(rows):  # as if the last-planned runs had finished first
+            store.insert(row)
+    df = load_runs(db)
+    assert list(dict.fromkeys(df["strategy"])) == listed
+    assert list(summary_table(df)["strategy"]) == listed
+    # without a recorded spec the order is natural, still independent of completion order
+    bare = tmp_path / "bare.db"
+    with ResultStore(bare) as store:
+        for row in reversed(rows):
+            store.insert(row)
+    assert list(summary_table(load_runs(bare))["strategy"]) == ["aa@5", "aa@10", "ls", "slow"]
