@@ -798,7 +798,8 @@ def plot_coverage(cov: Any, path: str | os.PathLike[str]) -> Path:
                label=f"binomial 95 % region ({lo}..{hi} of {n})")
     ax.axhline(0.9, color="k", lw=0.8)
     ax.set_xticks(np.arange(len(strategies)))
-    ax.set_xticklabels(strategies, fontsize=8)
+    ax.set_xticklabels([lab.replace("_", "\n", 1) if len(lab) > 10 else lab
+                        for lab in strategies], fontsize=8)  # long labels on two lines
     ax.set_ylabel("coverage of the 90 % interval")
     ax.set_ylim(max(0.0, float(np.nanmin(cov["coverage_lo"])) - 0.05), 1.01)
     ax.set_title("Case 1, 5 % noise: do the 90 % intervals hold the truth 90 % of the time?",
