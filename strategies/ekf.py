@@ -425,7 +425,7 @@ class KalmanIdentifier(Strategy):
             "covariance_log": cov_log,
             "std": np.sqrt(np.diag(cov)),
             "filter_covariance_log": passes[-1].P if passes else np.diag(std0**2),
-            "parameter_trace": np.exp(np.array([o.ell_trace for o in passes]))
+            "parameter_trace": _exp(np.array([o.ell_trace for o in passes]))
             if passes
             else np.zeros((0, ss.n_times, p)),
             "log_std_trace": np.array([o.std_trace for o in passes])
@@ -470,14 +470,21 @@ def _bounds_log_std(space: ParameterSpace) -> Array:
     return space.width / (math.sqrt(12.0) * mid)
 
 
+def _exp(ell: Array) -> Array:
+    """exp of log parameters; a diverged filter's huge values become inf without a warning
+    (the result reports the divergence)."""
+    with np.errstate(over="ignore"):
+        return np.exp(ell)
+
+
 def _pass_record(
     ip: int, start: Array, out: _PassOutput, P_prior: Array, n_z: int
 ) -> dict[str, Any]:
     """Summary of one pass for ``IdentificationResult.history``."""
     return {
         "pass": ip + 1,
-        "start_theta": np.exp(start),
-        "theta": np.exp(out.ell),
+        "start_theta": _exp(start),
+        "theta": _exp(out.ell),
         "prior_log_std": np.sqrt(np.diag(P_prior)),
         "log_std": np.sqrt(np.clip(np.diag(out.P), 0.0, None)),
         "mean_nis": float(np.nanmean(out.nis)) / n_z if np.any(np.isfinite(out.nis)) else np.nan,

@@ -1,4 +1,4 @@
-"""The ``ekf`` and ``ukf`` identification strategies on the paper's Case 1.
+"""The ``ekf`` and ``ukf`` identification strategies on the paper's Case 1 (and Case 5).
 
 Independent checks: the Gauss-Newton (batch least-squares) estimate and covariance computed
 here from ``vehid.simulate_batch``, not from the filters' state-space model.
@@ -199,3 +199,31 @@ def test_registry_names_and_options():
     opts = UnscentedKalmanFilter.options()
     assert opts["n_passes"] == 8 and opts["alpha"] == 0.1 and opts["beta"] == 0.0
     assert ExtendedKalmanFilter.options()["fd_step"] == 1e-6
+
+
+@pytest.mark.parametrize("layout", [0, 1], ids=["2 stations", "6 stations"])
+def test_three_vehicles_noise_free_both_filters(layout):
+    # Case 5 (30 states): from the centre of the paper's bounds both filters converge, the
+    # EKF to the truth, the UKF within its documented bias; from a start 20-30 % off the EKF
+    # diverges and must say so, the UKF still converges.
+    pc = vehid.paper_case(5)
+    sc = pc.scenario.replace(stations=pc.station_layouts[layout])
+    truth = sc.theta()
+    clean = vehid.simulate(sc).acceleration
+    space = vehid.ParameterSpace.from_bounds(pc.initial_bounds)
+    limits = {"ekf": 0.05, "ukf": 1.0}  # % (measured 0.025 / 2e-5 and 0.49 / 0.23)
+    for name, limit in limits.items():
+        res = vehid.get_strategy(name, noise_level=0.01).identify(
+            vehid.Objective(sc, clean, space), rng=0
+        )
+        assert res.success, res.message
+        assert res.errors(truth).max() < limit, (name, res.errors(truth).max())
+    x0 = tuple(truth * np.tile(START, 3))
+    ukf = vehid.get_strategy("ukf", noise_level=0.01, x0=x0).identify(
+        vehid.Objective(sc, clean, space), rng=0
+    )
+    assert ukf.success and ukf.errors(truth).max() < 1.0
+    ekf = vehid.get_strategy("ekf", noise_level=0.01, x0=x0).identify(
+        vehid.Objective(sc, clean, space), rng=0
+    )
+    assert not ekf.success and ekf.errors(truth).max() > 10.0
