@@ -13,6 +13,12 @@ stage's best, widened for a parameter whose estimate sits at an end of its domai
 an extension, see below). The run stops when two consecutive stage estimates agree within
 ``stage_tolerance`` (relative, every parameter) or after ``max_stages`` stages.
 
+``success`` is that agreement (the paper's stopping rule), not accuracy. With noisy records it
+often fails although the estimate is the optimum of the misfit: the message then gives how far
+the last two stages were apart. Measured with ``vehid reproduce`` seeds (Case 3 at 15 %, Case 5
+on two stations): parameters 3.5e-4 to 1e-3 apart (relative) while the costs differ by 2e-8 to
+1.5e-6, i.e. a direction the data barely constrain, resolved to the final domain's grid.
+
 Choices the paper leaves open (measured on Case 1, noise-free, 24 seeds; see the report)
 ---------------------------------------------------------------------------------------
 - Coefficients: 0.9/1.1 and 0.95/1.05 as in Table 2, then 0.97/1.03, 0.98/1.02, 0.99/1.01,
@@ -557,7 +563,7 @@ class MultiStageGA(Strategy):
             if change is not None and change <= self.stage_tolerance:
                 converged = True
                 break
-        return self._result(stages, history, converged, max_stages)
+        return self._result(stages, history, converged, max_stages, outer)
 
     @staticmethod
     def _slid(run: _Stage, domain: ParameterSpace, outer: ParameterSpace) -> bool:
@@ -576,7 +582,12 @@ class MultiStageGA(Strategy):
         return float(np.max(np.abs(x - prev) / denom))
 
     def _result(
-        self, stages: list[_Stage], history: list[dict[str, Any]], converged: bool, max_stages: int
+        self,
+        stages: list[_Stage],
+        history: list[dict[str, Any]],
+        converged: bool,
+        max_stages: int,
+        outer: ParameterSpace,
     ) -> IdentificationResult:
         costs = np.array([s.cost for s in stages])
         best = int(np.argmin(costs))
@@ -587,6 +598,16 @@ class MultiStageGA(Strategy):
             )
         else:
             message = f"max_stages={max_stages} reached before two stages agreed"
+            if n >= 2:  # how far from agreeing: a flat direction, or a search still moving
+                a, b = stages[-2], stages[-1]
+                denom = np.maximum(np.abs(a.x), 1e-12 * np.maximum(outer.upper, 1.0))
+                rel = np.abs(b.x - a.x) / denom
+                worst = int(np.argmax(rel))
+                dcost = abs(b.cost - a.cost) / max(abs(a.cost), 1e-300)
+                message += (
+                    f" (the last two differ by {rel[worst]:.2g} relative in "
+                    f"{outer.names[worst]}, their costs by {dcost:.2g} relative)"
+                )
         if best != n - 1:
             message += f"; returning stage {best + 1}, whose cost is lowest"
         return IdentificationResult(

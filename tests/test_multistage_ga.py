@@ -192,6 +192,13 @@ def test_max_generations_per_stage_and_last_value_repeats(case1):
     assert [h["generations"] for h in res.history] == [30, 20, 10, 10]
     assert res.nit == 70
     assert "max_stages=4" in res.message
+    # the message says how far the last two stages were from agreeing
+    a, b = res.extras["stage_x"][-2:]
+    rel = np.abs(b - a) / np.abs(a)
+    costs = res.extras["stage_cost"]
+    name = ["M1_1", "M2_1", "c_1", "k_1"][int(np.argmax(rel))]
+    assert f"differ by {rel.max():.2g} relative in {name}" in res.message
+    assert f"costs by {abs(costs[-1] - costs[-2]) / costs[-2]:.2g} relative" in res.message
 
 
 def test_stage_coefficient_schedule_advances(case1):
