@@ -52,6 +52,14 @@ Failure reports (``success = False`` with the reasons in ``message``):
 * no convergence: the last pass moved a parameter by more than ``xtol`` data-only standard
   deviations.
 
+Distance to the optimum. A filter can stop short of the maximum-likelihood estimate and still
+pass every check above (the cooled prior limits how far late passes move). After the last pass
+one Gauss-Newton step from the estimate (:func:`vehid.optimum_distance`, ``2 p + 1`` forward
+simulations, counted) measures that shortfall in bound standard deviations; it is reported as
+``extras["optimum_distance"]`` and, from ``STALL_DISTANCE`` = 1 on, in the message. It does not
+change ``success``. On Case 3 (3 records per level) it is 0.05-0.64 at 5-10 % noise and
+0.37-3.9 at 20 %, where the record with 3.9 has a 36 % error against least squares' 6 %.
+
 Cost accounting: each filter step evaluates the one-step model for a batch of states; the
 strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF
 linearises by forward differences on the batched step, ``n_state + 1`` states per step (the
@@ -70,6 +78,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int, check_number
+from vehid.diagnostics import optimum_distance
 from vehid.objective import Objective
 from vehid.parameters import ParameterSpace
 from vehid.result import IdentificationResult
@@ -82,6 +91,9 @@ __all__ = ["ExtendedKalmanFilter", "KalmanIdentifier", "observability_issues"]
 
 Array = NDArray[np.float64]
 PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
+#: The message notes an estimate this many bound standard deviations (or more) from the
+#: record's least-squares optimum (:func:`vehid.optimum_distance`).
+STALL_DISTANCE = 1.0
 
 
 class FilterFailure(Exception):
@@ -420,7 +432,12 @@ class KalmanIdentifier(Strategy):
             cov = np.full((p, p), np.nan)
             cov_log = np.full((p, p), np.nan)
         fun = objective.cost(x)
+        # how far the filter stopped from the record's least-squares optimum (2 p + 1 runs)
+        distance = (
+            optimum_distance(objective, x, sigma).distance if np.all(x > 0.0) else math.nan
+        )
         extras: dict[str, Any] = {
+            "optimum_distance": distance,
             "covariance": cov,
             "covariance_log": cov_log,
             "std": np.sqrt(np.diag(cov)),
@@ -454,6 +471,11 @@ class KalmanIdentifier(Strategy):
             message = f"{self.kind}: " + "; ".join(issues)
         if clipped:
             message += " (estimate clipped to the bounds)"
+        if distance > STALL_DISTANCE:
+            message += (
+                f"; the estimate is {distance:.2g} bound standard deviations from this record's "
+                "least-squares optimum (one Gauss-Newton step): the filter stopped short of it"
+            )
         return IdentificationResult(
             x=x,
             fun=fun,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .bridge import Bridge, ModalBasis, modal_frequencies
 from .cases import PaperCase, paper_bridge, paper_case
+from .diagnostics import OptimumDistance, optimum_distance
 from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
 from .noise import add_noise, noise_sigma
 from .objective import Objective
@@ -30,6 +31,7 @@ __all__ = [
     "LayoutScore",
     "ModalBasis",
     "Objective",
+    "OptimumDistance",
     "PaperCase",
     "ParameterSpace",
     "PlacementResult",
@@ -49,6 +51,7 @@ __all__ = [
     "modal_frequencies",
     "noise_sigma",
     "optimal_stations",
+    "optimum_distance",
     "paper_bridge",
     "paper_case",
     "register_strategy",
