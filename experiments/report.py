@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from .store import ResultStore
 
 __all__ = [
+    "AT_OPTIMUM",
     "CONDITION",
     "TARGETS",
     "accuracy_table",
@@ -54,6 +55,12 @@ __all__ = [
 
 #: Error targets of the success rates and the ERT, %.
 TARGETS: tuple[float, ...] = (10.0, 5.0, 2.0, 1.0)
+#: A run is "at the optimum" when its estimate is at most this many bound standard deviations
+#: from its record's least-squares optimum (:func:`vehid.optimum_distance`). The eq. (30)
+#: optimum itself lies 0.1-0.2 from it with six stations (measured on Cases 4 and 5 at 10 %),
+#: so minimisers of either cost form count; an error the search adds stays below half the
+#: bound's standard deviation.
+AT_OPTIMUM = 0.5
 #: Columns that identify a condition and a strategy in every table.
 CONDITION: tuple[str, ...] = ("scenario", "n_stations", "stations", "noise", "strategy")
 
@@ -136,6 +143,10 @@ def load_runs(db_path: str | os.PathLike[str], spec_hash: str | None = None) -> 
     df["strategy"] = df["strategy_label"]
     df["stations"] = df["stations_json"].map(lambda s: ", ".join(f"{x:g}" for x in s))
     df["failed"] = df["error"].notna()
+    df["optimum_distance"] = pd.to_numeric(
+        df["extras_json"].map(lambda e: e.get("optimum_distance") if isinstance(e, dict) else None),
+        errors="coerce",
+    )
     df["success"] = df["success"].astype(bool)
     df["nfev"] = pd.to_numeric(df["nfev"]).fillna(0).astype(int)
     for col in ("max_error", "wall_time", "cpu_time", "fun"):
@@ -252,8 +263,12 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
 
     Columns: the :data:`CONDITION` columns, ``runs``, ``failed`` (runs that raised),
     ``converged`` (fraction whose strategy reported success), ``max_err_median`` and
-    ``max_err_iqr`` (%), ``rmse`` (% over every parameter and run), ``success@τ%`` per target,
-    ``nfev_median``, ``wall_median_s``, ``cpu_median_s``.
+    ``max_err_iqr`` (%), ``rmse`` (% over every parameter and run), ``at_optimum`` (fraction
+    of all runs whose estimate is within :data:`AT_OPTIMUM` bound standard deviations of its
+    record's least-squares optimum, :func:`vehid.optimum_distance`; NaN for noise-free
+    conditions and databases written before the runner stored the distance),
+    ``optimum_distance_median``, ``success@τ%`` per target, ``nfev_median``,
+    ``wall_median_s``, ``cpu_median_s``.
     """
     pd = _pandas()
     targets = _check_targets(targets)
@@ -269,6 +284,13 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
             max_err_median=float(ok["max_error"].median()) if len(ok) else math.nan,
             max_err_iqr=_iqr(ok["max_error"]),
             rmse=float(np.sqrt(np.mean(errs**2))) if errs.size else math.nan,
+        )
+        dist = ok["optimum_distance"].to_numpy(dtype=float)
+        known = np.isfinite(dist)
+        row.update(
+            at_optimum=float(np.sum(dist[known] <= AT_OPTIMUM) / len(g)) if known.any()
+            else math.nan,
+            optimum_distance_median=float(np.median(dist[known])) if known.any() else math.nan,
         )
         for tau in targets:
             row[f"success@{tau:g}%"] = float(

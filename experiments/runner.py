@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 import vehid
-from vehid import Objective, ParameterSpace, add_noise, noise_sigma, simulate
+from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance, simulate
 from vehid.result import IdentificationResult
 
 from .spec import (
@@ -383,6 +383,8 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     cpu = time.thread_time() - cpu0
     truth = np.array(json.loads(task["truth_json"]))
     errors = res.errors(truth)
+    extras = dict(res.extras)
+    extras["optimum_distance"] = _optimum_distance(scenario, measured, space, task, res.x, clean)
     out: dict[str, Any] = {
         "estimate_json": json.dumps([float(v) for v in res.x]),
         "errors_json": json.dumps([float(v) for v in errors]),
@@ -395,7 +397,7 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
         "success": bool(res.success),
         "message": " ".join(str(res.message).split())[:2000],
         "trace_json": json.dumps(downsample_trace(res.trace, int(task["trace_points"]))),
-        "extras_json": json.dumps(_scalar_extras(res.extras)),
+        "extras_json": json.dumps(_scalar_extras(extras)),
     }
     interval = result_interval(res, INTERVAL_LEVEL)
     if interval is not None:
@@ -406,6 +408,22 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
             interval_source=interval[2],
         )
     return out
+
+
+def _optimum_distance(
+    scenario: Any, measured: Any, space: ParameterSpace, task: Mapping[str, Any], x: Any,
+    clean: Any,
+) -> float:
+    """:func:`vehid.optimum_distance` of a run's estimate with the condition's noise σ, on a
+    fresh Objective (its 2 p + 1 simulations are not charged to the strategy); NaN for a
+    noise-free record or an estimate with a zero entry. It tells a search that stopped short
+    (distance of a bound standard deviation or more) from an error the data impose (≈ 0)."""
+    noise = float(task["noise"])
+    theta = np.asarray(x, dtype=np.float64)
+    if noise <= 0.0 or not np.all(theta > 0.0):
+        return math.nan
+    check = Objective(scenario, measured, space, task["cost_form"])
+    return float(optimum_distance(check, theta, noise_sigma(clean, noise)).distance)
 
 
 def _execute_json(text: str) -> dict[str, Any]:

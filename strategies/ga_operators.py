@@ -41,6 +41,7 @@ Choices (and the routines of Carroll's driver, version 1.6.4, that they follow)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from functools import lru_cache
 from typing import Any
@@ -253,9 +254,16 @@ def _scaling_coefficients(f: Floats, c: float) -> tuple[float, float]:
         return 1.0, 0.0
     if fmin > (c * favg - fmax) / (c - 1.0):
         delta = fmax - favg
-        return (c - 1.0) * favg / delta, favg * (fmax - c * favg) / delta
-    delta = favg - fmin
-    return favg / delta, -fmin * favg / delta
+        a, b = ((c - 1.0) * favg / delta, favg * (fmax - c * favg) / delta) if delta > 0.0 \
+            else (0.0, 0.0)
+    else:
+        delta = favg - fmin
+        a, b = (favg / delta, -fmin * favg / delta) if delta > 0.0 else (0.0, 0.0)
+    if not (a > 0.0 and math.isfinite(a) and math.isfinite(b)):
+        # a spread the float mean cannot resolve (subnormal fitnesses, e.g. [0, 5e-324]):
+        # nothing to scale
+        return 1.0, 0.0
+    return a, b
 
 
 def _check_c_mult(c_mult: Any) -> float:

@@ -273,3 +273,10 @@ def test_elitism_keeps_the_generation_when_the_best_survived():
 def test_bad_inputs_raise_value_error_naming_the_field(call, word):
     with pytest.raises(ValueError, match=word.replace("[", r"\[").replace("]", r"\]")):
         call()
+
+
+def test_scaling_of_an_unresolvable_spread_is_the_identity():
+    # found by hypothesis: the float mean of [0, 5e-324] equals one of its ends
+    assert ops.scaling_coefficients([0.0, 5e-324], 2.0) == (1.0, 0.0)
+    assert ops.scaling_coefficients([5e-324, 5e-324, 0.0], 3.0) == (1.0, 0.0)
+    np.testing.assert_array_equal(ops.linear_scaling([0.0, 5e-324]), [0.0, 5e-324])

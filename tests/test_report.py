@@ -285,3 +285,22 @@ def test_tables_follow_the_spec_order_not_the_order_runs_finished(tmp_path):
         for row in reversed(rows):
             store.insert(row)
     assert list(summary_table(load_runs(bare))["strategy"]) == ["aa@5", "aa@10", "ls", "slow"]
+
+
+def test_at_optimum_counts_runs_near_their_records_optimum(tmp_path):
+    spec = load_spec(helpers.write_spec(tmp_path / "s.toml", n_seeds=4, noise_levels=(0.05,)))
+    db = tmp_path / "d.db"
+    distances = [0.1, 0.4, 0.6, "nan"]  # the last as the runner stores a NaN extra
+    with ResultStore(db) as store:
+        for task in plan_runs(spec):
+            row = _fake_row(task, 1.0, 10, interval=False)
+            row["extras_json"] = json.dumps({"optimum_distance": distances[task["seed_index"]]})
+            store.insert(row)
+    ls = _only(summary_table(load_runs(db)), strategy="ls")
+    assert ls["at_optimum"] == pytest.approx(2 / 4)  # 0.1 and 0.4 are <= 0.5; NaN is no
+    assert ls["optimum_distance_median"] == pytest.approx(0.4)
+
+
+def test_at_optimum_is_nan_without_stored_distances(fake_db):
+    table = summary_table(load_runs(fake_db))
+    assert table["at_optimum"].isna().all()

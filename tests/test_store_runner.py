@@ -89,6 +89,26 @@ def test_execute_run_records_truth_errors_and_seeds(tmp_path):
     )
 
 
+def test_execute_run_stores_the_distance_to_the_optimum_of_its_own_record(tmp_path):
+    spec = load_spec(helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.05,)))
+    task = next(t for t in plan_runs(spec) if t["strategy_label"] == "ls")
+    row = execute_run(task)
+    stored = json.loads(row["extras_json"])["optimum_distance"]
+    # recompute from the record the run saw (same noise seed), with the condition's σ
+    scenario = vehid.paper_case(1).scenario.replace(n_steps=100)
+    clean = vehid.simulate(scenario).acceleration
+    measured = vehid.add_noise(clean, 0.05, np.random.default_rng(task["noise_seed"]))
+    bounds = json.loads(task["bounds_json"])
+    space = vehid.ParameterSpace(np.array(bounds["lower"]), np.array(bounds["upper"]))
+    obj = vehid.Objective(scenario, measured, space)
+    est = np.array(json.loads(row["estimate_json"]))
+    expected = vehid.optimum_distance(obj, est, vehid.noise_sigma(clean, 0.05)).distance
+    assert stored == pytest.approx(expected, rel=1e-9)
+    # noise-free records have no σ: the distance is NaN (stored as text, like every NaN extra)
+    free = execute_run(_task(tmp_path))
+    assert json.loads(free["extras_json"])["optimum_distance"] == "nan"
+
+
 def test_failing_run_is_a_row_and_the_study_goes_on(tmp_path):
     extra = f"""
 [[strategies]]

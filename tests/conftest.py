@@ -1,0 +1,16 @@
+"""Test-wide settings.
+
+Hypothesis runs derandomized by default, so the suite (and CI) sees the same examples every
+run: a failure is reproducible and never depends on the draw. ``HYPOTHESIS_PROFILE=explore``
+draws fresh random examples on every run to hunt for new counterexamples (a random draw is how
+``test_scaling_of_an_unresolvable_spread_is_the_identity`` was found); a failure found that
+way becomes an explicit test.
+"""
+
+import os
+
+from hypothesis import settings
+
+settings.register_profile("default", derandomize=True, deadline=None)
+settings.register_profile("explore", derandomize=False, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
