@@ -161,40 +161,17 @@ def _natural_key(text: str) -> list[Any]:
 
 
 def _spec_orders(studies: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[str]]:
-    """Scenario and strategy labels in the order the recorded specs list them.
-
-    Read from the spec texts stored with the runs (labels only: the ``[[scenarios]]`` and
-    ``[[strategies]]`` tables, budget variants as ``label@budget``), so that tables do not
-    depend on the order in which parallel workers finished. A text that does not parse
-    contributes nothing.
-    """
-    import tomllib
+    """Scenario and strategy labels in the order the recorded specs list them
+    (:func:`~vehid.experiments.spec.listed_labels` of each stored spec text), so that tables
+    do not depend on the order in which parallel workers finished."""
+    from .spec import listed_labels
 
     scenarios: list[str] = []
     strategies: list[str] = []
     for study in studies:
-        try:
-            doc = tomllib.loads(str(study.get("spec_text") or ""))
-        except tomllib.TOMLDecodeError:
-            continue
-        for table in doc.get("scenarios", []) if isinstance(doc.get("scenarios"), list) else []:
-            if not isinstance(table, dict):
-                continue
-            if "label" in table:
-                scenarios.append(str(table["label"]))
-            elif "case" in table:
-                scenarios.append(f"case{table['case']}")
-            elif "config" in table:
-                scenarios.append(Path(str(table["config"])).stem)
-        for table in doc.get("strategies", []) if isinstance(doc.get("strategies"), list) else []:
-            if not isinstance(table, dict) or "name" not in table:
-                continue
-            label = str(table.get("label", table["name"]))
-            budgets = table.get("budgets")
-            if isinstance(budgets, list) and budgets:
-                strategies += [f"{label}@{b}" for b in budgets]
-            else:
-                strategies.append(label)
+        scen, strat = listed_labels(str(study.get("spec_text") or ""))
+        scenarios += scen
+        strategies += strat
     return scenarios, strategies
 
 

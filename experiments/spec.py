@@ -380,6 +380,52 @@ def load_spec(path: str | os.PathLike[str]) -> StudySpec:
     return _Loader(p, data, text).load()
 
 
+# ------------------------------------------------------------------------------ labels
+def variant_label(label: str, budget: Any) -> str:
+    """Label of one budget variant of a ``[[strategies]]`` table (``label@budget``)."""
+    return label if budget is None else f"{label}@{budget}"
+
+
+def default_scenario_label(table: Mapping[str, Any]) -> str:
+    """Label of a ``[[scenarios]]`` table without ``label``: ``case<K>`` or the config's stem."""
+    if "case" in table:
+        return f"case{table['case']}"
+    return Path(str(table.get("config", ""))).stem
+
+
+def listed_labels(text: str) -> tuple[list[str], list[str]]:
+    """Scenario labels and strategy-variant labels in the order a spec text lists them.
+
+    Read without validating the spec (a report reads the texts stored with old runs, whose
+    config files or strategy packages may be gone); a text that is not TOML gives nothing.
+
+    Returns
+    -------
+    scenarios, strategies : list of str
+    """
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return [], []
+    scenarios: list[str] = []
+    strategies: list[str] = []
+    tables = doc.get("scenarios")
+    for table in tables if isinstance(tables, list) else []:
+        if isinstance(table, dict):
+            scenarios.append(str(table.get("label", default_scenario_label(table))))
+    tables = doc.get("strategies")
+    for table in tables if isinstance(tables, list) else []:
+        if not isinstance(table, dict) or "name" not in table:
+            continue
+        label = str(table.get("label", table["name"]))
+        budgets = table.get("budgets")
+        if isinstance(budgets, list) and budgets:
+            strategies += [variant_label(label, b) for b in budgets]
+        else:
+            strategies.append(label)
+    return scenarios, strategies
+
+
 # ------------------------------------------------------------------------------ helpers
 def _suggest(word: str, choices: Sequence[str]) -> str:
     match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
@@ -617,10 +663,9 @@ class _Loader:
         out = []
         for budget in budgets:
             opts = dict(_tupled(options))
-            var_label = label
+            var_label = variant_label(label, budget)
             if budget is not None:
                 opts[budget_option] = budget
-                var_label = f"{label}@{budget}"
             try:
                 cls(**resolve_placeholders(opts, 0.05, 1.0))  # representative values
             except (ValueError, TypeError) as exc:
@@ -685,11 +730,10 @@ class _Loader:
                 raise self.error(f"{loc} case", str(exc)) from exc
             scenario = pc.scenario
             paper_noise, paper_layouts = pc.noise_levels, pc.station_layouts
-            default_label = f"case{case_no}"
         else:
             config = self._resolve(f"{loc} config", table["config"])
             scenario = self._load_config(f"{loc} config", config)
-            default_label = Path(config).stem
+        default_label = default_scenario_label(table)
         label = self._str(f"{loc} label", table.get("label", default_label))
         loc = f"{loc} ({label})"
         scenario = self._overrides(f"{loc} overrides", scenario, table.get("overrides", {}))

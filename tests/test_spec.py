@@ -227,3 +227,14 @@ def test_noise_placeholders_reach_the_strategy(tmp_path):
     for task in tasks:
         out = _identify(task)  # runs: "$noise" became a number (or was dropped at 0 noise)
         assert out["nfev"] > 0
+
+
+def test_listed_labels_match_the_labels_the_loader_builds():
+    from vehid.experiments.spec import listed_labels
+
+    for spec_path in sorted(SPECS.glob("*.toml")):
+        spec = load_spec(spec_path)
+        scenarios, strategies = listed_labels(spec.text)
+        assert scenarios == [s.label for s in spec.scenarios], spec_path.name
+        assert strategies == [s.label for s in spec.strategies], spec_path.name
+    assert listed_labels("not = [toml") == ([], [])
