@@ -423,7 +423,10 @@ def _optimum_distance(
     if noise <= 0.0 or not np.all(theta > 0.0):
         return math.nan
     check = Objective(scenario, measured, space, task["cost_form"])
-    return float(optimum_distance(check, theta, noise_sigma(clean, noise)).distance)
+    try:
+        return float(optimum_distance(check, theta, noise_sigma(clean, noise)).distance)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return math.nan  # a diagnostic: never turn a finished run into an error row
 
 
 def _execute_json(text: str) -> dict[str, Any]:

@@ -433,9 +433,12 @@ class KalmanIdentifier(Strategy):
             cov_log = np.full((p, p), np.nan)
         fun = objective.cost(x)
         # how far the filter stopped from the record's least-squares optimum (2 p + 1 runs)
-        distance = (
-            optimum_distance(objective, x, sigma).distance if np.all(x > 0.0) else math.nan
-        )
+        distance = math.nan
+        if np.all(x > 0.0):
+            try:
+                distance = optimum_distance(objective, x, sigma).distance
+            except (ValueError, np.linalg.LinAlgError):  # model not finite near x: no distance
+                pass
         extras: dict[str, Any] = {
             "optimum_distance": distance,
             "covariance": cov,

@@ -102,6 +102,10 @@ def optimum_distance(
     points[1 + idx, idx] *= np.exp(h)
     points[1 + p + idx, idx] *= np.exp(-h)
     res = objective.residual_batch(points)
+    if not np.all(np.isfinite(res)):
+        raise ValueError(
+            f"the model is not finite at or next to theta = {th.tolist()}; no distance"
+        )
     r0 = res[0]
     S = ((res[1 : p + 1] - res[p + 1 :]) / (2.0 * h)).T  # (n_data, p)
     delta, *_ = np.linalg.lstsq(S, -r0, rcond=None)
