@@ -79,3 +79,17 @@ def test_bad_input_is_named(case3_5pc, kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         vehid.optimum_distance(**args)
+
+
+def test_a_non_finite_model_gives_a_clear_error(case3_5pc, monkeypatch):
+    sc, clean, space = case3_5pc
+    obj = vehid.Objective(sc, clean, space)
+
+    def broken(points):
+        out = np.zeros((len(points), clean.size))
+        out[1, 0] = np.inf
+        return out
+
+    monkeypatch.setattr(obj, "residual_batch", broken)
+    with pytest.raises(ValueError, match="model is not finite"):
+        vehid.optimum_distance(obj, sc.theta(), 1e-3)
