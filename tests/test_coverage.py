@@ -139,30 +139,21 @@ def test_mcmc_chains_converged(study: Study) -> None:
     assert study.mcmc.converged.all(), np.flatnonzero(~study.mcmc.converged)
 
 
-def test_mcmc_90pct_intervals_cover_at_the_nominal_rate(study: Study) -> None:
-    counts = study.mcmc.counts(study.truth)
-    lo, hi = _acceptance(N_SEEDS)
-    print(f"mcmc covered (M1, M2, c, k) of {N_SEEDS}: {counts.tolist()}, accepted {lo}..{hi}")
-    assert np.all((counts >= lo) & (counts <= hi)), (counts, (lo, hi))
-
-
-def test_mcmc_interval_width_matches_the_cramer_rao_bound(study: Study) -> None:
-    z = float(norm.ppf(0.5 + NOMINAL / 2.0))
-    ratio = study.mcmc.mean_relative_width(study.truth) / (2.0 * z * study.crlb_rel)
-    print(f"mcmc mean width / (2 z CRLB): {np.round(ratio, 3).tolist()}")
-    assert np.all((ratio > WIDTH_RANGE[0]) & (ratio < WIDTH_RANGE[1])), ratio
-
-
-def test_least_squares_90pct_intervals_cover_at_the_nominal_rate(study: Study) -> None:
+def test_least_squares_fits_converged(study: Study) -> None:
     assert study.ls.converged.all()
-    counts = study.ls.counts(study.truth)
+
+
+@pytest.mark.parametrize("method", ["mcmc", "ls"])
+def test_90pct_intervals_cover_at_the_nominal_rate(study: Study, method: str) -> None:
+    counts = getattr(study, method).counts(study.truth)
     lo, hi = _acceptance(N_SEEDS)
-    print(f"ls covered (M1, M2, c, k) of {N_SEEDS}: {counts.tolist()}, accepted {lo}..{hi}")
+    print(f"{method} covered (M1, M2, c, k) of {N_SEEDS}: {counts.tolist()}, accepted {lo}..{hi}")
     assert np.all((counts >= lo) & (counts <= hi)), (counts, (lo, hi))
 
 
-def test_least_squares_interval_width_matches_the_cramer_rao_bound(study: Study) -> None:
+@pytest.mark.parametrize("method", ["mcmc", "ls"])
+def test_interval_width_matches_the_cramer_rao_bound(study: Study, method: str) -> None:
     z = float(norm.ppf(0.5 + NOMINAL / 2.0))
-    ratio = study.ls.mean_relative_width(study.truth) / (2.0 * z * study.crlb_rel)
-    print(f"ls mean width / (2 z CRLB): {np.round(ratio, 3).tolist()}")
+    ratio = getattr(study, method).mean_relative_width(study.truth) / (2.0 * z * study.crlb_rel)
+    print(f"{method} mean width / (2 z CRLB): {np.round(ratio, 3).tolist()}")
     assert np.all((ratio > WIDTH_RANGE[0]) & (ratio < WIDTH_RANGE[1])), ratio

@@ -215,36 +215,35 @@ def test_stage_coefficient_schedule_advances(case1):
     assert coeffs == [(0.8, 1.2), (0.9, 1.1), (0.9, 1.1)]
 
 
+#: M1 searched in (2000, 3500) kg while the truth is 4800 kg: the stage-2 estimate slides to
+#: the upper end of its domain (the setup of the next two tests).
+SLIDING_BOUNDS = [(2000.0, 3500.0), *INITIAL_BOUNDS[1:]]
+SLIDING_SETUP = {
+    "initial_bounds": SLIDING_BOUNDS,
+    "max_generations": (60, 40),
+    "max_stages": 3,
+    "stage_tolerance": 0.0,
+}
+
+
 def test_hold_on_edge_keeps_the_width_while_the_estimate_slides(case1):
     # Stage 1 searches M1 in (2000, 3500) kg; the true 4800 kg is beyond, so the stage-2
     # estimate ends at the upper end of (0.9, 1.1) x_1 and stage 3 keeps 0.9/1.1.
-    bounds = [(2000.0, 3500.0), *INITIAL_BOUNDS[1:]]
-    kw = {
-        "initial_bounds": bounds,
-        "max_generations": (60, 40),
-        "max_stages": 3,
-        "stage_tolerance": 0.0,
-    }
+    kw = SLIDING_SETUP
     held = MultiStageGA(hold_on_edge=True, **kw).identify(_objective(case1), rng=0)
     plain = MultiStageGA(hold_on_edge=False, **kw).identify(_objective(case1), rng=0)
     lo2, hi2 = held.history[1]["bounds"][0]
     assert held.history[1]["x"][0] >= hi2 - 0.05 * (hi2 - lo2)
     assert held.history[2]["c_low"] == 0.9
     assert plain.history[2]["c_low"] == 0.95
-    assert held.history[0]["bounds"] == bounds
+    assert held.history[0]["bounds"] == SLIDING_BOUNDS
 
 
 def test_sliding_parameter_gets_a_domain_twice_as_wide_centred_on_its_estimate(case1):
     # As above: M1 searched in (2000, 3500) kg, truth 4800 kg. The stage-2 estimate ends at
     # the upper end of its domain, so with edge_growth=2 stage 3 searches twice that width
     # around it; with edge_growth=1 stage 3 is plain eq. (33).
-    bounds = [(2000.0, 3500.0), *INITIAL_BOUNDS[1:]]
-    kw = {
-        "initial_bounds": bounds,
-        "max_generations": (60, 40),
-        "max_stages": 3,
-        "stage_tolerance": 0.0,
-    }
+    kw = SLIDING_SETUP
     grown = MultiStageGA(edge_growth=2.0, **kw).identify(_objective(case1), rng=0)
     plain = MultiStageGA(edge_growth=1.0, **kw).identify(_objective(case1), rng=0)
     lo2, hi2 = grown.history[1]["bounds"][0]
