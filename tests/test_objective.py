@@ -26,13 +26,16 @@ def test_truth_has_zero_cost_and_objective_drops_truth(case1):
 
 def test_cost_forms_match_definitions(case1):
     case, _ = case1
-    obj = Objective(case.scenario.replace(stations=(18.0, 60.0)), np.zeros((2, 201)))
+    # an arbitrary record (a constant or zero one is refused as carrying no signal)
+    meas = 0.01 * np.random.default_rng(3).standard_normal((2, 201))
+    obj = Objective(case.scenario.replace(stations=(18.0, 60.0)), meas)
     theta = case.scenario.theta() * 1.1
     pred = vehid.simulate(case.scenario.replace(stations=(18.0, 60.0)), theta).acceleration
-    eq30 = np.linalg.norm(pred[0]) + np.linalg.norm(pred[1])
+    res = pred - meas
+    eq30 = np.linalg.norm(res[0]) + np.linalg.norm(res[1])
     assert obj.cost(theta) == pytest.approx(eq30, rel=1e-12)
-    assert obj.cost(theta, "sse") == pytest.approx(np.sum(pred**2), rel=1e-12)
-    np.testing.assert_allclose(obj.residual(theta), pred.ravel(), rtol=1e-12)
+    assert obj.cost(theta, "sse") == pytest.approx(np.sum(res**2), rel=1e-12)
+    np.testing.assert_allclose(obj.residual(theta), res.ravel(), rtol=1e-12, atol=1e-15)
 
 
 def test_log_likelihood_is_gaussian(case1):

@@ -18,12 +18,20 @@ __all__ = [
     "check_int",
     "check_number",
     "check_path",
+    "show",
 ]
 
 
-def _show(value: Any) -> str:
+def show(value: Any) -> str:
+    """``repr`` of a user-given value for a message: NumPy scalars as Python ones (never
+    ``np.float64(...)``), at most 80 characters."""
+    if isinstance(value, np.generic):
+        value = value.item()
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+_show = show
 
 
 def check_number(
@@ -99,7 +107,7 @@ def as_finite_array(
     # module functions' dispatch costs several microseconds
     finite = np.isfinite(arr)
     if not finite.all():
-        bad = arr[~finite].ravel()[0]
+        bad = float(arr[~finite].ravel()[0])
         raise ValueError(f"{name} must contain only finite values, found {bad!r}")
     if positive and arr.size and arr.min() <= 0.0:
         raise ValueError(f"{name} must be > 0 everywhere, found {float(arr.min())!r}")

@@ -25,13 +25,19 @@ from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 from scipy.linalg import eigh
 
-from ._validation import as_finite_array, check_int, check_number
+from ._validation import as_finite_array, check_int, check_number, show
 
 __all__ = ["Bridge", "ModalBasis", "modal_frequencies"]
 
 Property = float | Callable[[NDArray[np.float64]], Any]
 
 _PROPERTY_NAMES = ("E", "density", "area", "inertia")
+#: Largest accepted max |Ψᵀ m Ψ - I| of the Ritz vectors (the physics tests ask for 1e-4).
+#: Measured on the paper's bridge: 4.1e-8 at 50 modes, 4.6e-6 at 100, 7.4e-4 at 200; on a
+#: 20-50 m two-span bridge 3.4e-6 at 40 modes, 1.3e-4 at 70.
+ORTHONORMALITY_TOL = 1e-4
+#: Smallest accepted Ritz ω², rad²/s²: below tiny / eps float64 has lost digits to underflow.
+_OMEGA2_MIN = float(np.finfo(np.float64).tiny / np.finfo(np.float64).eps)
 
 
 def _check_property(name: str, value: Any, probe: NDArray[np.float64]) -> Property:
@@ -40,7 +46,7 @@ def _check_property(name: str, value: Any, probe: NDArray[np.float64]) -> Proper
         arr = np.broadcast_to(np.asarray(out, dtype=np.float64), probe.shape)
         if not np.all(np.isfinite(arr)):
             bad = arr[~np.isfinite(arr)][0]
-            raise ValueError(f"{name}(x) must return finite values, got {bad!r}")
+            raise ValueError(f"{name}(x) must return finite values, got {float(bad)!r}")
         if np.min(arr) <= 0.0:
             i = int(np.argmin(arr))
             raise ValueError(
@@ -73,7 +79,8 @@ class Bridge:
     ------
     ValueError
         If a span or a section property is not positive and finite (a callable is probed on a
-        dense grid along the beam).
+        dense grid along the beam). Spans, E and density outside the plausible ranges of
+        :mod:`vehid.plausibility` give a ``PlausibilityWarning``.
     """
 
     spans: tuple[float, ...]
@@ -97,7 +104,7 @@ class Bridge:
             raw = list(spans)
         except TypeError as exc:
             raise ValueError(
-                f"spans must be a sequence of span lengths in m, got {spans!r}"
+                f"spans must be a sequence of span lengths in m, got {show(spans)}"
             ) from exc
         if not raw:
             raise ValueError("spans must contain at least one span length, got []")
@@ -108,6 +115,9 @@ class Bridge:
         probe = _span_gauss_points(supports, 24)
         for name, value in zip(_PROPERTY_NAMES, (E, density, area, inertia), strict=True):
             object.__setattr__(self, name, _check_property(name, value, probe))
+        from .plausibility import check_bridge
+
+        check_bridge(self)
 
     @property
     def length(self) -> float:
@@ -129,7 +139,9 @@ class Bridge:
             out = np.broadcast_to(np.asarray(value(x), dtype=np.float64), x.shape).copy()
             if not np.all(np.isfinite(out)) or (out.size and np.min(out) <= 0.0):
                 bad = out[~np.isfinite(out) | (out <= 0.0)][0]
-                raise ValueError(f"{name}(x) must be > 0 and finite along the bridge, got {bad!r}")
+                raise ValueError(
+                    f"{name}(x) must be > 0 and finite along the bridge, got {float(bad)!r}"
+                )
             return out
         return np.full(x.shape, float(value))
 
@@ -207,7 +219,7 @@ class ModalBasis:
             Φ_i^(derivative)(x_j) in units of 1/m**derivative.
         """
         if derivative not in (0, 1, 2):
-            raise ValueError(f"derivative must be 0, 1 or 2, got {derivative!r}")
+            raise ValueError(f"derivative must be 0, 1 or 2, got {show(derivative)}")
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         L = self.bridge.length
         inside = (x >= 0.0) & (x <= L)
@@ -254,8 +266,44 @@ class ModalBasis:
         """Ritz eigenpairs: (ω² ascending, shape (n,); Ψ mass-normalised, shape (n, n)).
 
         ``Ψᵀ m Ψ = I`` and ``Ψᵀ k Ψ = diag(ω²)``; the Ritz mode shapes are ``Φ(x) @ Ψ``.
+
+        Raises
+        ------
+        ValueError
+            When the eigenproblem is meaningless: generalised matrices or ω² not finite,
+            ω² not positive or below ``tiny / eps`` ≈ 1e-292 rad²/s² (it has lost its digits to
+            underflow, e.g. E = 1e-300 Pa), the eigensolver fails, or the Ritz vectors are
+            not mass-orthonormal to :data:`ORTHONORMALITY_TOL` (the modified vibration
+            functions have become numerically dependent: too many modes for this bridge).
         """
-        w2, psi = eigh(self.stiffness, self.mass)
+        n = self.n_modes
+        advice = f"check E, inertia, density and area of the bridge and n_modes = {n}"
+        m, k = self.mass, self.stiffness
+        if not (np.isfinite(m).all() and np.isfinite(k).all()):
+            raise ValueError(
+                f"the generalised mass or stiffness matrix of {n} modes is not finite "
+                f"(overflow); {advice}"
+            )
+        try:
+            w2, psi = eigh(k, m)
+        except np.linalg.LinAlgError as exc:
+            raise ValueError(
+                f"n_modes = {n} is too many for this bridge: the modified vibration functions "
+                f"are numerically dependent (eigensolver: {' '.join(str(exc).split())})"
+            ) from exc
+        if not np.isfinite(w2).all() or w2[0] < _OMEGA2_MIN:
+            raise ValueError(
+                f"Ritz frequencies are zero, not finite or lost to underflow (lowest ω² = "
+                f"{float(w2[0]):g} rad²/s², must be >= {_OMEGA2_MIN:.3g}; frequency "
+                f"{np.sqrt(max(float(w2[0]), 0.0)) / (2 * np.pi):g} Hz); {advice}"
+            )
+        err = float(np.abs(psi.T @ m @ psi - np.eye(n)).max())
+        if not err <= ORTHONORMALITY_TOL:
+            raise ValueError(
+                f"n_modes = {n} is too many for this bridge: the Ritz vectors are mass-"
+                f"orthonormal only to {err:.2g} (tolerance {ORTHONORMALITY_TOL:g}); use fewer "
+                "modes"
+            )
         return w2, psi
 
     def frequencies(self) -> NDArray[np.float64]:
@@ -289,7 +337,9 @@ def _check_stations(stations: Any, bridge: Bridge) -> NDArray[np.float64]:
     arr = as_finite_array("stations", stations)
     arr = np.atleast_1d(arr)
     if arr.ndim != 1 or arr.size == 0:
-        raise ValueError(f"stations must be a non-empty list of positions in m, got {stations!r}")
+        raise ValueError(
+            f"stations must be a non-empty list of positions in m, got {show(stations)}"
+        )
     L = bridge.length
     for i, x in enumerate(arr):
         if not 0.0 < x < L:

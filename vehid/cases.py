@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ._validation import show
 from .bridge import Bridge
 from .scenario import Scenario
 from .vehicle import Vehicle
@@ -112,7 +113,7 @@ def paper_case(k: int) -> PaperCase:
         If ``k`` is not one of 1..5.
     """
     if isinstance(k, bool) or not isinstance(k, int) or k not in _CASES:
-        raise ValueError(f"case must be one of 1, 2, 3, 4, 5, got {k!r}")
+        raise ValueError(f"case must be one of 1, 2, 3, 4, 5, got {show(k)}")
     n_veh, noise, pops, layouts, text = _CASES[k]
     vehicles = PAPER_VEHICLES[:n_veh]
     scenario = Scenario(

@@ -26,7 +26,8 @@ A configuration file describes one crossing::
     n_modes = 3                  # optional (default 3)
 
 ``n_steps`` and ``n_modes`` are capped at :data:`MAX_N_STEPS` and :data:`MAX_N_MODES` as a
-sanity limit.
+sanity limit (the limits of :mod:`vehid.limits`, which every Scenario enforces). A UTF-8
+byte-order mark at the start of the file is ignored.
 
 An *identification* configuration is the same file with search bounds ``[low, high]`` instead
 of numbers for every vehicle property (``0 <= low < high``); the number of ``[[vehicles]]``
@@ -51,6 +52,7 @@ from typing import Any
 
 from ._validation import check_path as _path_name
 from .bridge import Bridge
+from .limits import MAX_N_MODES, MAX_N_STEPS
 from .parameters import ParameterSpace
 from .scenario import Scenario
 from .vehicle import Vehicle
@@ -99,9 +101,7 @@ _TABLES: dict[str, dict[str, tuple[str, Any]]] = {
     "motion": _MOTION_KEYS,
     "measurement": _MEASUREMENT_KEYS,
 }
-#: Sanity limits on the integer keys (beyond them a simulation cannot fit in memory).
-MAX_N_STEPS = 10_000_000
-MAX_N_MODES = 1000
+#: Sanity limits on the integer keys: those of vehid.limits (re-exported here).
 _INT_LIMITS = {"n_steps": MAX_N_STEPS, "n_modes": MAX_N_MODES}
 #: Vehicle property order = theta order (M1, M2, c, k).
 _VEHICLE_ORDER = ("unsprung_mass", "sprung_mass", "damping", "stiffness")
@@ -231,7 +231,7 @@ def _one_line(text: str) -> str:
 
 def _parse(name: str, raw: bytes) -> dict[str, Any]:
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # tolerates (strips) a byte-order mark
     except UnicodeDecodeError as exc:
         raise ConfigError(name, "", f"not UTF-8 text (byte {exc.start})") from exc
     try:

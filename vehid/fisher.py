@@ -44,8 +44,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import as_finite_array, check_number
-from .noise import noise_sigma
+from ._validation import as_finite_array, check_number, show
+from .noise import check_noise_level, noise_sigma
 from .parameters import UNITS, ParameterSpace
 from .scenario import Scenario
 from .solver import simulate_batch
@@ -71,6 +71,8 @@ _MAX_STEP = 0.1
 _SINGULAR_RATIO = 1e-13
 #: A parameter "dominates" the weakest direction when its squared component is at least this.
 _DOMINANT_SHARE = 0.1
+#: Accepted absolute noise std, m/s²: sigma² must stay a normal float64.
+_SIGMA_RANGE = (1e-150, 1e150)
 
 
 # ---------------------------------------------------------------------------------- checks
@@ -102,7 +104,7 @@ def _resolve_theta(scenario: Scenario, theta: Any) -> Array:
         i = int(np.flatnonzero(arr <= 0.0)[0])
         raise ValueError(
             f"theta[{i}] ({ParameterSpace.names_for(p)[i]}) must be > 0 for log-parameter "
-            f"sensitivities, got {arr[i]!r}"
+            f"sensitivities, got {float(arr[i])!r}"
         )
     return np.array(arr, dtype=np.float64)
 
@@ -119,11 +121,20 @@ def _check_noise(noise_level: Any, sigma: Any) -> tuple[float | None, float | No
     if (noise_level is None) == (sigma is None):
         raise ValueError(
             "give exactly one of noise_level (fraction of the record RMS, eq. 27) and sigma "
-            f"(absolute noise std, m/s²); got noise_level={noise_level!r}, sigma={sigma!r}"
+            f"(absolute noise std, m/s²); got noise_level={show(noise_level)}, sigma={show(sigma)}"
         )
     if noise_level is not None:
-        return check_number("noise_level", noise_level, positive=True), None
-    return None, check_number("sigma", sigma, positive=True)
+        level = check_noise_level(noise_level, "noise_level")
+        if level <= 0.0:
+            raise ValueError(f"noise_level must be > 0, got {level:g}")
+        return level, None
+    sig = check_number("sigma", sigma, positive=True)
+    if not _SIGMA_RANGE[0] <= sig <= _SIGMA_RANGE[1]:
+        raise ValueError(
+            f"sigma must lie in {_SIGMA_RANGE[0]:g}..{_SIGMA_RANGE[1]:g} m/s² (beyond, sigma² "
+            f"and the Fisher information overflow float64), got {sig:g}"
+        )
+    return None, sig
 
 
 def _sigma_of(record: Array, noise_level: float | None, sigma: float | None) -> float:
@@ -134,6 +145,18 @@ def _sigma_of(record: Array, noise_level: float | None, sigma: float | None) -> 
     if out <= 0.0:
         raise ValueError("the noise-free record is identically zero; sigma from noise_level is 0")
     return out
+
+
+def _fisher(flat: Array, s: float) -> Array:
+    """``SᵀS / σ²``; ValueError when it is not finite (overflow)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        f = (flat.T @ flat) / s / s
+    if not np.isfinite(f).all():
+        raise ValueError(
+            f"the Fisher information overflows float64 at sigma = {s:g} m/s² (sensitivities "
+            f"up to {float(np.abs(flat).max()):g} m/s²); use a larger noise level or sigma"
+        )
+    return f
 
 
 # ---------------------------------------------------------------------------------- sensitivities
@@ -235,8 +258,7 @@ def fisher_information(
     th = _resolve_theta(scenario, theta)
     record, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
     s = _sigma_of(record, level, sig)
-    flat = sens.reshape(-1, th.size)
-    return (flat.T @ flat) / s**2
+    return _fisher(sens.reshape(-1, th.size), s)
 
 
 # ---------------------------------------------------------------------------------- the bound
@@ -498,7 +520,7 @@ def crlb(
     s = _sigma_of(record, level, sig)
     flat = sens.reshape(-1, th.size)
     return crlb_from_fisher(
-        (flat.T @ flat) / s**2,
+        _fisher(flat, s),
         th,
         s,
         noise_level=level,

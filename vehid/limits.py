@@ -16,13 +16,21 @@ __all__ = [
     "MAX_N_STEPS",
     "MAX_N_VEHICLES",
     "available_memory_bytes",
+    "check_size",
     "run_memory_bytes",
 ]
 
 #: Largest number of time intervals of one simulation.
 MAX_N_STEPS = 10_000_000
-#: Largest number of modified beam vibration functions.
-MAX_N_MODES = 400
+#: Largest number of modified beam vibration functions. Measured on the paper's 36-48-36 m
+#: bridge: the generalised mass matrix has condition number 1.5e14 at n = 50 and 4e16 at
+#: n = 100 (the spline-corrected sines become numerically dependent); the Ritz vectors lose
+#: mass-orthonormality (max |Ψᵀ m Ψ - I|) 4.6e-6 at n = 100, 7.4e-4 at 200, 6e-2 at 400, and
+#: the eigensolver fails from n = 442 ("leading minor ... not positive definite"). Beyond
+#: n = 200 the shortest mode's half-wavelength is below 1 % of the bridge length, shorter
+#: than any deck is deep, where Bernoulli-Euler theory means nothing. Bridges whose basis
+#: degrades earlier are refused by :attr:`vehid.ModalBasis.eigen` itself.
+MAX_N_MODES = 200
 #: Largest convoy.
 MAX_N_VEHICLES = 200
 
@@ -58,6 +66,38 @@ def run_memory_bytes(
     output = b * q * k1
     basis = 8 * n * n
     return _FLOAT * (geometry + modal + output + basis)
+
+
+def check_size(n_steps: int, n_modes: int, n_vehicles: int, n_stations: int) -> None:
+    """Refuse a scenario beyond the limits above or whose run cannot fit in this machine.
+
+    Parameters
+    ----------
+    n_steps, n_modes, n_vehicles, n_stations : int
+        The scenario's time intervals, modes, vehicles and stations (already >= 1).
+
+    Raises
+    ------
+    ValueError
+        Naming the field, its value and the limit; or giving the estimated memory of one run
+        (:func:`run_memory_bytes`) and this machine's memory.
+    """
+    for name, value, limit in (
+        ("n_steps", n_steps, MAX_N_STEPS),
+        ("n_modes", n_modes, MAX_N_MODES),
+        ("vehicles", n_vehicles, MAX_N_VEHICLES),
+    ):
+        if value > limit:
+            what = "number of vehicles" if name == "vehicles" else name
+            raise ValueError(f"{name} must be <= {limit} ({what} limit of vehid), got {value}")
+    need = run_memory_bytes(n_steps, n_modes, n_vehicles, n_stations)
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        raise ValueError(
+            f"n_steps={n_steps}, n_modes={n_modes}, {n_vehicles} vehicle(s) and {n_stations} "
+            f"station(s) need about {_describe(need)} per simulation, more than this machine's "
+            f"{_describe(have)} of memory; use fewer steps or modes"
+        )
 
 
 def available_memory_bytes() -> int | None:

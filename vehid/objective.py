@@ -13,7 +13,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import as_finite_array, check_number
+from ._validation import as_finite_array, check_number, show
 from .parameters import ParameterSpace
 from .scenario import Scenario
 from .solver import _run_batch
@@ -35,7 +35,8 @@ class Objective:
         Bridge, motion, stations and time grid. Vehicle parameters in it, if any, are dropped:
         the objective keeps only their number.
     measured : array_like, shape (Q, n_steps + 1)
-        Measured accelerations at the scenario's stations, m/s².
+        Measured accelerations at the scenario's stations, m/s². A station whose record is
+        constant (e.g. all zero) is refused: it carries no signal.
     space : ParameterSpace, optional
         Search bounds; default the paper's initial domains for ``scenario.n_vehicles``.
     cost_form : {"eq30", "sse"}
@@ -68,6 +69,13 @@ class Objective:
             raise ValueError(
                 f"measured must have shape {shape} (stations, time points), got {meas.shape}"
             )
+        for q in range(meas.shape[0]):
+            if meas.shape[1] and np.ptp(meas[q]) == 0.0:
+                raise ValueError(
+                    f"measured station {q} (x = {scenario.stations[q]:g} m) is constant (every "
+                    f"value {float(meas[q, 0]):g} m/s²): a record without signal carries no "
+                    "information about the vehicles; check the measurement file"
+                )
         meas.setflags(write=False)
         self.measured = meas
         if space is None:
@@ -81,7 +89,7 @@ class Objective:
             )
         self.space = space
         if cost_form not in COST_FORMS:
-            raise ValueError(f"cost_form must be one of {COST_FORMS}, got {cost_form!r}")
+            raise ValueError(f"cost_form must be one of {COST_FORMS}, got {show(cost_form)}")
         self.cost_form: CostForm = cost_form
         self.reset_counters()
 
@@ -101,7 +109,7 @@ class Objective:
         charge ``ceil(step evaluations / (n_steps + 1))`` so ``nfev`` stays comparable.
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"n must be an integer >= 0, got {n!r}")
+            raise ValueError(f"n must be an integer >= 0, got {show(n)}")
         self.nfev += int(n)
         self.model_time += float(seconds)
 
@@ -207,7 +215,7 @@ class Objective:
         if form is None:
             return self.cost_form
         if form not in COST_FORMS:
-            raise ValueError(f"form must be one of {COST_FORMS}, got {form!r}")
+            raise ValueError(f"form must be one of {COST_FORMS}, got {show(form)}")
         return form
 
     def _cost_from_residual(self, res: NDArray[np.float64], form: str) -> NDArray[np.float64]:

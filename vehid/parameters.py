@@ -31,8 +31,9 @@ class ParameterSpace:
     Notes
     -----
     Lower bounds of 0 are allowed (the paper's initial domains start at 0); the forward model
-    needs positive masses, so :meth:`physical` raises masses to :attr:`mass_floor` before a
-    simulation.
+    needs positive masses, so :meth:`physical` raises masses in ``[0, mass_floor)`` to
+    :attr:`mass_floor` before a simulation. That is the only lift: a negative mass, damping or
+    stiffness lies outside every valid domain and is an error, never clipped.
     """
 
     lower: NDArray[np.float64]
@@ -136,20 +137,26 @@ class ParameterSpace:
         return np.clip(self.check(theta), self.lower, self.upper)
 
     def physical(self, theta: Any) -> NDArray[np.float64]:
-        """Theta ready for the forward model: masses raised to :attr:`mass_floor`.
+        """Theta ready for the forward model: masses in ``[0, mass_floor)`` raised to
+        :attr:`mass_floor`.
 
-        Raises ValueError for a negative damping or stiffness (outside any valid bounds).
+        Raises ValueError for a negative mass, damping or stiffness (outside any valid bounds).
         """
         return self._physical(self.check(theta))
 
     def _physical(self, checked: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`physical` of an array already validated by :meth:`check`."""
         arr = np.array(checked, dtype=np.float64, copy=True, order="C")
+        if arr.size and arr.min() < 0.0:
+            flat = arr.reshape(-1, arr.shape[-1])
+            i = int(np.flatnonzero((flat < 0.0).any(axis=0))[0])
+            bad = float(flat[:, i].min())
+            raise ValueError(
+                f"theta {self.names[i]} must be >= 0 (masses, damping and stiffness cannot be "
+                f"negative; bounds {self.lower[i]:g}..{self.upper[i]:g}), got {bad:g}"
+            )
         view = arr.reshape(*arr.shape[:-1], -1, 4)
         np.maximum(view[..., :2], self.mass_floor, out=view[..., :2])
-        if view[..., 2:].min() < 0.0:
-            bad = view[..., 2:][view[..., 2:] < 0.0][0]
-            raise ValueError(f"theta damping and stiffness must be >= 0, got {bad!r}")
         return arr
 
     def to_unit(self, theta: Any) -> NDArray[np.float64]:

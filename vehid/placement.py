@@ -54,7 +54,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import as_finite_array, check_int, check_number
+from ._validation import as_finite_array, check_int, check_number, show
 from .fisher import (
     DEFAULT_STEP,
     _check_noise,
@@ -217,7 +217,7 @@ def _build_design(
 
 def _check_mode(sigma_mode: Any, sigma: float | None) -> str:
     if sigma_mode not in SIGMA_MODES:
-        raise ValueError(f"sigma_mode must be one of {SIGMA_MODES}, got {sigma_mode!r}")
+        raise ValueError(f"sigma_mode must be one of {SIGMA_MODES}, got {show(sigma_mode)}")
     if sigma_mode == "per_layout" and sigma is not None:
         raise ValueError(
             "sigma_mode='per_layout' recomputes sigma from noise_level for every layout; give "
@@ -229,7 +229,7 @@ def _check_mode(sigma_mode: Any, sigma: float | None) -> str:
 def _check_positions(name: str, values: Any, scenario: Scenario) -> Array:
     arr = np.atleast_1d(as_finite_array(name, values))
     if arr.ndim != 1 or arr.size == 0:
-        raise ValueError(f"{name} must be a non-empty list of positions in m, got {values!r}")
+        raise ValueError(f"{name} must be a non-empty list of positions in m, got {show(values)}")
     length = scenario.bridge.length
     for i, x in enumerate(arr):
         if not 0.0 < x < length:
@@ -527,7 +527,7 @@ def compare_layouts(
     th = _resolve_theta(scenario, theta)
     h = _check_step(step)
     if isinstance(layouts, (str, bytes)) or not isinstance(layouts, Sequence) or not layouts:
-        raise ValueError(f"layouts must be a non-empty list of station lists, got {layouts!r}")
+        raise ValueError(f"layouts must be a non-empty list of station lists, got {show(layouts)}")
     checked = [_check_positions(f"layouts[{i}]", lay, scenario) for i, lay in enumerate(layouts)]
     for i, lay in enumerate(checked):
         if np.unique(lay).size != lay.size:

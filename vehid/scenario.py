@@ -10,7 +10,8 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import check_int, check_number
+from . import limits, plausibility
+from ._validation import check_int, check_number, show
 from .bridge import Bridge, ModalBasis, _check_stations
 from .vehicle import Vehicle, vehicles_to_vector
 
@@ -46,9 +47,17 @@ class Scenario:
     n_steps : int
         Number of time intervals over the crossing (>= 2); the grid has ``n_steps + 1`` points.
     beta, gamma : float
-        Newmark parameters (default average acceleration, 1/4 and 1/2).
+        Newmark parameters (default average acceleration, 1/4 and 1/2); they must give
+        unconditional stability, ``gamma >= 1/2`` and ``beta >= (gamma + 1/2)² / 4``.
     gravity : float
         Gravitational acceleration g, m/s².
+
+    Raises
+    ------
+    ValueError
+        For a bad field, Newmark parameters outside unconditional stability, sizes beyond
+        :mod:`vehid.limits` or a run that cannot fit in this machine's memory. Values outside
+        the plausible ranges of :mod:`vehid.plausibility` give a ``PlausibilityWarning``.
 
     Notes
     -----
@@ -82,13 +91,13 @@ class Scenario:
                 veh_t = tuple(veh)
             except TypeError as exc:
                 raise ValueError(
-                    f"vehicles must be a list of vehid.Vehicle or a vehicle count, got {veh!r}"
+                    f"vehicles must be a list of vehid.Vehicle or a vehicle count, got {show(veh)}"
                 ) from exc
             if not veh_t:
                 raise ValueError("vehicles must contain at least one vehid.Vehicle, got []")
             for i, v in enumerate(veh_t):
                 if not isinstance(v, Vehicle):
-                    raise ValueError(f"vehicles[{i}] must be a vehid.Vehicle, got {v!r}")
+                    raise ValueError(f"vehicles[{i}] must be a vehid.Vehicle, got {show(v)}")
             object.__setattr__(self, "vehicles", veh_t)
         object.__setattr__(self, "speed", check_number("speed", self.speed, positive=True))
         object.__setattr__(
@@ -97,7 +106,7 @@ class Scenario:
         if self.n_vehicles > 1 and self.spacing <= 0.0:
             raise ValueError(
                 f"spacing must be > 0 for a convoy of {self.n_vehicles} vehicles, "
-                f"got {self.spacing!r}"
+                f"got {self.spacing:g}"
             )
         object.__setattr__(
             self, "acceleration", check_number("acceleration", self.acceleration)
@@ -110,6 +119,18 @@ class Scenario:
         object.__setattr__(self, "beta", check_number("beta", self.beta, positive=True))
         object.__setattr__(self, "gamma", check_number("gamma", self.gamma, positive=True))
         object.__setattr__(self, "gravity", check_number("gravity", self.gravity, nonnegative=True))
+        if self.gamma < 0.5:
+            raise ValueError(
+                f"gamma must be >= 0.5 for unconditional stability of Newmark's method, "
+                f"got {self.gamma:g}"
+            )
+        if self.beta < (self.gamma + 0.5) ** 2 / 4.0:
+            raise ValueError(
+                f"beta must be >= (gamma + 1/2)²/4 = {(self.gamma + 0.5) ** 2 / 4.0:g} for "
+                f"unconditional stability of Newmark's method (gamma = {self.gamma:g}), "
+                f"got {self.beta:g}"
+            )
+        limits.check_size(self.n_steps, self.n_modes, self.n_vehicles, self.n_stations)
         if self.acceleration < 0.0:
             v2 = self.speed**2 + 2.0 * self.acceleration * self.travel
             if v2 <= 0.0:
@@ -118,6 +139,7 @@ class Scenario:
                     f"vehicle leaves the bridge (speed {self.speed:g} m/s, travel "
                     f"{self.travel:g} m); a must be > {-self.speed**2 / (2 * self.travel):g}"
                 )
+        plausibility.check_scenario(self)
 
     # ------------------------------------------------------------------ derived quantities
     @property

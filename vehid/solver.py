@@ -83,6 +83,20 @@ is the same up to rounding):
 All theta-independent vectors (:math:`\phi_s, g_s, \dots` per step) are computed once per
 scenario (:func:`build_geometry`); per candidate and step the kernel does O(nN + N³) work.
 Station accelerations are eq. (26), :math:`\sum_j \ddot q_j\Phi_j(x)`.
+
+Sanity bound
+------------
+A response that is not finite, or absurdly large for its inputs, is refused with
+:class:`NonFiniteResponse`. The scale is the step response of the bare beam to the convoy's
+weight: a force F on mode j gives at most :math:`|\ddot\eta_j| \le 3|\phi_j|F`, so with
+:math:`W = \sum_s (M_{s1} + M_{s2}) g` the station accelerations are of order
+:math:`A = W \sum_j \max_{k,s}|\phi_{js}(t_k)| \max_q|\phi_j(x_q)|` (``Geometry.accel_scale``
+times W). Measured peak / A: at most 0.70 over the paper's five cases, 1-150 m/s, 1-30 modes,
+50-1000 steps and candidates anywhere in the §4.2 domains; at most 1.9e3 with masses up to
+10 times the bridge's and stiffnesses to 1e12 N/m at 17 m/s, 2.5e5 at 150 m/s. The kernel
+refuses a candidate whose |acceleration| exceeds :data:`RESPONSE_BOUND_FACTOR` × A (1e6, many
+orders above anything physical; the Newmark instability of γ = 0.1 reached 1e14 m/s² on Case
+1, where A ≈ 10 m/s²) or is NaN, at the cost of one comparison per output value.
 """
 
 from __future__ import annotations
@@ -99,7 +113,25 @@ from ._validation import as_finite_array
 from .scenario import Scenario
 from .vehicle import Vehicle
 
-__all__ = ["Geometry", "Response", "build_geometry", "simulate", "simulate_batch"]
+__all__ = [
+    "RESPONSE_BOUND_FACTOR",
+    "Geometry",
+    "NonFiniteResponse",
+    "Response",
+    "build_geometry",
+    "simulate",
+    "simulate_batch",
+]
+
+#: A station acceleration above this many times the load scale (module docstring) is refused.
+RESPONSE_BOUND_FACTOR = 1e6
+
+
+class NonFiniteResponse(ValueError):
+    """The forward model gave a response that is not finite or absurdly large for its inputs.
+
+    The message (one line) names the candidate and the scenario settings to check.
+    """
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,6 +161,8 @@ class Geometry:
     beta: float
     gamma: float
     gravity: float
+    #: Σ_j max_{k,s}|φ_js| · max_q|φ_j(x_q)|, 1/kg: station accelerations per newton of load
+    accel_scale: float = 0.0
 
     @cached_property
     def packed(self) -> NDArray[np.float64]:
@@ -168,6 +202,7 @@ def build_geometry(scenario: Scenario) -> Geometry:
     gvec = p0 + 2.0 * vv * hg * p1 + hb * e2
     dg = 1.0 + (beta * h * h)[:, None] * w2[None, :]
     station_phi = basis.phi(np.asarray(scenario.stations), 0) @ psi
+    accel_scale = float(np.abs(p0).max(axis=(0, 1)) @ np.abs(station_phi).max(axis=0))
     return Geometry(
         t=t,
         h=h,
@@ -189,18 +224,22 @@ def build_geometry(scenario: Scenario) -> Geometry:
         beta=beta,
         gamma=gamma,
         gravity=scenario.gravity,
+        accel_scale=accel_scale,
     )
 
 
 # ---------------------------------------------------------------------------------- kernel
 def _kernel_impl(
-    theta, h, beta, gamma, grav, omega2, dg, vec, on, station_phi, out, record, rec_q, rec_v,
+    theta, h, beta, gamma, grav, omega2, dg, vec, on, station_phi, bound, out, record, rec_q,
+    rec_v,
 ):
     """Newmark march of every candidate (rows of theta); see the module docstring.
 
     ``vec[k, s, i, :]`` packs the per-step vectors (i = 0..6: φ, g, e1, e2, w, vφ', φ/dg) so
     that the call unboxes few arrays. ``out[b, q, k]`` receives station accelerations. With
     ``record`` true (one candidate) ``rec_q[k] = (η, η̇, η̈)`` and ``rec_v[k] = (y2, ẏ2, ÿ2, f)``.
+    Returns -1, or the first candidate whose |acceleration| exceeds ``bound`` × its weight
+    Σ (M1 + M2) g or is NaN (its march stops there; the output is then incomplete).
     """
     B = theta.shape[0]
     K1 = h.shape[0]
@@ -229,14 +268,17 @@ def _kernel_impl(
     cc = np.empty(N)
     kk = np.empty(N)
     for b in range(B):
+        weight = 0.0
         for s in range(N):
             m1[s] = theta[b, 4 * s]
             m2[s] = theta[b, 4 * s + 1]
             cc[s] = theta[b, 4 * s + 2]
             kk[s] = theta[b, 4 * s + 3]
+            weight += (m1[s] + m2[s]) * grav
             y[s] = 0.0
             yd[s] = 0.0
             ydd[s] = 0.0
+        limit = bound * weight
         for j in range(n):
             u[j] = 0.0
             v[j] = 0.0
@@ -342,6 +384,9 @@ def _kernel_impl(
                 for j in range(n):
                     sq += station_phi[q, j] * acc[j]
                 out[b, q, k] = sq
+                mag = abs(sq)
+                if not mag <= limit or mag == np.inf:
+                    return b
             if record:
                 for j in range(n):
                     rec_q[k, 0, j] = u[j]
@@ -357,6 +402,7 @@ def _kernel_impl(
                         for j in range(n):
                             f += pvec[s, j] * acc[j]
                     rec_v[k, 3, s] = f
+    return -1
 
 
 _kernel: Any = numba.njit(cache=True)(_kernel_impl)
@@ -408,7 +454,33 @@ class Response:
 
 
 def _kernel_args(g: Geometry) -> tuple[Any, ...]:
-    return (g.h, g.beta, g.gamma, g.gravity, g.omega2, g.dg, g.packed, g.on, g.station_phi)
+    bound = RESPONSE_BOUND_FACTOR * g.accel_scale
+    return (g.h, g.beta, g.gamma, g.gravity, g.omega2, g.dg, g.packed, g.on, g.station_phi, bound)
+
+
+def _refuse(scenario: Scenario, theta: NDArray[np.float64], out: Any, b: int) -> None:
+    """Raise :class:`NonFiniteResponse` for candidate ``b`` (the kernel's verdict)."""
+    g = scenario.geometry
+    with np.errstate(all="ignore"):
+        weight = float(theta[b].reshape(-1, 4)[:, :2].sum()) * scenario.gravity
+        limit = RESPONSE_BOUND_FACTOR * g.accel_scale * weight
+    with np.errstate(all="ignore"):
+        row = np.abs(np.asarray(out[b], dtype=np.float64)).ravel()
+    bad = row[~(row <= limit) | ~np.isfinite(row)]
+    if bad.size == 0 or not np.isfinite(bad[0]):
+        what = "not finite"
+    else:
+        what = (
+            f"{float(bad[0]):.3g} m/s² in magnitude, above the sanity bound {limit:.3g} m/s² "
+            f"({RESPONSE_BOUND_FACTOR:g} × its load scale)"
+        )
+    theta_txt = ", ".join(f"{float(x):g}" for x in theta[b])
+    raise NonFiniteResponse(
+        f"the forward model's station acceleration is {what} for theta = [{theta_txt}]; check "
+        f"the scenario settings: beta = {scenario.beta:g}, gamma = {scenario.gamma:g}, "
+        f"n_steps = {scenario.n_steps} (dt = {scenario.dt:.3g} s), n_modes = "
+        f"{scenario.n_modes}, speed = {scenario.speed:g} m/s, and the vehicle masses"
+    )
 
 
 def _check_theta(theta: Any, n_vehicles: int) -> NDArray[np.float64]:
@@ -420,10 +492,10 @@ def _check_theta(theta: Any, n_vehicles: int) -> NDArray[np.float64]:
         )
     m = arr.reshape(arr.shape[0], n_vehicles, 4)
     if (m[:, :, :2] <= 0.0).any():
-        bad = m[:, :, :2][m[:, :, :2] <= 0.0][0]
+        bad = float(m[:, :, :2][m[:, :, :2] <= 0.0][0])
         raise ValueError(f"theta masses (M1, M2 columns) must be > 0, got {bad!r}")
     if (m[:, :, 2:] < 0.0).any():
-        bad = m[:, :, 2:][m[:, :, 2:] < 0.0][0]
+        bad = float(m[:, :, 2:][m[:, :, 2:] < 0.0][0])
         raise ValueError(f"theta damping and stiffness (c, k columns) must be >= 0, got {bad!r}")
     return np.ascontiguousarray(arr)
 
@@ -443,6 +515,12 @@ def simulate_batch(scenario: Scenario, theta: Any) -> NDArray[np.float64]:
     -------
     ndarray, shape (n_candidates, Q, n_steps + 1)
         Accelerations at the stations, m/s².
+
+    Raises
+    ------
+    NonFiniteResponse
+        A ValueError when a candidate's response is not finite or above the sanity bound
+        (module docstring); the message names the scenario settings to check.
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
@@ -453,7 +531,9 @@ def _run_batch(scenario: Scenario, theta: NDArray[np.float64]) -> NDArray[np.flo
     """:func:`simulate_batch` without input checks (theta already validated, C-contiguous)."""
     g = scenario.geometry
     out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size))
-    _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
+    bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
+    if bad >= 0:
+        _refuse(scenario, theta, out, bad)
     return out
 
 
@@ -470,6 +550,11 @@ def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
     Returns
     -------
     Response
+
+    Raises
+    ------
+    NonFiniteResponse
+        As :func:`simulate_batch`, also when a vehicle or modal history is not finite.
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
@@ -493,7 +578,9 @@ def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
     rec_q = np.empty((K1, 3, n))
     rec_v = np.empty((K1, 4, N))
     acc_st = np.empty((1, g.station_phi.shape[0], K1))
-    _kernel(theta[None, :], *g.kernel_args, acc_st, True, rec_q, rec_v)
+    bad = _kernel(theta[None, :], *g.kernel_args, acc_st, True, rec_q, rec_v)
+    if bad >= 0 or not (np.isfinite(rec_q).all() and np.isfinite(rec_v).all()):
+        _refuse(scenario, theta[None, :], acc_st, 0)
     eta, deta, ddeta = rec_q[:, 0], rec_q[:, 1], rec_q[:, 2]
     y2, dy2, ddy2, force = rec_v[:, 0], rec_v[:, 1], rec_v[:, 2], rec_v[:, 3]
     # back to the generalised coordinates of the modified functions and to physical outputs

@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ._validation import show
 from .noise import as_generator
 from .objective import Objective
 from .result import IdentificationResult
@@ -123,18 +124,36 @@ class Strategy:
 
 
 def register_strategy(name: str, target: type[Strategy] | str) -> None:
-    """Register a strategy class (or "module:Class") under ``name``; a collision raises."""
+    """Register a strategy class (or "module:Class") under ``name``; a collision raises.
+
+    Raises
+    ------
+    ValueError
+        For an empty or non-string name, a name already taken, or a target that is neither a
+        subclass of :class:`Strategy` nor a ``"module:Class"`` string.
+    """
     if not isinstance(name, str) or not name:
-        raise ValueError(f"name must be a non-empty string, got {name!r}")
+        raise ValueError(f"name must be a non-empty string, got {show(name)}")
+    if isinstance(target, str):
+        module, sep, cls = target.partition(":")
+        if not (sep and module.strip() and cls.strip()):
+            raise ValueError(
+                f"target must be a Strategy subclass or a 'module:Class' string, got {show(target)}"
+            )
+    elif not (isinstance(target, type) and issubclass(target, Strategy)):
+        raise ValueError(
+            "target must be a subclass of vehid.Strategy or a 'module:Class' string, got "
+            f"{show(target)} ({type(target).__name__})"
+        )
     if name in _BUILTIN or name in _REGISTERED:
-        raise ValueError(f"a strategy named {name!r} is already registered")
+        raise ValueError(f"a strategy named {show(name)} is already registered")
     _REGISTERED[name] = target
 
 
 def unregister_strategy(name: str) -> None:
     """Remove a strategy added with :func:`register_strategy` (built-ins cannot be removed)."""
     if name not in _REGISTERED:
-        raise ValueError(f"no strategy named {name!r} was registered with register_strategy")
+        raise ValueError(f"no strategy named {show(name)} was registered with register_strategy")
     del _REGISTERED[name]
 
 
@@ -164,7 +183,7 @@ def strategy_class(name: str) -> type[Strategy]:
     if name in eps:
         return eps[name].load()
     raise ValueError(
-        f"unknown strategy {name!r}; available: {', '.join(available_strategies())}"
+        f"unknown strategy {show(name)}; available: {', '.join(available_strategies())}"
     )
 
 
