@@ -10,9 +10,10 @@ from .noise import add_noise, noise_sigma
 from .objective import Objective
 from .parameters import ParameterSpace
 from .placement import LayoutScore, PlacementResult, compare_layouts, optimal_stations
+from .plausibility import PlausibilityWarning
 from .result import IdentificationResult
 from .scenario import Scenario
-from .solver import Response, simulate, simulate_batch
+from .solver import NonFiniteResponse, Response, simulate, simulate_batch
 from .strategy import (
     Strategy,
     available_strategies,
@@ -30,11 +31,13 @@ __all__ = [
     "IdentificationResult",
     "LayoutScore",
     "ModalBasis",
+    "NonFiniteResponse",
     "Objective",
     "OptimumDistance",
     "PaperCase",
     "ParameterSpace",
     "PlacementResult",
+    "PlausibilityWarning",
     "Response",
     "Scenario",
     "Strategy",

@@ -57,15 +57,21 @@ def run_memory_bytes(
     -------
     int
         Bytes: the per-step geometry arrays, the step-wise modal data, the output and the
-        histories a single :func:`vehid.simulate` records.
+        histories a single :func:`vehid.simulate` records and returns. Measured against the
+        tracemalloc peak of :func:`vehid.simulate` on Case 5 (3 vehicles, 2 stations):
+        estimate / peak 1.17 at 20 000 steps and 3 modes, 1.19 at 20 000 steps and 20 modes,
+        at 50 000 steps and 30 modes and at 5 000 steps and 60 modes (a safe overestimate).
     """
     k1 = int(n_steps) + 1
     n, nv, q, b = int(n_modes), int(n_vehicles), int(n_stations), int(batch)
     geometry = _GEOMETRY_ARRAYS * k1 * nv * n
     modal = 2 * k1 * n + 3 * k1 * n + 4 * k1 * nv  # dg, records of (η, η̇, η̈), vehicle records
+    # the Response of vehid.simulate: q, q̇, q̈; ten vehicle histories; two per station; and
+    # the time grid, step and speed arrays
+    response = k1 * (3 * n + 10 * nv + 2 * q + 4)
     output = b * q * k1
     basis = 8 * n * n
-    return _FLOAT * (geometry + modal + output + basis)
+    return _FLOAT * (geometry + modal + response + output + basis)
 
 
 def check_size(n_steps: int, n_modes: int, n_vehicles: int, n_stations: int) -> None:
