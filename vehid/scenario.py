@@ -124,7 +124,7 @@ class Scenario:
                 f"gamma must be >= 0.5 for unconditional stability of Newmark's method, "
                 f"got {self.gamma:g}"
             )
-        if self.beta < (self.gamma + 0.5) ** 2 / 4.0:
+        if self.beta < (self.gamma + 0.5) ** 2 / 4.0 * (1.0 - 1e-12):  # rounding of the bound
             raise ValueError(
                 f"beta must be >= (gamma + 1/2)²/4 = {(self.gamma + 0.5) ** 2 / 4.0:g} for "
                 f"unconditional stability of Newmark's method (gamma = {self.gamma:g}), "
