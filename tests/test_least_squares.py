@@ -117,10 +117,12 @@ def test_covariance_is_invariant_to_log_scaling() -> None:
 
 
 def test_no_excitation_gives_rank_deficient_jacobian_and_failure() -> None:
-    # Without gravity nothing excites the bridge: the record is identically 0 whatever the
-    # vehicle, so the Jacobian is 0 and nothing can be identified.
+    # Without gravity nothing excites the bridge: the model record is identically 0 whatever
+    # the vehicle, so the Jacobian is 0 and nothing can be identified. (The noise-free record
+    # itself, all zero, is refused by the Objective as carrying no signal; noise is fitted.)
     scenario = dataclasses.replace(CASE.scenario, gravity=0.0)
-    measured = vehid.simulate(scenario).acceleration
+    assert not np.any(vehid.simulate(scenario).acceleration)
+    measured = 1e-3 * np.random.default_rng(0).standard_normal((1, scenario.n_steps + 1))
     obj = vehid.Objective(scenario, measured, PAPER_SPACE)
     res = LeastSquares(n_starts=2).identify(obj, rng=0)
     assert not res.success
