@@ -46,7 +46,7 @@ RANGES: dict[str, tuple[float | None, float | None, str]] = {
 }
 
 
-def _warn(name: str, value: float) -> None:
+def _warn(name: str, value: float, stacklevel: int = 4) -> None:
     low, high, unit = RANGES[name]
     if (low is None or value >= low) and (high is None or value <= high):
         return
@@ -61,7 +61,7 @@ def _warn(name: str, value: float) -> None:
         f"{name} = {value:g}{unit_txt} is outside the plausible range {span} "
         "(see vehid.plausibility); computing anyway",
         PlausibilityWarning,
-        stacklevel=4,
+        stacklevel=stacklevel,
     )
 
 
@@ -86,7 +86,7 @@ def check_bridge(bridge: Any) -> None:
 
 def check_scenario(scenario: Any) -> None:
     """Warn for a speed or (when the scenario has vehicles) a vehicle outside :data:`RANGES`."""
-    _warn("speed", scenario.speed)
+    _warn("speed", scenario.speed, 5)
     if not scenario.has_vehicles:
         return
     bridge = scenario.bridge
@@ -96,8 +96,9 @@ def check_scenario(scenario: Any) -> None:
     w = np.concatenate([np.full(8, s / 8.0) for s in bridge.spans])  # rough, only a scale
     deck_mass = float(np.sum(w * bridge.section("density", x) * bridge.section("area", x)))
     convoy = sum(v.unsprung_mass + v.sprung_mass for v in scenario.vehicles)
-    _warn("convoy mass / bridge mass", convoy / deck_mass)
+    _warn("convoy mass / bridge mass", convoy / deck_mass, 5)
     for v in scenario.vehicles:
         if v.stiffness > 0.0:
-            _warn("suspension frequency", math.sqrt(v.stiffness / v.sprung_mass) / (2 * math.pi))
-            _warn("damping ratio", v.damping / (2.0 * math.sqrt(v.stiffness * v.sprung_mass)))
+            freq = math.sqrt(v.stiffness / v.sprung_mass) / (2 * math.pi)
+            _warn("suspension frequency", freq, 5)
+            _warn("damping ratio", v.damping / (2.0 * math.sqrt(v.stiffness * v.sprung_mass)), 5)
