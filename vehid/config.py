@@ -22,8 +22,27 @@ A configuration file describes one crossing::
 
     [measurement]
     stations = [60.0]            # m
-    n_steps = 200                # optional (default 200)
+    n_steps = 200                # optional (default 200): steps over the crossing time T
     n_modes = 3                  # optional (default 3)
+    t_enter = 0.5                # optional: the leading vehicle's entry time on the record's
+                                 # clock, s (default 0)
+    units = "m/s2"               # optional: units of the record, "m/s2" (default) or "g"
+
+    [measurement.filter]         # optional: the low-pass the record went through
+    kind = "butterworth"
+    order = 4
+    cutoff_hz = 25.0
+    zero_phase = true            # false = causal
+
+    [model]                      # optional: the identification model's own discretisation
+    n_modes = 32
+    steps_per_sample = 8         # or dt = 0.0005, or n_steps = 12800, or auto = true
+    tolerance = 0.002            # with auto: largest relative RMS error of the prediction
+    extrapolate = false          # Richardson-extrapolate from the step and half the step
+
+``n_modes`` and ``n_steps`` may be given under ``[measurement]`` or ``[model]``, not both. The
+record's own time grid comes from the measurement file, not from the config
+(:meth:`LoadedConfig.record_model`).
 
 ``n_steps`` and ``n_modes`` are capped at :data:`MAX_N_STEPS` and :data:`MAX_N_MODES` as a
 sanity limit.
@@ -51,7 +70,9 @@ from typing import Any
 
 from ._validation import check_path as _path_name
 from .bridge import Bridge
+from .measurement import UNITS, Butterworth, MeasurementChain, Sampling
 from .parameters import ParameterSpace
+from .record_model import ModelSettings, RecordModel
 from .scenario import Scenario
 from .vehicle import Vehicle
 
@@ -92,13 +113,36 @@ _MEASUREMENT_KEYS: dict[str, tuple[str, Any]] = {
     "stations": ("numbers", _REQUIRED),
     "n_steps": ("int", 200),
     "n_modes": ("int", 3),
+    "t_enter": ("number", 0.0),
+    "units": ("string", "m/s2"),
+    "filter": ("table", None),
+}
+_FILTER_KEYS: dict[str, tuple[str, Any]] = {
+    "kind": ("string", _REQUIRED),
+    "order": ("int", 4),
+    "cutoff_hz": ("number", _REQUIRED),
+    "zero_phase": ("bool", True),
+}
+_MODEL_KEYS: dict[str, tuple[str, Any]] = {
+    "n_modes": ("int", None),
+    "steps_per_sample": ("int", None),
+    "dt": ("number", None),
+    "n_steps": ("int", None),
+    "auto": ("bool", False),
+    "tolerance": ("number", 0.002),
+    "extrapolate": ("bool", False),
 }
 _TABLES: dict[str, dict[str, tuple[str, Any]]] = {
     "bridge": _BRIDGE_KEYS,
     "vehicles": _VEHICLE_KEYS,
     "motion": _MOTION_KEYS,
     "measurement": _MEASUREMENT_KEYS,
+    "model": _MODEL_KEYS,
 }
+#: Tables a config may leave out.
+_OPTIONAL_TABLES = ("model",)
+#: Filter kinds of ``[measurement.filter]``.
+FILTER_KINDS = ("butterworth",)
 #: Sanity limits on the integer keys (beyond them a simulation cannot fit in memory).
 MAX_N_STEPS = 10_000_000
 MAX_N_MODES = 1000
@@ -147,11 +191,30 @@ class LoadedConfig:
     path: str
     scenario: Scenario
     space: ParameterSpace | None
+    t_enter: float = 0.0
+    units: str = "m/s2"
+    filter: Butterworth | None = None
+    model: ModelSettings = ModelSettings()
 
     @property
     def is_identification(self) -> bool:
         """True when the vehicles are given as search bounds."""
         return self.space is not None
+
+    def chain(self, sampling: Sampling) -> MeasurementChain:
+        """The measurement chain of a record with time grid ``sampling``."""
+        return MeasurementChain(sampling, self.t_enter, self.filter, self.units)  # type: ignore[arg-type]
+
+    def record_model(self, sampling: Sampling) -> RecordModel:
+        """The forward model of a record with time grid ``sampling`` under this config.
+
+        The model step follows ``[model]`` (or ``n_steps`` of ``[measurement]``: a step no
+        longer than T / n_steps), aligned with the record's samples.
+        """
+        try:
+            return self.model.build(self.scenario, self.chain(sampling))
+        except ValueError as exc:
+            raise ConfigError(self.path, "[model]", str(exc)) from exc
 
 
 # ---------------------------------------------------------------------- public loaders
@@ -293,11 +356,65 @@ class _Loader:
         bridge_t = self._table("bridge")
         motion_t = self._table("motion")
         meas_t = self._table("measurement")
+        model_t = self._table("model") if "model" in self.data else {}
         vehicles_t = self._vehicle_tables()
         bridge = self._bridge(bridge_t)
         vehicles, space = self._vehicles(vehicles_t)
-        scenario = self._scenario(bridge, vehicles, motion_t, meas_t)
-        return LoadedConfig(self.path, scenario, space)
+        for key in ("n_modes", "n_steps"):
+            if key in meas_t and key in model_t:
+                raise self.error(
+                    f"[model] {key}", f"also given in [measurement]; give {key} in one place"
+                )
+        scenario = self._scenario(bridge, vehicles, motion_t, {**meas_t, **model_t})
+        model = self._model_settings(model_t, meas_t)
+        units = self._get(meas_t, "[measurement]", "units", "string")
+        if units not in UNITS:
+            raise self.error(
+                "[measurement] units", f"must be one of {', '.join(UNITS)}, got {units!r}"
+            )
+        return LoadedConfig(
+            self.path,
+            scenario,
+            space,
+            t_enter=self._get(meas_t, "[measurement]", "t_enter", "number"),
+            units=units,
+            filter=self._filter(meas_t.get("filter")),
+            model=model,
+        )
+
+    def _model_settings(
+        self, model_t: dict[str, Any], meas_t: dict[str, Any]
+    ) -> ModelSettings:
+        kw = {
+            key: self._get(model_t, "[model]", key, kind)
+            for key, (kind, _) in _MODEL_KEYS.items()
+            if key != "n_modes"
+        }
+        if kw["n_steps"] is None and "n_steps" in meas_t:
+            kw["n_steps"] = self._get(meas_t, "[measurement]", "n_steps", "int")
+        try:
+            return ModelSettings(**kw)
+        except ValueError as exc:
+            raise self._attribute(exc, "[model]", _MODEL_KEYS) from exc
+
+    def _filter(self, value: Any) -> Butterworth | None:
+        if value is None:
+            return None
+        loc = "[measurement.filter]"
+        if not isinstance(value, dict):
+            raise self.error(loc, f"must be a table, got {_type_name(value)} {_show(value)}")
+        self._check_keys(loc, value, _FILTER_KEYS)
+        kind = self._get(value, loc, "kind", "string")
+        if kind not in FILTER_KINDS:
+            raise self.error(
+                f"{loc} kind", f"must be one of {', '.join(FILTER_KINDS)}, got {kind!r}"
+            )
+        kw = {k: self._get(value, loc, k, kind_) for k, (kind_, _) in _FILTER_KEYS.items()}
+        kw.pop("kind")
+        try:
+            return Butterworth(**kw)
+        except ValueError as exc:
+            raise self._attribute(exc, loc, _FILTER_KEYS) from exc
 
     def _check_top_level(self) -> None:
         for key, value in self.data.items():
@@ -319,7 +436,7 @@ class _Loader:
                 + ", ".join(self._header(t) for t in _TABLES),
             )
         for table in _TABLES:
-            if table not in self.data:
+            if table not in self.data and table not in _OPTIONAL_TABLES:
                 raise self.error(self._header(table), "missing table")
 
     @staticmethod
@@ -406,7 +523,13 @@ class _Loader:
         return value
 
     def _get(self, table: dict[str, Any], location: str, key: str, kind: str) -> Any:
-        schema = {**_BRIDGE_KEYS, **_MOTION_KEYS, **_MEASUREMENT_KEYS}
+        schema = {
+            "[bridge]": _BRIDGE_KEYS,
+            "[motion]": _MOTION_KEYS,
+            "[measurement]": _MEASUREMENT_KEYS,
+            "[model]": _MODEL_KEYS,
+            "[measurement.filter]": _FILTER_KEYS,
+        }[location]
         default = schema[key][1]
         if key not in table:
             return default
@@ -416,7 +539,19 @@ class _Loader:
             return self._number(loc, value)
         if kind == "numbers":
             return self._numbers(loc, value)
+        if kind == "string":
+            if not isinstance(value, str):
+                raise self.error(loc, f"must be a string, got {_type_name(value)} {_show(value)}")
+            return value
+        if kind == "bool":
+            if not isinstance(value, bool):
+                raise self.error(
+                    loc, f"must be true or false, got {_type_name(value)} {_show(value)}"
+                )
+            return value
         out = self._int(loc, value)
+        if key not in _INT_LIMITS:
+            return out
         if out > _INT_LIMITS[key]:
             raise self.error(loc, f"must be <= {_INT_LIMITS[key]}, got {out}")
         return out
@@ -499,8 +634,14 @@ class _Loader:
         kw: dict[str, Any] = {}
         for key, (kind, _) in _MOTION_KEYS.items():
             kw[key] = self._get(motion, "[motion]", key, kind)
-        for key, (kind, _) in _MEASUREMENT_KEYS.items():
-            kw[key] = self._get(measurement, "[measurement]", key, kind)
+        for key in ("stations", "n_steps", "n_modes"):
+            table = "[model]" if key in self.data.get("model", {}) else "[measurement]"
+            if key in measurement or table == "[measurement]":
+                kw[key] = self._get(measurement, table, key, _MEASUREMENT_KEYS[key][0])
+        if kw.get("n_modes") is None:
+            kw.pop("n_modes", None)
+        if kw.get("n_steps") is None:
+            kw.pop("n_steps", None)
         seen: set[float] = set()
         for j, x in enumerate(kw["stations"]):
             if x in seen:

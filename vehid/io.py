@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from ._validation import as_finite_array
 from ._validation import check_path as _path_name
+from .measurement import UNITS, Sampling
 from .scenario import Scenario
 
 __all__ = [
@@ -40,6 +41,8 @@ __all__ = [
     "MeasurementError",
     "match_measurements",
     "read_measurements",
+    "read_record",
+    "select_stations",
     "write_measurements",
 ]
 
@@ -147,7 +150,7 @@ def _umask() -> int:
 
 # ---------------------------------------------------------------------- reading
 def read_measurements(
-    path: str | os.PathLike[str], *, rtol: float = GRID_RTOL
+    path: str | os.PathLike[str], *, rtol: float = GRID_RTOL, start_at_zero: bool = True
 ) -> tuple[NDArray[np.float64], tuple[float, ...], NDArray[np.float64]]:
     """Read a measurement CSV written by :func:`write_measurements` (or by hand).
 
@@ -159,6 +162,9 @@ def read_measurements(
     rtol : float
         Tolerance on the time grid relative to the time step dt: steps must equal dt and the
         first time must be 0 within ``rtol * dt``.
+    start_at_zero : bool
+        Require the grid to start at 0 (the crossing's own grid); False for a record on its
+        own clock (:func:`read_record`).
 
     Returns
     -------
@@ -192,8 +198,66 @@ def read_measurements(
     stations = _parse_header(name, rows[0])
     table = _parse_body(name, rows[1:], len(stations) + 1)
     t = table[:, 0].copy()
-    _check_grid(name, t, rtol)
+    _check_grid(name, t, rtol, start_at_zero)
     return t, stations, np.ascontiguousarray(table[:, 1:].T)
+
+
+def read_record(
+    path: str | os.PathLike[str], *, units: str = "m/s2", rtol: float = GRID_RTOL
+) -> tuple[Sampling, tuple[float, ...], NDArray[np.float64]]:
+    """Read a record CSV on its own clock: any uniform sampling rate, any start time.
+
+    Parameters
+    ----------
+    path : str or path-like
+        CSV file in the layout of :func:`read_measurements`; the time column is the record's
+        own clock (it need not start at 0).
+    units : {"m/s2", "g"}
+        Units of the acceleration columns; the values are returned in m/s².
+    rtol : float
+        Tolerance on the uniformity of the time grid, relative to its step.
+
+    Returns
+    -------
+    sampling : Sampling
+        The record's time grid.
+    stations : tuple of float, length Q
+        Station positions, m, in the file's column order.
+    acceleration : ndarray, shape (Q, K)
+        Accelerations, m/s².
+    """
+    if units not in UNITS:
+        raise ValueError(f"units must be one of {sorted(UNITS)}, got {units!r}")
+    t, stations, acc = read_measurements(path, rtol=rtol, start_at_zero=False)
+    sampling = Sampling.from_times(t, rtol=max(rtol, 1e-9))
+    return sampling, stations, acc * UNITS[units]
+
+
+def select_stations(
+    want: Sequence[float], stations: Sequence[float], acceleration: Any, source: str = "record"
+) -> NDArray[np.float64]:
+    """Rows of ``acceleration`` (shape (Q', K), one per entry of ``stations``) for ``want``.
+
+    Stations match within :data:`STATION_ATOL` m; a missing one is a MeasurementError naming
+    ``source``.
+    """
+    acc = as_finite_array("acceleration", acceleration, ndim=2)
+    index = []
+    missing = []
+    for x in map(float, want):
+        hits = [j for j, s in enumerate(stations) if abs(float(s) - x) <= STATION_ATOL]
+        if hits:
+            index.append(hits[0])
+        else:
+            missing.append(x)
+    if missing:
+        raise MeasurementError(
+            f"{source}: no column for station(s) "
+            + ", ".join(f"{x!r}" for x in missing)
+            + " m; its station columns are "
+            + ", ".join(f"{float(x)!r}" for x in stations)
+        )
+    return np.ascontiguousarray(acc[index])
 
 
 def _csv_rows(name: str, text: str) -> list[tuple[int, list[str]]]:
@@ -266,7 +330,7 @@ def _parse_body(name: str, rows: list[tuple[int, list[str]]], width: int) -> NDA
     return out
 
 
-def _check_grid(name: str, t: NDArray[np.float64], rtol: float) -> None:
+def _check_grid(name: str, t: NDArray[np.float64], rtol: float, start_at_zero: bool) -> None:
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0.0)
     if bad.size:
@@ -283,7 +347,7 @@ def _check_grid(name: str, t: NDArray[np.float64], rtol: float) -> None:
             f"{name}: time grid is not uniform: step {k + 1} is {steps[k]!r} s, the mean step "
             f"is {dt!r} s (tolerance {rtol:g}·dt)"
         )
-    if abs(t[0]) > rtol * dt:
+    if start_at_zero and abs(t[0]) > rtol * dt:
         raise MeasurementError(
             f"{name}: time must start at 0 (first vehicle entering), got {t[0]!r} s "
             f"(tolerance {rtol:g}·dt)"

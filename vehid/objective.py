@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from ._validation import as_finite_array, check_number
 from .parameters import ParameterSpace
+from .record_model import RecordModel
 from .scenario import Scenario
 from .solver import _run_batch
 
@@ -31,11 +32,13 @@ class Objective:
 
     Parameters
     ----------
-    scenario : Scenario
-        Bridge, motion, stations and time grid. Vehicle parameters in it, if any, are dropped:
-        the objective keeps only their number.
-    measured : array_like, shape (Q, n_steps + 1)
-        Measured accelerations at the scenario's stations, m/s².
+    scenario : Scenario or RecordModel
+        Bridge, motion, stations and time grid; or a :class:`~vehid.RecordModel`, the crossing
+        seen through a record's measurement chain on a model step of its own. Vehicle
+        parameters in it, if any, are dropped: the objective keeps only their number.
+    measured : array_like, shape (Q, n_steps + 1) or (Q, K)
+        Measured accelerations at the scenario's stations, m/s²: on the scenario's time grid,
+        or the record's K samples for a RecordModel.
     space : ParameterSpace, optional
         Search bounds; default the paper's initial domains for ``scenario.n_vehicles``.
     cost_form : {"eq30", "sse"}
@@ -44,6 +47,10 @@ class Objective:
 
     Attributes
     ----------
+    scenario : Scenario
+        The scenario simulated for every candidate (for a RecordModel, its fine simulation).
+    record_model : RecordModel or None
+        The measurement chain between simulation and record, if any.
     nfev : int
         Forward simulations so far (one per candidate vector).
     ncalls : int
@@ -59,10 +66,21 @@ class Objective:
         space: ParameterSpace | None = None,
         cost_form: CostForm = "eq30",
     ) -> None:
-        if not isinstance(scenario, Scenario):
-            raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
-        self.scenario = scenario.with_vehicles(scenario.n_vehicles)
-        shape = (scenario.n_stations, scenario.n_steps + 1)
+        if isinstance(scenario, RecordModel):
+            model: RecordModel | None = scenario.for_vehicle_count()
+            assert model is not None
+            self.scenario = model.simulation
+            shape = model.shape
+        elif isinstance(scenario, Scenario):
+            model = None
+            self.scenario = scenario.with_vehicles(scenario.n_vehicles)
+            shape = (scenario.n_stations, scenario.n_steps + 1)
+        else:
+            raise ValueError(
+                "scenario must be a vehid.Scenario or a vehid.RecordModel, got "
+                f"{type(scenario).__name__}"
+            )
+        self.record_model = model
         meas = as_finite_array("measured", measured)
         if meas.shape != shape:
             raise ValueError(
@@ -71,13 +89,13 @@ class Objective:
         meas.setflags(write=False)
         self.measured = meas
         if space is None:
-            space = ParameterSpace.paper_initial(scenario.n_vehicles)
+            space = ParameterSpace.paper_initial(self.scenario.n_vehicles)
         if not isinstance(space, ParameterSpace):
             raise ValueError(f"space must be a ParameterSpace, got {type(space).__name__}")
-        if space.n_vehicles != scenario.n_vehicles:
+        if space.n_vehicles != self.scenario.n_vehicles:
             raise ValueError(
                 f"space has {space.n_vehicles} vehicle(s) but the scenario has "
-                f"{scenario.n_vehicles}"
+                f"{self.scenario.n_vehicles}"
             )
         self.space = space
         if cost_form not in COST_FORMS:
@@ -118,16 +136,21 @@ class Objective:
 
     @property
     def n_data(self) -> int:
-        """Number of measured values Q (n_steps + 1)."""
+        """Number of measured values Q K."""
         return int(self.measured.size)
 
     def with_space(self, space: ParameterSpace) -> Objective:
         """A new objective on the same data with other bounds (fresh counters)."""
-        return Objective(self.scenario, self.measured, space, self.cost_form)
+        return Objective(self.model, self.measured, space, self.cost_form)
+
+    @property
+    def model(self) -> Scenario | RecordModel:
+        """What predicts the measurements: the record model if there is one, else the scenario."""
+        return self.scenario if self.record_model is None else self.record_model
 
     # ------------------------------------------------------------------ model evaluations
     def predict_batch(self, thetas: Any) -> NDArray[np.float64]:
-        """Model accelerations for a batch, shape (m, Q, n_steps + 1). Counts m evaluations.
+        """Model accelerations for a batch, shape (m, Q, K). Counts m evaluations.
 
         This is the one model hook: every other view (residual, cost, log-likelihood) calls
         it, so a subclass that replaces the model overrides only this method.
@@ -135,22 +158,25 @@ class Objective:
         arr = self._batch(thetas)
         phys = self.space._physical(arr)
         t0 = time.perf_counter()
-        out = _run_batch(self.scenario, phys)
+        if self.record_model is None:
+            out = _run_batch(self.scenario, phys)
+        else:
+            out = self.record_model._predict_checked(phys)
         self.model_time += time.perf_counter() - t0
         self.nfev += arr.shape[0]
         self.ncalls += 1
         return out
 
     def predict(self, theta: Any) -> NDArray[np.float64]:
-        """Model accelerations for one vector, shape (Q, n_steps + 1)."""
+        """Model accelerations for one vector, shape (Q, K)."""
         return self.predict_batch(self._one(theta))[0]
 
     def residual_batch(self, thetas: Any) -> NDArray[np.float64]:
-        """Model minus measurement, flattened per candidate, shape (m, Q (n_steps + 1))."""
+        """Model minus measurement, flattened per candidate, shape (m, Q K)."""
         return self._residual(self._batch(thetas))
 
     def residual(self, theta: Any) -> NDArray[np.float64]:
-        """Model minus measurement for one vector, shape (Q (n_steps + 1),)."""
+        """Model minus measurement for one vector, shape (Q K,)."""
         return self._residual(self._one(theta))[0]
 
     def cost_batch(self, thetas: Any, form: CostForm | None = None) -> NDArray[np.float64]:

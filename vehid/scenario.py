@@ -49,10 +49,18 @@ class Scenario:
         Newmark parameters (default average acceleration, 1/4 and 1/2).
     gravity : float
         Gravitational acceleration g, m/s².
+    t_start : float
+        First time of the grid, s (default 0: the leading vehicle entering). A negative value
+        starts the grid with the convoy still on the approach (the bridge at rest).
+    t_end : float, optional
+        Last time of the grid, s, > ``t_start`` (default the crossing time T). A value beyond
+        T adds the bridge's free vibration after the last vehicle has left.
 
     Notes
     -----
-    Vehicle s (0-based) is at ``x_s(t) = v t + a t²/2 - s * spacing``. The time grid runs from
+    Vehicle s (0-based) is at ``x_s(t) = v t + a t²/2 - s * spacing`` for t >= 0; before t = 0
+    the convoy approaches at the constant speed v, and a decelerating convoy that comes to rest
+    stays where it stopped. The time grid runs from ``t_start`` to ``t_end``, by default from
     the leading vehicle entering at x = 0 (t = 0) to the last vehicle leaving at x = L (t = T).
     """
 
@@ -67,6 +75,8 @@ class Scenario:
     beta: float = 0.25
     gamma: float = 0.5
     gravity: float = GRAVITY
+    t_start: float = 0.0
+    t_end: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.bridge, Bridge):
@@ -118,6 +128,21 @@ class Scenario:
                     f"vehicle leaves the bridge (speed {self.speed:g} m/s, travel "
                     f"{self.travel:g} m); a must be > {-self.speed**2 / (2 * self.travel):g}"
                 )
+        self._check_window()
+
+    def _check_window(self) -> None:
+        t0 = check_number("t_start", self.t_start)
+        object.__setattr__(self, "t_start", t0)
+        if self.t_end is not None:
+            t1 = check_number("t_end", self.t_end)
+            if not t1 > t0:
+                raise ValueError(f"t_end must be > t_start = {t0:g} s, got {t1:g} s")
+            object.__setattr__(self, "t_end", t1)
+        elif not self.duration > t0:
+            raise ValueError(
+                f"t_start must be < the crossing time T = {self.duration:g} s when t_end is not "
+                f"given, got {t0:g} s"
+            )
 
     # ------------------------------------------------------------------ derived quantities
     @property
@@ -151,25 +176,39 @@ class Scenario:
         return float((-v + np.sqrt(v * v + 2.0 * a * d)) / a)
 
     @property
+    def end_time(self) -> float:
+        """Last time of the grid, s: ``t_end``, or the crossing time T when it is not given."""
+        return self.duration if self.t_end is None else float(self.t_end)
+
+    @property
     def dt(self) -> float:
-        """Time step T / n_steps, s."""
-        return self.duration / self.n_steps
+        """Time step (end_time - t_start) / n_steps, s."""
+        return (self.end_time - self.t_start) / self.n_steps
 
     @property
     def time(self) -> NDArray[np.float64]:
         """Time grid, shape (n_steps + 1,), s."""
-        return np.linspace(0.0, self.duration, self.n_steps + 1)
+        return np.linspace(self.t_start, self.end_time, self.n_steps + 1)
+
+    def _motion_time(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Time the acceleration has acted: 0 before entry, held once a slowing convoy stops."""
+        tau = np.maximum(t, 0.0)
+        if self.acceleration < 0.0:
+            tau = np.minimum(tau, -self.speed / self.acceleration)
+        return tau
 
     def positions(self, t: Any = None) -> NDArray[np.float64]:
         """Vehicle positions x_s(t), shape (N, len(t)), m (default: the time grid)."""
         t = self.time if t is None else np.asarray(t, dtype=np.float64)
         s = np.arange(self.n_vehicles)[:, None]
-        return self.speed * t + 0.5 * self.acceleration * t**2 - s * self.spacing
+        tau = self._motion_time(t)
+        x = self.speed * np.minimum(t, 0.0) + self.speed * tau + 0.5 * self.acceleration * tau**2
+        return x - s * self.spacing
 
     def velocities(self, t: Any = None) -> NDArray[np.float64]:
-        """Convoy speed v(t) = v + a t, shape (len(t),), m/s."""
+        """Convoy speed v(t) = v + a t (v before entry), shape (len(t),), m/s."""
         t = self.time if t is None else np.asarray(t, dtype=np.float64)
-        return self.speed + self.acceleration * t
+        return self.speed + self.acceleration * self._motion_time(t)
 
     def theta(self) -> NDArray[np.float64]:
         """True parameter vector (M1, M2, c, k per vehicle), shape (4 N,)."""
@@ -183,7 +222,7 @@ class Scenario:
             name: getattr(self, name)
             for name in (
                 "bridge", "vehicles", "speed", "spacing", "acceleration", "stations",
-                "n_modes", "n_steps", "beta", "gamma", "gravity",
+                "n_modes", "n_steps", "beta", "gamma", "gravity", "t_start", "t_end",
             )
         }
         unknown = set(changes) - set(fields)
