@@ -221,8 +221,13 @@ def test_simulate_identify_round_trip(
     code, out, err = run(capsys, "identify", str(config), "--measurements", str(out_csv),
                          "--strategy", "cli_test_lsq", "--seed", "3", "--json",
                          "--option", "max_nfev=300", "--option", "label=abc")
-    assert code == 0 and err == ""
+    # the paper's 200 steps are far from converged (Newmark's period error): the check after
+    # the fit says so in one warning line, and the JSON carries its figures
+    assert code == 0
+    assert err.startswith("vehid: warning: the model's estimated discretisation error")
+    assert len(err.splitlines()) == 1
     res = json.loads(out)
+    assert res["discretisation"]["relative_error"] > 0.5
     assert {"x", "names", "nfev", "wall_time", "fun", "success", "message",
             "strategy"} <= set(res)
     assert res["names"] == ["M1_1", "M2_1", "c_1", "k_1"]
@@ -237,9 +242,10 @@ def test_identify_table(capsys: pytest.CaptureFixture[str], tmp_path: Path,
     out_csv = tmp_path / "c1.csv"
     assert run(capsys, "simulate", CASE1, "--out", str(out_csv))[0] == 0
     code, out, err = run(capsys, "identify", CASE1_ID, "--measurements", str(out_csv),
-                         "--strategy", "cli_test_lsq")
+                         "--strategy", "cli_test_lsq", "--no-check")
     assert code == 0 and err == ""
-    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines()[2:6]}
+    assert out.startswith("record and model: 3 modes, step ")
+    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines()[3:7]}
     truth = vehid.paper_case(1).vehicles[0].as_array()
     units = ["kg", "kg", "N·s/m", "N/m"]
     for (name, (value, unit)), want, want_unit in zip(rows.items(), truth, units, strict=True):
@@ -262,10 +268,6 @@ def _csv_variant(tmp_path: Path, kind: str) -> Path:
         t2 = t.copy()
         t2[7] += 0.1 * scenario.dt
         write_measurements(path, t2, acc, scenario.stations)
-    elif kind == "short":
-        write_measurements(path, t[:150], acc[:, :150], scenario.stations)
-    elif kind == "stretched":
-        write_measurements(path, t * 1.01, acc, scenario.stations)
     else:
         write_measurements(path, t, acc, (61.0,))
     return path
@@ -276,8 +278,6 @@ def _csv_variant(tmp_path: Path, kind: str) -> Path:
     [
         ("nan", "line 6, column 2: 'nan' is not finite"),
         ("nonuniform", "time grid is not uniform"),
-        ("short", "150 time points but the config's n_steps = 200 needs 201"),
-        ("stretched", "does not match the crossing"),
         ("station", "no column for station(s) 60.0 m"),
     ],
 )

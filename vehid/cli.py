@@ -32,6 +32,16 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from .cli_records import (
+    add_record_grid_args,
+    check_discretisation,
+    converge_args,
+    converge_run,
+    prepare_args,
+    prepare_run,
+    record_sampling,
+)
+
 __all__ = ["COMMANDS", "Command", "build_parser", "main", "parse_option"]
 
 PROG = "vehid"
@@ -186,23 +196,33 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
                    help="seed of the noise generator (default 0)")
     p.add_argument("--out", required=True, metavar="FILE.csv",
                    help="CSV file to write (time, then one column per station)")
+    add_record_grid_args(p)
 
 
 def _simulate_run(args: argparse.Namespace) -> int:
-    from .config import load_scenario
+    from .config import load_config, load_scenario
     from .io import write_measurements
+    from .measurement import UNITS
     from .noise import add_noise
     from .solver import simulate
 
     scenario = load_scenario(args.config)
-    response = simulate(scenario)
-    acc = add_noise(response.acceleration, args.noise, rng=args.seed)
-    write_measurements(args.out, response.t, acc, scenario.stations)
+    cfg = load_config(args.config)
+    model = cfg.record_model(record_sampling(cfg, args.rate, args.duration))
+    if model.is_plain:
+        t, clean = simulate(model.simulation).t, None
+    else:
+        t, clean = model.times(), model.predict_batch(scenario.theta()[None, :])[0]
+    if clean is None:
+        clean = simulate(model.simulation).acceleration
+    acc = add_noise(clean, args.noise, rng=args.seed) / UNITS[cfg.units]
+    write_measurements(args.out, t, acc, scenario.stations)
     stations = ", ".join(f"{x:g}" for x in scenario.stations)
     print(
-        f"wrote {args.out}: {response.t.size} time points x {scenario.n_stations} station(s) "
+        f"wrote {args.out}: {t.size} time points x {scenario.n_stations} station(s) "
         f"at {stations} m, T = {scenario.duration:.6g} s, noise {100 * args.noise:g} % "
-        f"(seed {args.seed}), peak |a| = {float(np.max(np.abs(acc))):.4g} m/s²"
+        f"(seed {args.seed}), peak |a| = {float(np.max(np.abs(acc))):.4g} {cfg.units}; "
+        f"model {model.describe()}"
     )
     return 0
 
@@ -224,6 +244,8 @@ def _identify_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cost-form", choices=COST_FORMS, default="eq30",
                    help="objective cost (default eq30, the paper's eq. 30)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-check", action="store_true",
+                   help="skip the discretisation check after the identification")
 
 
 def _load_strategy(name: str, options: dict[str, Any]) -> Any:
@@ -236,25 +258,37 @@ def _load_strategy(name: str, options: dict[str, Any]) -> Any:
 
 
 def _identify_run(args: argparse.Namespace) -> int:
-    from .config import load_identification
-    from .io import match_measurements, read_measurements
+    from .config import load_config, load_identification
+    from .io import read_record, select_stations
     from .objective import Objective
 
     strategy = _load_strategy(args.strategy, _options(args.option))
     scenario, space = load_identification(args.config)
-    t, stations, acc = read_measurements(args.measurements)
-    measured = match_measurements(scenario, t, stations, acc, source=args.measurements)
-    objective = Objective(scenario, measured, space, cost_form=args.cost_form)
+    cfg = load_config(args.config)
+    sampling, stations, acc = read_record(args.measurements, units=cfg.units)
+    measured = select_stations(scenario.stations, stations, acc, source=args.measurements)
+    model = cfg.record_model(sampling)
+    target = model.simulation if model.is_plain else model
+    objective = Objective(target, measured, space, cost_form=args.cost_form)
     result = strategy.identify(objective, rng=args.seed)
+    facts: dict[str, float] = {}
+    warning = None
+    if not args.no_check and np.isfinite(result.x).all():
+        facts, warning = check_discretisation(model, result.x, objective.residual(result.x))
+    if warning:
+        print(f"{PROG}: warning: {warning}", file=sys.stderr)
     if args.json:
         out = result.to_dict()
         out["units"] = list(space.units)
         out["seed"] = args.seed
         out["cost_form"] = args.cost_form
+        out["model"] = model.describe()
+        out["discretisation"] = facts
         if not math.isfinite(out["fun"]):
             out["fun"] = None
         print(json.dumps(out))
         return 0
+    print(f"record and model: {model.describe()}")
     print(f"strategy {result.strategy} (seed {args.seed}): {result.message}")
     print(f"{'name':<8} {'value':>14}  unit")
     for name, value, unit in space.table(result.x):
@@ -420,6 +454,10 @@ COMMANDS: tuple[Command, ...] = (
             _reproduce_args, _reproduce_run),
     Command("crlb", "Cramer-Rao bound, correlations and weakest direction of a scenario",
             _crlb_args, _crlb_run),
+    Command("converge", "estimate a record model's discretisation error; recommend settings",
+            converge_args, converge_run),
+    Command("prepare", "band-limit a record (Butterworth low-pass) into a new CSV",
+            prepare_args, prepare_run),
     Command("run", "run or resume an experiment spec into a results database",
             _run_args, _run_run),
     Command("report", "tables (CSV, Markdown, LaTeX) and figures of a results database",

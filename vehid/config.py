@@ -33,6 +33,7 @@ A configuration file describes one crossing::
     order = 4
     cutoff_hz = 25.0
     zero_phase = true            # false = causal
+    stage = "continuous"         # or "sampled": applied to the record at its own rate
 
     [model]                      # optional: the identification model's own discretisation
     n_modes = 32
@@ -64,13 +65,13 @@ import math
 import os
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ._validation import check_path as _path_name
 from .bridge import Bridge
-from .measurement import UNITS, Butterworth, MeasurementChain, Sampling
+from .measurement import FILTER_STAGES, UNITS, Butterworth, MeasurementChain, Sampling
 from .parameters import ParameterSpace
 from .record_model import ModelSettings, RecordModel
 from .scenario import Scenario
@@ -122,6 +123,7 @@ _FILTER_KEYS: dict[str, tuple[str, Any]] = {
     "order": ("int", 4),
     "cutoff_hz": ("number", _REQUIRED),
     "zero_phase": ("bool", True),
+    "stage": ("string", "continuous"),
 }
 _MODEL_KEYS: dict[str, tuple[str, Any]] = {
     "n_modes": ("int", None),
@@ -194,7 +196,8 @@ class LoadedConfig:
     t_enter: float = 0.0
     units: str = "m/s2"
     filter: Butterworth | None = None
-    model: ModelSettings = ModelSettings()
+    filter_stage: str = "continuous"
+    model: ModelSettings = field(default_factory=ModelSettings)
 
     @property
     def is_identification(self) -> bool:
@@ -203,7 +206,9 @@ class LoadedConfig:
 
     def chain(self, sampling: Sampling) -> MeasurementChain:
         """The measurement chain of a record with time grid ``sampling``."""
-        return MeasurementChain(sampling, self.t_enter, self.filter, self.units)  # type: ignore[arg-type]
+        return MeasurementChain(
+            sampling, self.t_enter, self.filter, self.units, self.filter_stage  # type: ignore[arg-type]
+        )
 
     def record_model(self, sampling: Sampling) -> RecordModel:
         """The forward model of a record with time grid ``sampling`` under this config.
@@ -372,13 +377,15 @@ class _Loader:
             raise self.error(
                 "[measurement] units", f"must be one of {', '.join(UNITS)}, got {units!r}"
             )
+        filt, stage = self._filter(meas_t.get("filter"))
         return LoadedConfig(
             self.path,
             scenario,
             space,
             t_enter=self._get(meas_t, "[measurement]", "t_enter", "number"),
             units=units,
-            filter=self._filter(meas_t.get("filter")),
+            filter=filt,
+            filter_stage=stage,
             model=model,
         )
 
@@ -397,9 +404,9 @@ class _Loader:
         except ValueError as exc:
             raise self._attribute(exc, "[model]", _MODEL_KEYS) from exc
 
-    def _filter(self, value: Any) -> Butterworth | None:
+    def _filter(self, value: Any) -> tuple[Butterworth | None, str]:
         if value is None:
-            return None
+            return None, "continuous"
         loc = "[measurement.filter]"
         if not isinstance(value, dict):
             raise self.error(loc, f"must be a table, got {_type_name(value)} {_show(value)}")
@@ -411,8 +418,13 @@ class _Loader:
             )
         kw = {k: self._get(value, loc, k, kind_) for k, (kind_, _) in _FILTER_KEYS.items()}
         kw.pop("kind")
+        stage = kw.pop("stage")
+        if stage not in FILTER_STAGES:
+            raise self.error(
+                f"{loc} stage", f"must be one of {', '.join(FILTER_STAGES)}, got {stage!r}"
+            )
         try:
-            return Butterworth(**kw)
+            return Butterworth(**kw), stage
         except ValueError as exc:
             raise self._attribute(exc, loc, _FILTER_KEYS) from exc
 

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from ._validation import as_finite_array, check_int, check_number
 
 __all__ = [
+    "FILTER_STAGES",
     "STANDARD_GRAVITY",
     "UNITS",
     "Butterworth",
@@ -44,6 +45,8 @@ UNITS: dict[str, float] = {"m/s2": 1.0, "g": 9.80665}
 STANDARD_GRAVITY = UNITS["g"]
 #: Residual of a filter's impulse response (relative to its peak) below which it has settled.
 _SETTLED = 1e-9
+#: Where a chain's filter acts (see :class:`MeasurementChain`).
+FILTER_STAGES = ("continuous", "sampled")
 #: Largest Butterworth order (beyond it second-order sections lose accuracy for no use here).
 MAX_ORDER = 12
 
@@ -171,7 +174,7 @@ class Sampling:
     @property
     def times(self) -> Array:
         """Sample times on the record's clock, shape (K,), s."""
-        return self.t_first + np.arange(self.n_samples) * self.interval
+        return np.asarray(self.t_first + np.arange(self.n_samples) * self.interval, dtype=np.float64)
 
     @property
     def t_last(self) -> float:
@@ -191,10 +194,15 @@ class MeasurementChain:
         Time on the record's clock at which the leading vehicle enters the bridge, s (default
         0). Samples before it see the bridge at rest.
     filter : Butterworth, optional
-        The low-pass the signal went through before it was sampled; applied to every prediction
-        at the model's fine rate.
+        The low-pass the record went through; applied to every prediction.
     units : {"m/s2", "g"}
         Units of the record's values; the record is converted to m/s² on reading.
+    filter_stage : {"continuous", "sampled"}
+        Where the filter acted: ``"continuous"`` (default) on the signal before sampling (an
+        anti-aliasing filter, or an off-line filter of a high-rate signal), modelled at the
+        model's fine rate with margins beyond the record's ends; ``"sampled"`` on the record
+        itself at its own rate over exactly its span (what ``vehid prepare`` does), applied to
+        the sampled prediction the same way.
 
     Notes
     -----
@@ -206,6 +214,7 @@ class MeasurementChain:
     t_enter: float = 0.0
     filter: Butterworth | None = None
     units: Units = "m/s2"
+    filter_stage: Literal["continuous", "sampled"] = "continuous"
 
     def __post_init__(self) -> None:
         if not isinstance(self.sampling, Sampling):
@@ -219,8 +228,12 @@ class MeasurementChain:
             )
         if self.units not in UNITS:
             raise ValueError(f"units must be one of {sorted(UNITS)}, got {self.units!r}")
-        if self.filter is not None:
-            self.filter.sos(self.sampling.rate_hz * 2.0)  # cutoff below the fine Nyquist
+        if self.filter_stage not in FILTER_STAGES:
+            raise ValueError(
+                f"filter_stage must be one of {FILTER_STAGES}, got {self.filter_stage!r}"
+            )
+        if self.filter is not None and self.filter_stage == "sampled":
+            self.filter.sos(self.sampling.rate_hz)  # cutoff below the record's Nyquist
 
     @property
     def unit_factor(self) -> float:
@@ -229,14 +242,17 @@ class MeasurementChain:
 
     def margin(self) -> float:
         """Extra simulated time a zero-phase filter needs beyond the record's end, s."""
-        if self.filter is None or not self.filter.zero_phase:
+        if self.filter is None or not self.filter.zero_phase or self.filter_stage == "sampled":
             return 0.0
         return self.filter.settling_time
 
     def describe(self) -> str:
         """One line naming the sampling, the entry time and the filter."""
         s = self.sampling
-        filt = self.filter.describe() if self.filter is not None else "no filter"
+        filt = "no filter"
+        if self.filter is not None:
+            where = "before sampling" if self.filter_stage == "continuous" else "on the samples"
+            filt = f"{self.filter.describe()} {where}"
         return (
             f"{s.n_samples} samples at {s.rate_hz:.6g} Hz from {s.t_first:g} s, vehicle enters "
             f"at {self.t_enter:g} s, {filt}, units {self.units}"

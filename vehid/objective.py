@@ -61,7 +61,7 @@ class Objective:
 
     def __init__(
         self,
-        scenario: Scenario,
+        scenario: Scenario | RecordModel,
         measured: Any,
         space: ParameterSpace | None = None,
         cost_form: CostForm = "eq30",

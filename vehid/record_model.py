@@ -178,7 +178,7 @@ class RecordModel:
         samp = chain.sampling
         self.h = samp.interval / r
         self.rate_hz = samp.rate_hz * r
-        if chain.filter is not None:
+        if chain.filter is not None and chain.filter_stage == "continuous":
             chain.filter.sos(self.rate_hz)
         # fine grid index j: vehicle-clock time tau_j = tau0 + j h; sample k sits at j = k r
         tau0 = samp.t_first - chain.t_enter
@@ -279,13 +279,17 @@ class RecordModel:
         if arr.ndim != 3 or arr.shape[1:] != want:
             raise ValueError(f"fine must have shape (m, {want[0]}, {want[1]}), got {arr.shape}")
         if self._offset:
-            full = np.zeros(arr.shape[:2] + (arr.shape[2] + self._offset,))
+            full = np.zeros((*arr.shape[:2], arr.shape[2] + self._offset))
             full[..., self._offset :] = arr
         else:
             full = arr
-        if self.chain.filter is not None:
-            full = self.chain.filter.apply(full, self.rate_hz, axis=-1)
-        return np.ascontiguousarray(full[..., self._sample_index])
+        filt = self.chain.filter
+        if filt is not None and self.chain.filter_stage == "continuous":
+            full = filt.apply(full, self.rate_hz, axis=-1)
+        out = full[..., self._sample_index]
+        if filt is not None and self.chain.filter_stage == "sampled":
+            out = filt.apply(out, self.chain.sampling.rate_hz, axis=-1)
+        return np.ascontiguousarray(out)
 
     def predict_batch(self, theta: Any) -> Array:
         """Records predicted for candidate parameters, shape (m, Q, K), m/s².
