@@ -275,8 +275,6 @@ def _identify_run(args: argparse.Namespace) -> int:
     warning = None
     if not args.no_check and np.isfinite(result.x).all():
         facts, warning = check_discretisation(model, result.x, objective.residual(result.x))
-    if warning:
-        print(f"{PROG}: warning: {warning}", file=sys.stderr)
     if args.json:
         out = result.to_dict()
         out["units"] = list(space.units)
@@ -287,6 +285,7 @@ def _identify_run(args: argparse.Namespace) -> int:
         if not math.isfinite(out["fun"]):
             out["fun"] = None
         print(json.dumps(out))
+        _warn(warning)
         return 0
     print(f"record and model: {model.describe()}")
     print(f"strategy {result.strategy} (seed {args.seed}): {result.message}")
@@ -297,7 +296,15 @@ def _identify_run(args: argparse.Namespace) -> int:
         f"cost ({args.cost_form}) {result.fun:.6g}, success {result.success}, "
         f"nit {result.nit}, nfev {result.nfev}, wall time {result.wall_time:.3f} s"
     )
+    _warn(warning)
     return 0
+
+
+def _warn(warning: str | None) -> None:
+    """Print a one-line warning on stderr after the command's output."""
+    if warning:
+        sys.stdout.flush()
+        print(f"{PROG}: warning: {_one_line(warning)}", file=sys.stderr)
 
 
 # ---------------------------------------------------------------------- strategies

@@ -124,7 +124,10 @@ def check_discretisation(
     scale = float(np.sqrt(np.mean(pred**2)))
     noise = float(np.sqrt(np.mean(res**2))) / scale if scale > 0.0 else float("nan")
     level = noise if math.isfinite(noise) and noise > 1e-9 else None
-    est = estimate_error(model, theta, noise_level=level)
+    try:
+        est = estimate_error(model, theta, noise_level=level)
+    except ValueError as exc:
+        return {}, f"the discretisation check could not judge the estimate: {exc}"
     facts = {
         "relative_error": est.relative_error,
         "noise_level": noise,
@@ -145,7 +148,7 @@ def check_discretisation(
 def converge_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", metavar="CONFIG.toml",
                    help="forward config (true vehicles) or identification config (judged at "
-                        "the geometric centre of the bounds)")
+                        "the centre of the bounds)")
     p.add_argument("--measurements", default=None, metavar="FILE.csv",
                    help="take the record's sampling from this CSV")
     add_record_grid_args(p)
@@ -173,7 +176,7 @@ def converge_run(args: argparse.Namespace) -> int:
     else:
         sampling = record_sampling(cfg, args.rate, args.duration)
     if cfg.space is not None:
-        theta = np.sqrt(np.maximum(cfg.space.lower, 1e-300) * cfg.space.upper)
+        theta = 0.5 * (np.asarray(cfg.space.lower) + np.asarray(cfg.space.upper))
     else:
         theta = cfg.scenario.theta()
     start = RecordModel(cfg.scenario, cfg.chain(sampling))

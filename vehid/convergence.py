@@ -43,6 +43,10 @@ BIAS_TOLERANCE = 0.25
 MAX_STEPS_PER_SAMPLE = 1024
 #: Largest number of modes the search tries.
 MAX_SEARCH_MODES = 96
+#: Largest simulated mode-steps (modes x steps) of one prediction the search tries.
+MAX_MODE_STEPS = 20_000_000
+#: Refinements in a row without halving the best error after which the search gives up.
+_STALL = 3
 #: Relative finite-difference step of the sensitivities (log-parameters).
 _SENS_STEP = 1e-4
 
@@ -104,6 +108,9 @@ class ConvergenceReport:
         The record model of the recommended setting.
     met : bool
         Whether the recommendation meets the tolerance.
+    converging : bool
+        False when refining stopped reducing the error (typically a record without a declared
+        low-pass: station accelerations then carry every mode, and no setting converges).
     criterion : str
         The tolerance, in words.
     """
@@ -114,6 +121,7 @@ class ConvergenceReport:
     met: bool
     criterion: str
     theta: Array = field(repr=False)
+    converging: bool = True
 
     def to_text(self) -> str:
         """A table of the settings tried and the recommendation, one setting per line."""
@@ -129,6 +137,12 @@ class ConvergenceReport:
             )
         verdict = "meets" if self.met else "does NOT meet (the most accurate setting tried)"
         lines.append(f"recommended: {self.recommended.label()} — {verdict} {self.criterion}")
+        if not self.converging:
+            lines.append(
+                "the error stopped falling as the model was refined: a record needs the "
+                "low-pass it went through declared ([measurement.filter]) for a prediction "
+                "that converges"
+            )
         return "\n".join(lines)
 
 
@@ -211,7 +225,13 @@ class _Bias:
         self.S = sens.reshape(p, -1).T  # (Q K, p)
         sigma = noise_sigma(out[0], noise_level)
         gram = self.S.T @ self.S
-        self.gram_inv = np.linalg.inv(gram)
+        try:
+            self.gram_inv = np.linalg.inv(gram)
+        except np.linalg.LinAlgError:
+            raise ValueError(
+                "the record's sensitivities to the vehicle parameters are singular at theta = "
+                f"{np.array2string(theta, precision=4)}: no bias can be estimated there"
+            ) from None
         self.sd = sigma * np.sqrt(np.diag(self.gram_inv))
 
     def __call__(self, err: Array) -> Array:
@@ -315,22 +335,35 @@ def choose_settings(
     pred = _Predictions(model, th)
     rows: list[SettingError] = []
     best: dict[bool, SettingError] = {}
+    stalled = False
     for extrapolate in (False, True):
         n, r = n0, 1
         row = _estimate(pred, n, r, extrapolate, bias)
         rows.append(row)
-        while not meets(row):
+        best_err, stall = row.relative_error, 0
+        while not meets(row) and stall < _STALL:
             if row.step_error >= row.mode_error and 2 * r <= r_max:
-                r *= 2
+                nxt = (n, 2 * r)
             elif 2 * n <= n_max:
-                n *= 2
+                nxt = (2 * n, r)
             elif 2 * r <= r_max:
-                r *= 2
+                nxt = (n, 2 * r)
             else:
                 break
+            # the estimate simulates 2n modes and 2r (4r extrapolated) steps per sample
+            if _mode_steps(model, 2 * nxt[0], nxt[1] * (4 if extrapolate else 2)) > MAX_MODE_STEPS:
+                break
+            n, r = nxt
             row = _estimate(pred, n, r, extrapolate, bias)
             rows.append(row)
-        best[extrapolate] = row
+            if row.relative_error < 0.5 * best_err:
+                best_err, stall = row.relative_error, 0
+            else:
+                stall += 1
+        stalled = stalled or (stall >= _STALL and not meets(row))
+        best[extrapolate] = min(
+            (x for x in rows if x.extrapolate == extrapolate), key=lambda x: x.relative_error
+        ) if not meets(row) else row
     ok = [row for row in best.values() if meets(row)]
     if ok:
         chosen = min(ok, key=lambda row: row.cost)
@@ -353,7 +386,14 @@ def choose_settings(
         met=bool(ok),
         criterion=" and ".join(crit),
         theta=th,
+        converging=not stalled,
     )
+
+
+def _mode_steps(model: RecordModel, n_modes: int, steps_per_sample: int) -> float:
+    """Modes x simulated steps of a prediction at these settings."""
+    steps = model.simulation.n_steps * steps_per_sample / model.steps_per_sample
+    return float(n_modes) * steps
 
 
 def _modes_below_cutoff(model: RecordModel) -> int:

@@ -1,0 +1,180 @@
+"""Records on their own clock: the measurement chain, the record model, convergence estimates.
+
+The chain is checked against closed forms (a Butterworth filter's gain, a shifted clock) and
+the record model against vehid's plain simulation where the two must agree exactly; the
+convergence estimate against the error measured with a much finer model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import vehid
+from vehid.convergence import choose_settings, estimate_error
+from vehid.measurement import Butterworth, MeasurementChain, Sampling
+from vehid.record_model import ModelSettings, RecordModel
+
+CASE1 = vehid.paper_case(1).scenario
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+# ---------------------------------------------------------------------- the filter
+@pytest.mark.parametrize("zero_phase", [True, False])
+def test_butterworth_gain_matches_the_analog_closed_form(zero_phase: bool) -> None:
+    # A sinusoid well inside a long record: the steady-state gain of an order-N Butterworth
+    # filter designed by the bilinear transform is 1 / sqrt(1 + (tan(π f / fs) / tan(π fc /
+    # fs))^(2N)) (squared for zero phase); at fs = 40 fc it is within 2.5 % of the analog
+    # 1 / sqrt(1 + (f / fc)^(2N)). Measured deviation from the digital closed form < 2e-4.
+    filt = Butterworth(order=4, cutoff_hz=10.0, zero_phase=zero_phase)
+    fs = 400.0
+    t = np.arange(0, 20.0, 1 / fs)
+    for f in (2.0, 10.0, 15.0, 20.0):
+        x = np.sin(2 * np.pi * f * t)
+        y = filt.apply(x, fs)
+        mid = slice(int(5 * fs), int(15 * fs))  # 10 s: whole periods of every f
+        gain = _rms(y[mid]) / _rms(x[mid])
+        ratio = np.tan(np.pi * f / fs) / np.tan(np.pi * 10.0 / fs)
+        want = 1.0 / np.sqrt(1.0 + ratio**8)
+        analog = 1.0 / np.sqrt(1.0 + (f / 10.0) ** 8)
+        if zero_phase:
+            want, analog = want**2, analog**2
+        assert gain == pytest.approx(want, rel=1e-3)
+        assert gain == pytest.approx(analog, rel=0.05)
+
+
+def test_settling_time_bounds_the_impulse_response() -> None:
+    filt = Butterworth(order=4, cutoff_hz=10.0, zero_phase=False)
+    fs = 2000.0
+    imp = np.zeros(int(2 * filt.settling_time * fs))
+    imp[0] = 1.0
+    h = filt.apply(imp, fs)
+    k = int(filt.settling_time * fs)
+    assert np.max(np.abs(h[k:])) < 1e-8 * np.max(np.abs(h))
+
+
+def test_filter_and_chain_inputs_are_checked() -> None:
+    with pytest.raises(ValueError, match="order must be >= 1"):
+        Butterworth(order=0)
+    with pytest.raises(ValueError, match="cutoff_hz must be > 0"):
+        Butterworth(cutoff_hz=-1.0)
+    with pytest.raises(ValueError, match="below the Nyquist frequency"):
+        Butterworth(cutoff_hz=60.0).sos(100.0)
+    with pytest.raises(ValueError, match="units must be one of"):
+        MeasurementChain(Sampling(100.0, 10), units="ft/s2")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="must be uniform"):
+        Sampling.from_times([0.0, 0.1, 0.25, 0.3])
+    with pytest.raises(ValueError, match="before the leading vehicle enters"):
+        RecordModel(CASE1, MeasurementChain(Sampling(100.0, 50), t_enter=2.0))
+    with pytest.raises(ValueError, match="at most one of"):
+        ModelSettings(steps_per_sample=2, dt=1e-3)
+
+
+# ---------------------------------------------------------------------- the record model
+def test_plain_chain_is_the_simulation() -> None:
+    T = CASE1.duration
+    chain = MeasurementChain(Sampling(rate_hz=200 / T, n_samples=201))
+    model = RecordModel(CASE1, chain)
+    assert model.is_plain
+    np.testing.assert_array_equal(
+        model.predict_batch(CASE1.theta()[None])[0], vehid.simulate(CASE1).acceleration
+    )
+
+
+def test_record_clock_shifts_the_samples() -> None:
+    # A record that starts 7 samples before the vehicle enters and runs 20 samples past the
+    # crossing: zeros first (the bridge at rest), then the crossing's own values, then the
+    # free vibration (equal to a scenario with t_end beyond T).
+    dt = CASE1.dt
+    chain = MeasurementChain(Sampling(rate_hz=1 / dt, n_samples=228), t_enter=7 * dt)
+    pred = RecordModel(CASE1, chain).predict_batch(CASE1.theta()[None])[0]
+    assert np.all(pred[:, :7] == 0.0)
+    plain = vehid.simulate(CASE1).acceleration
+    np.testing.assert_allclose(pred[:, 7:208], plain, rtol=0, atol=1e-9 * np.max(np.abs(plain)))
+    longer = vehid.simulate(CASE1.replace(t_end=CASE1.duration + 20 * dt, n_steps=220))
+    np.testing.assert_allclose(
+        pred[:, 7:], longer.acceleration, rtol=0, atol=1e-9 * np.max(np.abs(plain))
+    )
+    assert np.max(np.abs(pred[:, 208:])) > 0.01 * np.max(np.abs(plain))  # free vibration
+
+
+def test_steps_per_sample_samples_the_fine_simulation() -> None:
+    # r steps per sample without a filter: every r-th value of the crossing simulated with r
+    # times the steps.
+    T = CASE1.duration
+    chain = MeasurementChain(Sampling(rate_hz=200 / T, n_samples=201))
+    pred = RecordModel(CASE1, chain, 4).predict_batch(CASE1.theta()[None])[0]
+    fine = vehid.simulate(CASE1.replace(n_steps=800)).acceleration[:, ::4]
+    np.testing.assert_allclose(pred, fine, rtol=0, atol=1e-9 * np.max(np.abs(fine)))
+
+
+def test_richardson_prediction_converges_at_fourth_order() -> None:
+    # 10 Hz zero-phase chain, 200 Hz record: the Newmark error falls 4x per halving of the step
+    # (measured 3.9-4.1 at r = 4..16) and the extrapolated one ~10x or more (measured 10-80;
+    # the support crossings and the entry keep it off 16). Reference: r = 128.
+    chain = MeasurementChain(Sampling(200.0, 1500), t_enter=0.3, filter=Butterworth(4, 10.0))
+    sc = CASE1.replace(n_modes=8)
+    ref = RecordModel(sc, chain, 128).predict_batch(CASE1.theta()[None])[0]
+    plain = [
+        _rms(RecordModel(sc, chain, r).predict_batch(CASE1.theta()[None])[0] - ref)
+        for r in (4, 8)
+    ]
+    rich = [
+        _rms(RecordModel(sc, chain, r, extrapolate=True).predict_batch(CASE1.theta()[None])[0]
+             - ref)
+        for r in (2, 4)
+    ]
+    assert plain[0] / plain[1] == pytest.approx(4.0, rel=0.1)
+    assert rich[0] / rich[1] > 8.0
+    assert rich[1] < 0.2 * plain[1]
+
+
+def test_objective_on_a_record_model_counts_and_fits() -> None:
+    chain = MeasurementChain(Sampling(150.0, 1100), t_enter=0.4, filter=Butterworth(4, 10.0))
+    model = RecordModel(CASE1.replace(n_modes=6), chain, 4)
+    data = model.predict_batch(CASE1.theta()[None])[0]
+    obj = vehid.Objective(model, data)
+    assert obj.record_model is not None and obj.measured.shape == (1, 1100)
+    assert obj.cost(CASE1.theta()) == pytest.approx(0.0, abs=1e-9)
+    obj.cost_batch(np.vstack([CASE1.theta(), 1.1 * CASE1.theta()]))
+    assert obj.nfev == 3
+    with pytest.raises(ValueError, match=r"measured must have shape \(1, 1100\)"):
+        vehid.Objective(model, data[:, :-1])
+
+
+# ---------------------------------------------------------------------- convergence
+def _true_error(model: RecordModel, truth: np.ndarray, theta: np.ndarray) -> float:
+    return _rms(model.predict_batch(theta[None])[0] - truth) / _rms(truth)
+
+
+@pytest.mark.parametrize("case", [1, 5])
+def test_error_estimate_is_within_a_factor_two_of_the_true_error(case: int) -> None:
+    # Truth: 4x the modes and 8x finer than the finest setting judged. Measured ratios
+    # estimate / true error: Case 1 0.97-1.06, Case 5 0.98-1.10 over the settings below.
+    sc = vehid.paper_case(case).scenario
+    theta = sc.theta()
+    chain = MeasurementChain(
+        Sampling(100.0, int((sc.duration + 0.6) * 100)), t_enter=0.3,
+        filter=Butterworth(4, 10.0),
+    )
+    truth = RecordModel(sc.replace(n_modes=32), chain, 64).predict_batch(theta[None])[0]
+    for n, r, ext in ((6, 2, False), (8, 4, False), (8, 2, True)):
+        model = RecordModel(sc.replace(n_modes=n), chain, r, extrapolate=ext)
+        est = estimate_error(model, theta).relative_error
+        true = _true_error(model, truth, theta)
+        assert 0.5 < est / true < 2.0, (n, r, ext, est, true)
+
+
+def test_choose_settings_meets_its_tolerance_on_a_finer_truth() -> None:
+    chain = MeasurementChain(Sampling(100.0, 780), t_enter=0.3, filter=Butterworth(4, 10.0))
+    start = RecordModel(CASE1, chain)
+    report = choose_settings(start, tolerance=0.01)
+    assert report.met and report.recommended.relative_error <= 0.01
+    truth = RecordModel(CASE1.replace(n_modes=32), chain, 64).predict_batch(
+        CASE1.theta()[None]
+    )[0]
+    assert _true_error(report.model, truth, CASE1.theta()) < 2 * 0.01
+    assert "recommended:" in report.to_text()
