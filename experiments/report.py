@@ -19,6 +19,15 @@ Definitions
   none). The 95 % interval is a percentile bootstrap over the runs with a fixed seed.
 - coverage: for runs that stored a 90 % interval, the fraction of runs whose interval holds
   the true value, with a Clopper–Pearson 95 % interval.
+
+Which runs
+----------
+A database may hold several specs (a spec edited and resumed is a new spec; runs whose
+definition did not change are shared and stored once). A report covers the runs one spec plans
+(:func:`select_runs`): by default the spec run last, or one chosen by its hash, or every spec
+pooled (``"all"``). The choice, and "N of M planned runs stored" for a study that is not
+finished, head every Markdown and LaTeX table (``DataFrame.attrs["caption"]``). The database is
+opened read-only (SQLite ``mode=ro``): a report never writes to it.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ import math
 import os
 import re
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,12 +50,14 @@ __all__ = [
     "AT_OPTIMUM",
     "CONDITION",
     "TARGETS",
+    "Selection",
     "accuracy_table",
     "comparison_table",
     "ert_table",
     "fisher_crlb",
     "load_runs",
     "paper_tables",
+    "select_runs",
     "summary_table",
     "to_latex",
     "to_markdown",
@@ -106,26 +118,155 @@ def _pandas() -> Any:
 
 
 # ----------------------------------------------------------------------------- loading
-def load_runs(db_path: str | os.PathLike[str], spec_hash: str | None = None) -> Any:
-    """The runs of a results database as a DataFrame, one row per run.
+@dataclass(frozen=True)
+class Selection:
+    """Which runs of a results database a report covers.
 
-    JSON columns are decoded (``estimate``, ``truth``, ``errors``, ``names``, ``lower``,
-    ``upper``, ``trace``, ``options``: lists / dicts, or None), ``strategy`` is the strategy
-    label (the registry name is ``method``), ``stations`` a text label such as ``"18, 60"``,
-    and ``failed`` is True for runs that raised.
+    Attributes
+    ----------
+    spec : str or None
+        Hash of the selected spec; None when every spec is pooled.
+    study : str
+        Study name(s).
+    planned : int or None
+        Runs the selected spec plans (None when pooled, or not recorded).
+    stored : int
+        Of those, runs stored (all runs when pooled).
+    n_specs : int
+        Specs the database knows.
+    caption : str
+        One line saying all that, for table headers and the command line.
+    """
+
+    spec: str | None
+    study: str
+    planned: int | None
+    stored: int
+    n_specs: int
+    caption: str
+
+    @property
+    def complete(self) -> bool:
+        """True unless a known number of planned runs is not all stored."""
+        return self.planned is None or self.stored >= self.planned
+
+
+def _pick_spec(store: ResultStore, spec: str, known: Sequence[str]) -> str:
+    """The full hash that ``spec`` ("latest" or a hash or unique prefix) names."""
+    if spec == "latest":
+        latest = store.latest_spec()
+        if latest is None:
+            raise ValueError(f"results database {str(store.path)!r} holds no runs")
+        return latest
+    text = spec.strip().lower()
+    matches = [h for h in known if h.lower().startswith(text)] if len(text) >= 4 else []
+    if text in known:
+        return text
+    if len(matches) == 1:
+        return matches[0]
+    listing = ", ".join(known) or "none"
+    what = "matches several specs" if matches else "is not a spec of this database"
+    raise ValueError(
+        f"--spec {spec!r} {what} (give 'latest', 'all' or a hash of at least 4 characters; "
+        f"specs: {listing})"
+    )
+
+
+def _select(db_path: str | os.PathLike[str], spec: str | None, with_rows: bool
+            ) -> tuple[Selection, list[dict[str, Any]], list[dict[str, Any]]]:
+    spec = "latest" if spec is None else spec
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"spec must be 'latest', 'all' or a spec hash, got {spec!r}")
+    with ResultStore(db_path, readonly=True) as store:
+        studies = store.studies()
+        known = store.spec_hashes()
+        names = {str(s["spec_hash"]): str(s["name"]) for s in studies}
+        if spec.strip().lower() == "all":
+            rows = store.rows() if with_rows else []
+            stored = len(rows) if with_rows else store.count()
+            if stored == 0:
+                raise ValueError(f"results database {str(db_path)!r} holds no runs")
+            studies_text = ", ".join(dict.fromkeys(names.values())) or "specs not recorded"
+            caption = (f"all {len(known)} spec(s) of the database pooled ({studies_text}): "
+                       f"{stored} runs")
+            return Selection(None, studies_text, None, stored, len(known), caption), rows, studies
+        chosen = _pick_spec(store, spec, known)
+        planned = store.planned(chosen)
+        if planned is not None:
+            rows = store.rows(plan=chosen, decode=with_rows)
+        else:  # a database written before plans were recorded: the runs this spec wrote
+            rows = store.rows(spec_hash=chosen, decode=with_rows)
+            planned = next((int(s["n_planned"]) for s in studies
+                            if s["spec_hash"] == chosen and s["n_planned"] is not None), None)
+        stored = len(rows)
+        if not with_rows:
+            rows = []
+    study = names.get(chosen, str(rows[0]["study"]) if rows else "?")
+    which = "the latest" if spec == "latest" else "chosen"
+    of = f" of {len(known)} specs in the database" if len(known) > 1 else ""
+    if planned is None:
+        count = f"{stored} runs stored (planned runs not recorded)"
+    elif stored >= planned:
+        count = f"all {planned} planned runs stored"
+    else:
+        count = f"{stored} of {planned} planned runs stored (incomplete)"
+    caption = f"study {study}, spec {chosen} ({which}{of}): {count}"
+    if stored == 0:
+        raise ValueError(f"results database {str(db_path)!r} holds no runs of spec {chosen} "
+                         f"(study {study}; {count})")
+    selected = Selection(chosen, study, planned, stored, len(known), caption)
+    return selected, rows, [s for s in studies if s["spec_hash"] == chosen]
+
+
+def select_runs(db_path: str | os.PathLike[str], spec: str | None = "latest") -> Selection:
+    """Which runs a report of ``db_path`` covers, without reading them.
+
+    Parameters
+    ----------
+    db_path : path
+        Results database (opened read-only).
+    spec : str or None
+        ``"latest"`` (default; also None): the spec run last; ``"all"``: every run pooled; else
+        a spec hash or a unique prefix of at least 4 characters.
 
     Raises
     ------
     ValueError
-        If the database does not exist or holds no runs (of ``spec_hash``).
+        A :class:`~vehid.experiments.store.StoreError` for a file that is not a vehid results
+        database (or is damaged); an unknown spec; no runs.
+    """
+    return _select(db_path, spec, with_rows=False)[0]
+
+
+def load_runs(
+    db_path: str | os.PathLike[str], spec: str | None = "latest", *,
+    spec_hash: str | None = None,
+) -> Any:
+    """The runs of one spec of a results database (:func:`select_runs`) as a DataFrame.
+
+    JSON columns are decoded (``estimate``, ``truth``, ``errors``, ``names``, ``lower``,
+    ``upper``, ``trace``, ``options``: lists / dicts, or None), ``strategy`` is the strategy
+    label (the registry name is ``method``), ``stations`` a text label such as ``"18, 60"``,
+    and ``failed`` is True for runs that raised. ``attrs["selection"]`` is the
+    :class:`Selection` and ``attrs["caption"]`` its one-line description.
+
+    Parameters
+    ----------
+    db_path : path
+        Results database (opened read-only).
+    spec : str or None
+        ``"latest"`` (default), ``"all"`` or a spec hash (prefix); see :func:`select_runs`.
+    spec_hash : str, optional
+        Same as ``spec`` (the older keyword).
+
+    Raises
+    ------
+    ValueError
+        If the database does not exist, is not a vehid results database or holds no runs (of
+        the spec).
     """
     pd = _pandas()
-    with ResultStore(db_path, create=False) as store:
-        rows = store.rows(spec_hash=spec_hash)
-        studies = store.studies()
-    if not rows:
-        which = f" of spec {spec_hash}" if spec_hash else ""
-        raise ValueError(f"results database {str(db_path)!r} holds no runs{which}")
+    selection, rows, studies = _select(db_path, spec_hash or spec, with_rows=True)
     df = pd.DataFrame(rows)
     df = df.rename(
         columns={
@@ -151,7 +292,16 @@ def load_runs(db_path: str | os.PathLike[str], spec_hash: str | None = None) -> 
     df["nfev"] = pd.to_numeric(df["nfev"]).fillna(0).astype(int)
     for col in ("max_error", "wall_time", "cpu_time", "fun"):
         df[col] = pd.to_numeric(df[col], errors="coerce")
-    return _ordered(df, *_spec_orders(studies))
+    out = _ordered(df, *_spec_orders(studies))
+    out.attrs.update(selection=selection, caption=selection.caption)
+    return out
+
+
+def _captioned(table: Any, runs: Any) -> Any:
+    """``table`` with the caption of the runs it summarises (see :func:`load_runs`)."""
+    if "caption" in getattr(runs, "attrs", {}):
+        table.attrs["caption"] = runs.attrs["caption"]
+    return table
 
 
 def _natural_key(text: str) -> list[Any]:
@@ -279,7 +429,7 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
             cpu_median_s=float(ok["cpu_time"].median()) if len(ok) else math.nan,
         )
         out.append(row)
-    return pd.DataFrame(out)
+    return _captioned(pd.DataFrame(out), df)
 
 
 def _condition_label(row: Mapping[str, Any]) -> str:
@@ -309,7 +459,7 @@ def comparison_table(summary: Any, value: str = "max_err_median") -> Any:
         options = [c for c in summary.columns if c not in CONDITION]
         raise ValueError(f"value must be a summary column, one of {options}, got {value!r}")
     if summary.empty:
-        return pd.DataFrame({"strategy": []})
+        return _captioned(pd.DataFrame({"strategy": []}), summary)
     labels = [_condition_label(r) for _, r in summary.iterrows()]
     if len(set(zip(labels, summary["strategy"], strict=True))) < len(labels):
         # two layouts with the same number of stations: add the positions
@@ -321,7 +471,7 @@ def comparison_table(summary: Any, value: str = "max_err_median") -> Any:
     wide = wide.reindex(index=list(dict.fromkeys(summary["strategy"])),
                         columns=list(dict.fromkeys(labels)))
     wide.columns.name = None
-    return wide.reset_index()
+    return _captioned(wide.reset_index(), summary)
 
 
 def _clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -347,7 +497,7 @@ def accuracy_table(df: Any, crlb: CrlbProvider | None = None) -> Any:
     pd = _pandas()
     long = _long_errors(df)
     if long.empty:
-        return pd.DataFrame()
+        return _captioned(pd.DataFrame(), df)
     bounds = _crlb_lookup(df, crlb) if crlb is not None else {}
     out = []
     for key, g in _groups(long, (*CONDITION, "parameter")):
@@ -375,7 +525,7 @@ def accuracy_table(df: Any, crlb: CrlbProvider | None = None) -> Any:
             row["crlb"] = value
             row["rmse_over_crlb"] = row["rmse"] / value if value > 0 else math.nan
         out.append(row)
-    return pd.DataFrame(out)
+    return _captioned(pd.DataFrame(out), df)
 
 
 def _crlb_lookup(df: Any, crlb: CrlbProvider) -> dict[tuple[Any, ...], Any]:
@@ -435,7 +585,7 @@ def ert_table(
                 "ert_lo": float(lo),
                 "ert_hi": float(hi),
             })
-    return pd.DataFrame(out)
+    return _captioned(pd.DataFrame(out), df)
 
 
 def _paper_label(case: int, noise: float, stations: Sequence[float], options: Mapping[str, Any]
@@ -505,7 +655,7 @@ def paper_tables(df: Any) -> dict[int, Any]:
                     "err_max": float(np.max(err[:, i])),
                 })
         if records:
-            out[case] = pd.DataFrame(records)
+            out[case] = _captioned(pd.DataFrame(records), df)
     return out
 
 
@@ -532,11 +682,19 @@ def _is_numeric(series: Any) -> bool:
     return bool(pd.api.types.is_numeric_dtype(series)) and not pd.api.types.is_bool_dtype(series)
 
 
+def _caption(df: Any) -> str | None:
+    caption = getattr(df, "attrs", {}).get("caption")
+    return " ".join(str(caption).split()) if caption else None
+
+
 def to_markdown(df: Any) -> str:
-    """A GitHub-flavoured Markdown pipe table (numbers right-aligned, 3 significant digits)."""
+    """A GitHub-flavoured Markdown pipe table (numbers right-aligned, 3 significant digits),
+    headed by the runs it covers (``df.attrs["caption"]``, see :func:`load_runs`) if known."""
     cols = [str(c) for c in df.columns]
     align = ["---:" if _is_numeric(df[c]) else ":---" for c in df.columns]
-    lines = [
+    caption = _caption(df)
+    lines = [] if caption is None else [f"Runs: {caption}", ""]
+    lines += [
         "| " + " | ".join(c.replace("|", "\\|") for c in cols) + " |",
         "| " + " | ".join(align) + " |",
     ]
@@ -556,9 +714,12 @@ def _latex_escape(text: str) -> str:
 
 
 def to_latex(df: Any) -> str:
-    """A booktabs ``tabular`` (needs ``\\usepackage{booktabs}``)."""
+    """A booktabs ``tabular`` (needs ``\\usepackage{booktabs}``), after a comment line naming
+    the runs it covers (``df.attrs["caption"]``) if known."""
     spec = "".join("r" if _is_numeric(df[c]) else "l" for c in df.columns)
-    lines = [
+    caption = _caption(df)
+    lines = [] if caption is None else [f"% Runs: {caption}"]
+    lines += [
         f"\\begin{{tabular}}{{{spec}}}",
         "\\toprule",
         " & ".join(_latex_escape(str(c)) for c in df.columns) + " \\\\",
@@ -607,6 +768,7 @@ def write_report(
     crlb: CrlbProvider | None = None,
     spec_hash: str | None = None,
     n_boot: int = 1000,
+    spec: str | None = "latest",
 ) -> list[Path]:
     """Write every table (CSV, Markdown, LaTeX) and figure (PNG) of a results database.
 
@@ -624,9 +786,13 @@ def write_report(
         CRLB provider (see :data:`CrlbProvider`) adding ``crlb`` and ``rmse_over_crlb`` to the
         accuracy table.
     spec_hash : str, optional
-        Only the runs of this spec.
+        Same as ``spec`` (the older keyword).
     n_boot : int
         Bootstrap resamples of the ERT intervals.
+    spec : str or None
+        Which runs (:func:`select_runs`): ``"latest"`` (default) the spec run last, ``"all"``
+        every spec pooled, or a spec hash (unique prefix). The choice heads every Markdown and
+        LaTeX table. The database is only read (SQLite ``mode=ro``).
 
     Returns
     -------
@@ -636,7 +802,7 @@ def write_report(
         and ``paper_case<K>`` tables,
         ``runs.csv`` (one row per run, flat) and the figures.
     """
-    df = load_runs(db_path, spec_hash)
+    df = load_runs(db_path, spec_hash or spec)
     out = Path(out_dir)
     written: list[Path] = []
     summary = summary_table(df, targets)

@@ -6,8 +6,20 @@ run key is already in the results database (:mod:`vehid.experiments.store`), and
 rest with one function, :func:`execute_run`, on one of three executors:
 
 - in-process (``workers=1``),
-- local processes (``concurrent.futures.ProcessPoolExecutor``, spawn start method),
+- local processes (``concurrent.futures.ProcessPoolExecutor``, spawn start method; each
+  worker dies with the study process, see :func:`~vehid.experiments._faults.worker_initializer`),
 - a Dask distributed cluster (``scheduler="tcp://host:port"``).
+
+Failures are classified (:mod:`vehid.experiments._faults`): a method that fails is an error row,
+stored and counted against it; a worker that dies, a broken pool, a lost scheduler or a Dask
+task that killed its workers is an infrastructure failure: those runs are not stored (a plain
+resume runs them), and :func:`run_study` raises
+:class:`~vehid.experiments._faults.InfrastructureError` once the other runs are stored.
+
+Before anything runs, the plan is checked: at most
+:data:`~vehid.experiments.spec.MAX_PLANNED_RUNS` runs, and the estimated memory of one run
+(:func:`vehid.limits.run_memory_bytes`) within the machine's memory divided by the number of
+runs in parallel (:func:`check_memory`).
 
 Workers only compute: :func:`execute_run` returns a flat row and never raises for a failing
 identification (the error text goes in the row, as nevergrad's experiments do); the parent
@@ -53,7 +65,10 @@ import vehid
 from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance, simulate
 from vehid.result import IdentificationResult
 
+from ._faults import InfrastructureError, PlanError, worker_initializer
 from .spec import (
+    MAX_PLANNED_RUNS,
+    MAX_ROOT_SEED,
     PLACEHOLDERS,
     StudySpec,
     _tupled,
@@ -65,11 +80,22 @@ from .spec import (
 )
 from .store import COLUMNS, ResultStore
 
+#: Candidates one forward simulation of a run is assumed to batch in the memory estimate of
+#: :func:`check_memory` (a GA or DE population; least squares and the filters use fewer).
+PLAN_BATCH = 100
+#: Default seconds a Dask study waits for a worker (at start, and while none is connected).
+DEFAULT_WORKER_TIMEOUT = 60.0
+
 __all__ = [
+    "DEFAULT_WORKER_TIMEOUT",
+    "InfrastructureError",
+    "PlanError",
+    "check_memory",
     "downsample_trace",
     "execute_run",
     "plan_runs",
     "result_interval",
+    "run_memory",
     "run_seeds",
     "run_study",
 ]
@@ -119,8 +145,9 @@ def run_seeds(
     -------
     noise_seed, strategy_seed : int
     """
-    if isinstance(root_seed, bool) or not isinstance(root_seed, int) or root_seed < 0:
-        raise ValueError(f"root_seed must be an integer >= 0, got {root_seed!r}")
+    if (isinstance(root_seed, bool) or not isinstance(root_seed, int)
+            or not 0 <= root_seed <= MAX_ROOT_SEED):
+        raise ValueError(f"root_seed must be an integer in 0 .. 2**63 - 1, got {root_seed!r}")
     if isinstance(seed_index, bool) or not isinstance(seed_index, int) or seed_index < 0:
         raise ValueError(f"seed_index must be an integer >= 0, got {seed_index!r}")
     layout = ",".join(_fmt_float(s) for s in stations)
@@ -145,6 +172,11 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
     """
     if not isinstance(spec, StudySpec):
         raise ValueError(f"spec must be a StudySpec, got {type(spec).__name__}")
+    if spec.n_runs > MAX_PLANNED_RUNS:  # before materialising anything
+        raise PlanError(
+            f"{spec.path}: the spec plans {spec.n_runs} runs, more than the limit of "
+            f"{MAX_PLANNED_RUNS} per spec; split it into several specs"
+        )
     conditions = []
     for sc in spec.scenarios:
         for layout in sc.station_layouts:
@@ -440,16 +472,16 @@ def _in_process(tasks: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
         yield execute_run(task)
 
 
-def _mp_context(modules: Sequence[str]) -> Any:
-    """forkserver (workers fork from a server that has imported the runner and ``modules``)
-    where available, else spawn; never plain fork, which is unsafe in a process with threads.
+def _mp_context() -> Any:
+    """The ``spawn`` start method: every worker is a direct child of the study process, so the
+    kernel can end it when the study process dies (``PR_SET_PDEATHSIG``). With forkserver the
+    workers were children of the fork server, which, like the resource tracker, stayed alive as
+    long as they did: a ``kill -9`` of the study left all of them running. Never plain fork,
+    which is unsafe in a process with threads. Spawned workers import vehid themselves (about
+    1.1 s each, in parallel), as the fork server did once.
     """
     import multiprocessing
 
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["vehid.experiments.runner", *modules])
-        return ctx
     return multiprocessing.get_context("spawn")
 
 
@@ -459,12 +491,6 @@ def _mp_context(modules: Sequence[str]) -> Any:
 WORKER_THREAD_VARS: tuple[str, ...] = (
     "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
 )
-
-
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C reaches the whole process group, but only the parent acts on
-    it (it stores what finished, then stops its workers in :func:`_stop_workers`)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _stop_workers(pool: ProcessPoolExecutor, processes: Mapping[int, Any]) -> None:
@@ -488,12 +514,30 @@ def _stop_workers(pool: ProcessPoolExecutor, processes: Mapping[int, Any]) -> No
             proc.join(timeout=5.0)
 
 
+def _exit_text(code: int | None) -> str:
+    if code is None:
+        return "still running"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+def _dead_workers(processes: Mapping[int, Any]) -> str:
+    """``"pid 123 killed by SIGKILL"`` for each worker that is gone, for the failure message."""
+    dead = [f"pid {pid} {_exit_text(p.exitcode)}" for pid, p in list(processes.items())
+            if p.exitcode not in (None, 0)]
+    return ", ".join(dead) if dead else "a worker process died"
+
+
 def _process_pool(tasks: list[dict[str, Any]], workers: int) -> Iterator[dict[str, Any]]:
-    modules = sorted({t["strategy_target"].partition(":")[0] for t in tasks})
-    for var in WORKER_THREAD_VARS:  # inherited by the forkserver / spawned workers
+    for var in WORKER_THREAD_VARS:  # inherited by the spawned workers
         os.environ.setdefault(var, "1")
     pool = ProcessPoolExecutor(
-        workers, mp_context=_mp_context(modules), initializer=_ignore_sigint
+        workers, mp_context=_mp_context(), initializer=worker_initializer,
+        initargs=(os.getpid(),),
     )
     # the executor's own {pid: process} table, filled as it starts workers; kept to end them
     # on an interrupt (shutdown() drops the executor's reference to it)
@@ -508,11 +552,13 @@ def _process_pool(tasks: list[dict[str, Any]], workers: int) -> Iterator[dict[st
             for fut in done:
                 try:
                     row = fut.result()
-                except BrokenProcessPool as exc:
-                    raise RuntimeError(
-                        "a worker process died (killed, or crashed inside a native library); "
-                        "finished runs are stored: run the study again to resume"
-                    ) from exc
+                except BrokenProcessPool:
+                    time.sleep(0.1)  # let the executor record the exit codes
+                    raise InfrastructureError(
+                        f"worker process died ({_dead_workers(processes)}: killed, out of "
+                        "memory, or a crash inside a native library); the process pool is "
+                        "broken"
+                    ) from None
                 yield row
         finished = True
     finally:
@@ -522,38 +568,121 @@ def _process_pool(tasks: list[dict[str, Any]], workers: int) -> Iterator[dict[st
             _stop_workers(pool, processes)
 
 
-def _dask(tasks: list[dict[str, Any]], address: str) -> Iterator[dict[str, Any]]:
+def _dask_reason(exc: BaseException | None, status: str) -> str:
+    """Short class of a Dask failure for the summary message."""
+    name = type(exc).__name__ if exc is not None else f"task {status}"
+    if name == "KilledWorker":
+        return "KilledWorker (the task's workers died: out of memory or a native crash)"
+    if name in ("CancelledError", "FutureCancelledError") or exc is None:
+        return f"{name} (the connection to the scheduler was lost)"
+    return f"{name}: {' '.join(str(exc).split())[:200]}"
+
+
+def _dask_memory_per_run(client: Any) -> tuple[float, int] | None:
+    """Smallest memory limit per thread over the cluster's workers (bytes), and their count."""
+    try:
+        workers = client.scheduler_info(n_workers=-1).get("workers", {})
+    except TypeError:  # older distributed: no n_workers argument
+        workers = client.scheduler_info().get("workers", {})
+    shares = [
+        float(w["memory_limit"]) / max(int(w.get("nthreads", 1)), 1)
+        for w in workers.values() if w.get("memory_limit")
+    ]
+    return (min(shares), len(workers)) if shares else None
+
+
+def _dask(
+    tasks: list[dict[str, Any]], address: str, worker_timeout: float,
+    memory_check: Any = None,
+) -> Iterator[dict[str, Any]]:
+    """Run ``tasks`` on the Dask cluster at ``address``; yield the rows of finished runs.
+
+    Every task returns a row (:func:`execute_run` never raises), so a future that did not
+    finish is the cluster's failure (KilledWorker, lost scheduler, ...): it yields nothing
+    and, once every other future is done, :class:`InfrastructureError` says how many runs
+    were not stored and why. No worker connected for ``worker_timeout`` s (at start or
+    later), or a scheduler connection lost for that long, stops the study the same way.
+    """
     from vehid._optional import require
 
     require("distributed", "dask")
-    from distributed import Client, as_completed
+    from distributed import Client
+    from distributed import wait as dask_wait
 
     by_key = {f"vehid-run-{t['run_key']}": t for t in tasks}
-    with Client(address, timeout=30) as client:
-        futures = client.map(
-            _execute_json,
-            [json.dumps(t) for t in tasks],
-            key=list(by_key),
-            pure=False,
-        )
+    try:
+        client = Client(address, timeout=worker_timeout)
+    except OSError as exc:
+        raise InfrastructureError(
+            f"cannot reach the Dask scheduler at {address} within {worker_timeout:g} s "
+            f"({' '.join(str(exc).split())[:200]})"
+        ) from None
+    with client:
         try:
-            for fut in as_completed(futures):
-                if fut.status == "finished":
-                    yield fut.result()
-                else:  # the task itself never raises: this is the cluster (KilledWorker, ...)
-                    exc = fut.exception()
-                    task = by_key[fut.key]
-                    row = {k: v for k, v in task.items() if k in COLUMNS}
-                    row.update(
-                        success=False,
-                        message=" ".join(f"dask: {type(exc).__name__}: {exc}".split())[:500],
-                        error="".join(traceback.format_exception(exc)),
-                        vehid_version=vehid.__version__,
-                        finished_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            client.wait_for_workers(1, timeout=worker_timeout)
+        except (TimeoutError, OSError):
+            raise InfrastructureError(
+                f"no Dask worker joined the scheduler at {address} within {worker_timeout:g} s "
+                "(start workers with 'dask worker ADDRESS', or raise --worker-timeout)"
+            ) from None
+        if memory_check is not None:
+            share = _dask_memory_per_run(client)
+            if share is not None:
+                memory_check(share[0], "the Dask workers' memory limit per thread")
+        futures = client.map(
+            _execute_json, [json.dumps(t) for t in tasks], key=list(by_key), pure=False
+        )
+        failures: dict[str, int] = {}
+        pending = set(futures)
+        last_ok = time.monotonic()
+        try:
+            while pending:
+                try:
+                    done, pending = dask_wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done = set()
+                for fut in done:
+                    if fut.status == "finished":
+                        try:
+                            row = fut.result(timeout=worker_timeout)
+                        except Exception as exc:  # the result was lost with its worker
+                            reason = _dask_reason(exc, fut.status)
+                            failures[reason] = failures.get(reason, 0) + 1
+                            continue
+                        yield row
+                    else:  # the task itself never raises: this is the cluster
+                        try:
+                            exc = fut.exception(timeout=1.0)
+                        except Exception as err:  # cancelled futures raise here
+                            exc = err
+                        reason = _dask_reason(exc, fut.status)
+                        failures[reason] = failures.get(reason, 0) + 1
+                if done:
+                    last_ok = time.monotonic()
+                    continue
+                healthy = client.status == "running"
+                if healthy:
+                    try:
+                        healthy = bool(client.nthreads())
+                    except Exception:  # the scheduler went away while asking
+                        healthy = False
+                if healthy:
+                    last_ok = time.monotonic()
+                elif time.monotonic() - last_ok > worker_timeout:
+                    n = len(pending)
+                    raise InfrastructureError(
+                        f"no Dask worker (or no scheduler) at {address} for {worker_timeout:g} s "
+                        f"with {n} run(s) waiting"
                     )
-                    yield row
         finally:
-            client.cancel(futures)
+            try:
+                client.cancel(futures)
+            except Exception:  # pragma: no cover - the scheduler is gone already
+                pass
+        if failures:
+            n = sum(failures.values())
+            why = "; ".join(f"{k}: {v}" for k, v in failures.items())
+            raise InfrastructureError(f"{n} run(s) failed on the Dask cluster at {address} ({why})")
 
 
 # ------------------------------------------------------------------------ the study
@@ -588,6 +717,67 @@ def _check_workers(workers: Any) -> int:
     return workers
 
 
+def _bytes(n: float) -> str:
+    value = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if value < 1024.0 or unit == "PiB":
+            return f"{value:.3g} {unit}"
+        value /= 1024.0
+    return f"{value:.3g} PiB"  # pragma: no cover
+
+
+def run_memory(spec: StudySpec) -> list[tuple[str, int]]:
+    """Estimated peak memory of one run of each scenario (:func:`vehid.limits.run_memory_bytes`
+    with its largest station layout and a batch of :data:`PLAN_BATCH` candidates), bytes."""
+    from vehid.limits import run_memory_bytes
+
+    out = []
+    for sc in spec.scenarios:
+        s = sc.scenario
+        n_stations = max(len(layout) for layout in sc.station_layouts)
+        out.append((sc.label, run_memory_bytes(s.n_steps, s.n_modes, s.n_vehicles, n_stations,
+                                               PLAN_BATCH)))
+    return out
+
+
+def check_memory(spec: StudySpec, per_run: float | None, where: str) -> None:
+    """Refuse a plan whose runs cannot fit in memory.
+
+    Parameters
+    ----------
+    spec : StudySpec
+    per_run : float or None
+        Bytes available to one run (the machine's memory divided by the runs in parallel);
+        None when unknown (nothing is checked).
+    where : str
+        What ``per_run`` is, for the message.
+
+    Raises
+    ------
+    PlanError
+        If a scenario's estimated memory per run (:func:`run_memory`) exceeds ``per_run``.
+    """
+    if per_run is None:
+        return
+    for label, need in run_memory(spec):
+        if need > per_run:
+            sc = next(s for s in spec.scenarios if s.label == label).scenario
+            raise PlanError(
+                f"{spec.path}: scenario {label}: one run needs about {_bytes(need)} (n_steps "
+                f"{sc.n_steps}, n_modes {sc.n_modes}, {sc.n_vehicles} vehicle(s), batches of "
+                f"{PLAN_BATCH}), more than the {_bytes(per_run)} of {where}; lower n_steps or "
+                "n_modes, or run fewer workers"
+            )
+
+
+def _check_timeout(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+        math.isfinite(value) and value > 0
+    ):
+        raise ValueError(f"worker_timeout must be a positive number of seconds, got {value!r}")
+    return float(value)
+
+
 def run_study(
     spec_path: str | os.PathLike[str] | StudySpec,
     db_path: str | os.PathLike[str] | None = None,
@@ -595,6 +785,7 @@ def run_study(
     scheduler: str | None = None,
     progress: bool = True,
     retry_errors: bool = False,
+    worker_timeout: float = DEFAULT_WORKER_TIMEOUT,
 ) -> dict[str, Any]:
     """Run (or resume) every identification of a spec that the database does not hold yet.
 
@@ -614,6 +805,9 @@ def run_study(
         Show a tqdm progress bar (only when stderr is a terminal).
     retry_errors : bool
         Delete the stored rows of failed runs of this spec first, so they run again.
+    worker_timeout : float
+        With a scheduler: seconds to wait for the scheduler and for a first worker, and
+        longest time without any worker (or scheduler connection) during the study.
 
     Returns
     -------
@@ -626,6 +820,14 @@ def run_study(
     ------
     SpecError
         For an invalid spec, before anything runs.
+    PlanError
+        For a plan that cannot fit (too many runs, too much memory per run), before anything
+        runs or is written.
+    StoreError
+        For a results database that cannot be used (a ValueError).
+    InfrastructureError
+        After a worker died, the pool broke or the Dask cluster failed: the finished runs are
+        stored, the failed ones are not (run the study again to resume).
     KeyboardInterrupt
         Re-raised after the finished runs are stored.
     """
@@ -635,13 +837,24 @@ def run_study(
     scheduler = scheduler if scheduler is not None else spec.scheduler
     if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
         raise ValueError(f"scheduler must be a scheduler address string, got {scheduler!r}")
+    worker_timeout = _check_timeout(worker_timeout)
     n_workers = _check_workers(
         workers if workers is not None else spec.workers or os.cpu_count() or 1
     )
     tasks = plan_runs(spec)
+    if scheduler is None:
+        from vehid.limits import available_memory_bytes
+
+        parallel = max(1, min(n_workers, len(tasks)))
+        memory = available_memory_bytes()
+        check_memory(
+            spec, None if memory is None else memory / parallel,
+            f"this machine's memory ({_bytes(memory or 0)}) shared by {parallel} worker(s)",
+        )
     t0 = time.perf_counter()
     with ResultStore(db_path) as store:
-        store.record_study(spec.spec_hash, spec.name, spec.path, spec.text, len(tasks))
+        store.record_study(spec.spec_hash, spec.name, spec.path, spec.text, len(tasks),
+                           run_keys=[t["run_key"] for t in tasks])
         if retry_errors:
             store.delete_errors([t["run_key"] for t in tasks])
         stored = store.keys()
@@ -650,7 +863,9 @@ def run_study(
         if not todo:
             executor, rows = "none (all runs stored)", iter(())
         elif scheduler is not None:
-            executor, rows = f"dask({scheduler})", _dask(todo, scheduler)
+            executor = f"dask({scheduler})"
+            rows = _dask(todo, scheduler, worker_timeout,
+                         lambda share, where: check_memory(spec, share, where))
         elif n_workers == 1 or len(todo) <= 1:
             executor, rows = "in-process", _in_process(todo)
         else:
@@ -666,6 +881,11 @@ def run_study(
                 bar.update(1)
                 if failed:
                     bar.set_postfix(failed=failed, refresh=False)
+        except InfrastructureError as exc:
+            raise InfrastructureError(
+                f"{exc}; {ran} run(s) stored now ({failed} failed), {len(todo) - ran} not "
+                "stored: run the study again to resume"
+            ) from None
         finally:
             if hasattr(rows, "close"):
                 rows.close()

@@ -63,6 +63,8 @@ from vehid.strategy import strategy_class
 from vehid.vehicle import Vehicle
 
 __all__ = [
+    "MAX_PLANNED_RUNS",
+    "MAX_ROOT_SEED",
     "BoundsSpec",
     "ScenarioSpec",
     "SpecError",
@@ -89,6 +91,13 @@ _OVERRIDE_KEYS = (
     "speed", "spacing", "acceleration", "n_modes", "n_steps", "beta", "gamma", "gravity",
 )
 _COST_FORMS = ("eq30", "sse")
+
+#: Largest number of runs one spec may plan (scenarios × layouts × noise levels × strategies ×
+#: seeds). Planning holds every task in memory (about 1.5 kB and 80 µs each, so 150 MB and 8 s
+#: at the limit) and records its run key in the database; a larger study is several specs.
+MAX_PLANNED_RUNS = 100_000
+#: Largest root seed: it is stored in a signed 64-bit SQLite integer.
+MAX_ROOT_SEED = 2**63 - 1
 _BRIDGE_PROPS = ("E", "density", "area", "inertia")
 
 
@@ -539,7 +548,13 @@ class _Loader:
             if key not in top:
                 raise self.error(key, "missing required key")
         root_seed = self._int("root_seed", top["root_seed"], 0)
+        if root_seed > MAX_ROOT_SEED:
+            raise self.error("root_seed", f"must be at most 2**63 - 1 = {MAX_ROOT_SEED} (it is "
+                             f"stored as a 64-bit integer), got {root_seed}")
         n_seeds = self._int("n_seeds", top["n_seeds"], 1)
+        if n_seeds > MAX_PLANNED_RUNS:
+            raise self.error("n_seeds", f"must be at most {MAX_PLANNED_RUNS} (the limit of runs "
+                             f"one spec plans), got {n_seeds}")
         cost_form = top.get("cost_form", "eq30")
         if cost_form not in _COST_FORMS:
             raise self.error(
@@ -567,6 +582,15 @@ class _Loader:
         scenarios = self._scenarios(
             top["scenarios"], strategies, default_noise, default_layouts, default_bounds
         )
+        n_runs = n_seeds * sum(
+            len(s.noise_levels) * len(s.station_layouts) * len(s.strategies) for s in scenarios
+        )
+        if n_runs > MAX_PLANNED_RUNS:
+            raise self.error(
+                "n_seeds",
+                f"the spec plans {n_runs} runs (n_seeds {n_seeds} x conditions x strategies), "
+                f"more than the limit of {MAX_PLANNED_RUNS} per spec; split it into several specs",
+            )
         spec_hash = self._hash(root_seed, n_seeds, cost_form, scenarios, strategies)
         return StudySpec(
             path=self.name, name=name, description=description, spec_hash=spec_hash,

@@ -353,7 +353,24 @@ def _crlb_run(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- run / report
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
+    return value
+
+
 def _run_args(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "exit status: 0 every planned run is stored (some may have failed: the method's "
+        "failure, stored and reported); 2 bad input (spec, plan too large, database); 3 an "
+        "infrastructure failure (a worker process died, the Dask scheduler or its workers were "
+        "lost): the runs concerned are not stored, run the same command again to resume; "
+        "130 interrupted"
+    )
     p.add_argument("spec", metavar="SPEC.toml", help="experiment spec (see experiments/specs)")
     p.add_argument("--db", default=None, metavar="RESULTS.db",
                    help="results database (default: the spec's, else <spec name>.db)")
@@ -361,20 +378,30 @@ def _run_args(p: argparse.ArgumentParser) -> None:
                    help="local worker processes (default: all cores; 1 runs in-process)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--worker-timeout", type=_seconds, default=None, metavar="SECONDS",
+                   help="with --scheduler: give up when no scheduler or worker is there for "
+                        "this long (default 60)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--retry-errors", action="store_true",
                    help="run again the stored runs that failed with an error")
 
 
 def _run_run(args: argparse.Namespace) -> int:
-    from vehid.experiments.runner import run_study
+    from vehid.experiments._faults import EXIT_INFRASTRUCTURE, InfrastructureError
+    from vehid.experiments.runner import DEFAULT_WORKER_TIMEOUT, run_study
 
-    summary = run_study(
-        args.spec, db_path=args.db, workers=args.workers, scheduler=args.scheduler,
-        progress=not args.no_progress, retry_errors=args.retry_errors,
-    )
+    timeout = DEFAULT_WORKER_TIMEOUT if args.worker_timeout is None else args.worker_timeout
+    try:
+        summary = run_study(
+            args.spec, db_path=args.db, workers=args.workers, scheduler=args.scheduler,
+            progress=not args.no_progress, retry_errors=args.retry_errors,
+            worker_timeout=timeout,
+        )
+    except InfrastructureError as exc:
+        print(f"{PROG}: infrastructure failure: {_one_line(str(exc))}", file=sys.stderr)
+        return EXIT_INFRASTRUCTURE
     print(
-        f"study {summary['study']}: {summary['planned']} planned, "
+        f"study {summary['study']} (spec {summary['spec_hash']}): {summary['planned']} planned, "
         f"{summary['stored_before']} already stored, {summary['ran']} run now "
         f"({summary['failed']} failed) on {summary['executor']} in "
         f"{summary['elapsed_s']:.1f} s; results in {summary['database']}"
@@ -385,23 +412,24 @@ def _run_run(args: argparse.Namespace) -> int:
 def _report_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("db", metavar="RESULTS.db", help="database written by 'vehid run'")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for tables and figures")
+    p.add_argument("--spec", default="latest", metavar="HASH|latest|all",
+                   help="the runs of which spec: the one run last (default), one given by its "
+                        "hash (or a unique prefix; 'vehid run' and the report print it), or "
+                        "'all' specs pooled")
     p.add_argument("--no-figures", action="store_true", help="tables only")
     p.add_argument("--no-crlb", action="store_true",
                    help="skip the Cramer-Rao bound columns")
 
 
 def _report_run(args: argparse.Namespace) -> int:
-    import os
+    from vehid.experiments.report import fisher_crlb, select_runs, write_report
 
-    from vehid.experiments.report import fisher_crlb, write_report
-
-    if not os.path.exists(args.db):
-        raise ValueError(f"results database {args.db!r} does not exist")
+    selection = select_runs(args.db, args.spec)  # one-line errors before anything is written
     files = write_report(
         args.db, args.out, figures=not args.no_figures,
-        crlb=None if args.no_crlb else fisher_crlb,
+        crlb=None if args.no_crlb else fisher_crlb, spec=args.spec,
     )
-    print(f"wrote {len(files)} files to {args.out}")
+    print(f"wrote {len(files)} files to {args.out}: {selection.caption}")
     return 0
 
 
