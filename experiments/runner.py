@@ -43,9 +43,11 @@ single run.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import json
+import logging
 import math
 import os
 import signal
@@ -609,6 +611,31 @@ def _dask(
     from distributed import Client
     from distributed import wait as dask_wait
 
+    with _quiet_loggers("distributed", "tornado", "asyncio"):
+        yield from _dask_session(Client, dask_wait, tasks, address, worker_timeout, memory_check)
+
+
+@contextlib.contextmanager
+def _quiet_loggers(*names: str) -> Iterator[None]:
+    """Silence (below CRITICAL) the given loggers for the block: distributed logs every lost
+    connection with a traceback on stderr, where the study's own one-line reason belongs."""
+    known = list(logging.root.manager.loggerDict)
+    loggers = [logging.getLogger(n) for n in known if n.split(".")[0] in names]
+    loggers += [logging.getLogger(n) for n in names if n not in known]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
+
+
+def _dask_session(
+    Client: Any, dask_wait: Any, tasks: list[dict[str, Any]], address: str,
+    worker_timeout: float, memory_check: Any,
+) -> Iterator[dict[str, Any]]:
     by_key = {f"vehid-run-{t['run_key']}": t for t in tasks}
     try:
         client = Client(address, timeout=worker_timeout)
@@ -641,6 +668,9 @@ def _dask(
                     done, pending = dask_wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = set()
+                except Exception:  # FuturesCancelledError: the scheduler connection was lost
+                    done = {f for f in pending if f.done()}
+                    pending -= done
                 for fut in done:
                     if fut.status == "finished":
                         try:

@@ -166,7 +166,8 @@ class ResultStore:
         elif code.startswith("SQLITE_READONLY") or "readonly" in text:
             problem = f"is read-only ({text}); vehid run needs to write it"
         elif code.startswith("SQLITE_CANTOPEN") or "unable to open" in text:
-            problem = f"cannot be opened ({text})"
+            problem = (f"cannot be opened ({text})" if self.readonly else
+                       f"cannot be opened for writing ({text}; is it, or its folder, read-only?)")
         elif code.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")) or "locked" in text:
             problem = f"is locked by another process ({text})"
         else:

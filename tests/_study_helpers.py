@@ -7,6 +7,8 @@ Dask workers can import it by its ``module:Class`` target.
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -25,7 +27,8 @@ TEST_STRATEGY = "test_slow_search"
 class SlowRandomSearch(vehid.Strategy):
     """Best of ``n_points`` uniform random candidates (one batch), then sleep ``delay`` s.
 
-    ``fail=True`` raises instead, to exercise the error rows.
+    ``fail=True`` raises instead, to exercise the error rows; ``crash=True`` kills its own
+    process (SIGKILL), as the kernel's OOM killer would, to exercise infrastructure failures.
     """
 
     name: ClassVar[str] = TEST_STRATEGY
@@ -33,6 +36,7 @@ class SlowRandomSearch(vehid.Strategy):
     n_points: int = 16
     delay: float = 0.0
     fail: bool = False
+    crash: bool = False
 
     def _validate(self) -> None:
         n = self.n_points
@@ -46,6 +50,8 @@ class SlowRandomSearch(vehid.Strategy):
     ) -> IdentificationResult:
         if self.fail:
             raise RuntimeError("deliberate failure of the test strategy")
+        if self.crash:
+            os.kill(os.getpid(), signal.SIGKILL)
         space = objective.space
         pts = space.from_unit(rng.random((self.n_points, space.n_params)))
         cost = objective.cost_batch(pts)
