@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -304,3 +306,84 @@ def test_at_optimum_counts_runs_near_their_records_optimum(tmp_path):
 def test_at_optimum_is_nan_without_stored_distances(fake_db):
     table = summary_table(load_runs(fake_db))
     assert table["at_optimum"].isna().all()
+
+
+# ------------------------------------------------------------------------------ which runs
+def test_report_covers_one_spec_after_an_edit_and_says_which(tmp_path, capsys):
+    from vehid.cli import main
+    from vehid.experiments.report import select_runs
+
+    first = helpers.write_spec(tmp_path / "s.toml", n_seeds=2, noise_levels=(0.0,))
+    db = tmp_path / "r.db"
+    old = run_study(first, db_path=db, workers=1, progress=False)
+    text = first.read_text().replace("n_points = 8", "n_points = 9")  # edit one option
+    first.write_text(text)
+    new_spec = load_spec(first)
+    assert new_spec.spec_hash != old["spec_hash"]
+    assert main(["run", str(first), "--db", str(db), "--workers", "1", "--no-progress"]) == 0
+    assert f"(spec {new_spec.spec_hash}): 4 planned, 2 already stored, 2 run now" \
+        in capsys.readouterr().out
+    with ResultStore(db) as store:
+        assert store.count() == 6  # ls runs shared by both specs, stored once
+    latest = load_runs(db)  # the edited spec: its 4 planned runs, 2 of them written by the old
+    assert len(latest) == 4
+    assert set(latest["run_key"]) == {t["run_key"] for t in plan_runs(new_spec)}
+    assert set(latest.loc[latest["strategy"] == "slow", "options"].map(
+        lambda o: o["n_points"])) == {9}
+    assert f"spec {new_spec.spec_hash} (the latest of 2 specs" in latest.attrs["caption"]
+    before = load_runs(db, old["spec_hash"][:6])
+    assert len(before) == 4 and set(before.loc[before["strategy"] == "slow", "options"].map(
+        lambda o: o["n_points"])) == {8}
+    assert len(load_runs(db, "all")) == 6
+    assert "pooled" in select_runs(db, "all").caption
+    with pytest.raises(ValueError, match="is not a spec of this database"):
+        select_runs(db, "ffffffff")
+    out = tmp_path / "out"
+    assert main(["report", str(db), "--out", str(out), "--no-figures", "--no-crlb",
+                 "--spec", old["spec_hash"]]) == 0
+    assert f"spec {old['spec_hash']} (chosen of 2 specs" in capsys.readouterr().out
+    md = (out / "summary.md").read_text().splitlines()
+    assert md[0].startswith(f"Runs: study test-study, spec {old['spec_hash']}")
+    assert (out / "summary.tex").read_text().startswith("% Runs: study test-study")
+    assert pd.read_csv(out / "summary.csv")["runs"].sum() == 4
+
+
+def test_report_of_an_incomplete_study_says_so(tmp_path):
+    spec = load_spec(helpers.write_spec(tmp_path / "s.toml", n_seeds=2, noise_levels=(0.0,)))
+    tasks = plan_runs(spec)
+    db = tmp_path / "r.db"
+    with ResultStore(db) as store:
+        store.record_study(spec.spec_hash, spec.name, spec.path, spec.text, len(tasks),
+                           run_keys=[t["run_key"] for t in tasks])
+        for task in tasks[:3]:
+            store.insert(_fake_row(task, 1.0, 10, interval=False))
+    df = load_runs(db)
+    assert len(df) == 3 and "3 of 4 planned runs stored (incomplete)" in df.attrs["caption"]
+    assert "3 of 4 planned runs stored" in to_markdown(summary_table(df)).splitlines()[0]
+
+
+def test_report_only_reads_the_database(tmp_path):
+    spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.0,))
+    folder = tmp_path / "media"
+    folder.mkdir()
+    db = folder / "r.db"
+    run_study(spec, db_path=db, workers=1, progress=False)
+    before = db.read_bytes()
+    # on read-only media (an immutable file in an immutable folder: not even root may write)
+    locked = subprocess.run(["chattr", "+i", str(db), str(folder)], capture_output=True)
+    try:
+        if locked.returncode != 0:  # pragma: no cover - no chattr (not root, other filesystem)
+            os.chmod(db, 0o444)
+            os.chmod(folder, 0o555)
+        written = write_report(db, tmp_path / "out2", figures=False, n_boot=10)
+        assert any(p.name == "summary.csv" for p in written)
+        assert sorted(p.name for p in folder.iterdir()) == ["r.db"]
+    finally:
+        subprocess.run(["chattr", "-i", str(db), str(folder)], capture_output=True)
+        os.chmod(folder, 0o755)
+        os.chmod(db, 0o644)
+    assert db.read_bytes() == before
+    # in a writable folder SQLite's reader may add its -shm / -wal side files, never a change
+    # of the database itself
+    assert write_report(db, tmp_path / "out", figures=False, n_boot=10)
+    assert db.read_bytes() == before

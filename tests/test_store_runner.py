@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -268,3 +269,121 @@ def test_interrupted_study_resumes_to_the_uninterrupted_result(tmp_path, workers
     with ResultStore(reference_db) as store:
         reference = store.rows(decode=False)
     assert helpers.deterministic_rows(rows) == helpers.deterministic_rows(reference)
+
+
+# ------------------------------------------------------------------------------ bad databases
+def _bad_databases(tmp: Path) -> dict[str, tuple[Path, str]]:
+    """name -> (database path, expected words of the one-line error)."""
+    good = tmp / "good.db"
+    run_study(helpers.write_spec(tmp / "g.toml", n_seeds=1, noise_levels=(0.0,)), db_path=good,
+              workers=1, progress=False)
+    junk = tmp / "junk.db"
+    junk.write_text("junk\n")
+    truncated = tmp / "truncated.db"
+    data = good.read_bytes()
+    truncated.write_bytes(data[: len(data) // 2])
+    folder = tmp / "folder.db"
+    folder.mkdir()
+    foreign = tmp / "foreign.db"
+    con = sqlite3.connect(foreign)
+    con.execute("CREATE TABLE runs (a, b)")
+    con.commit()
+    con.close()
+    fake = tmp / "fake.db"  # vehid's tables, but a runs table of someone else
+    con = sqlite3.connect(fake)
+    con.execute("CREATE TABLE runs (id INTEGER PRIMARY KEY, run_key TEXT)")
+    con.execute("CREATE TABLE studies (spec_hash, name, path, spec_text, n_planned, first_run_at)")
+    con.execute("CREATE TABLE meta (key, value)")
+    con.commit()
+    con.close()
+    return {
+        "junk": (junk, "is not an SQLite database"),
+        "truncated": (truncated, "is damaged"),
+        "directory": (folder, "is a directory"),
+        "foreign": (foreign, "not a vehid results database (its tables: runs)"),
+        "foreign runs table": (fake, "has a 'runs' table that is not vehid's"),
+    }
+
+
+def test_database_problems_are_one_line_errors_for_run_and_report(tmp_path, capsys):
+    from vehid.cli import main
+
+    spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.0,))
+    for name, (db, words) in _bad_databases(tmp_path).items():
+        before = db.read_bytes() if db.is_file() else None
+        for argv in (["run", str(spec), "--db", str(db), "--workers", "1", "--no-progress"],
+                     ["report", str(db), "--out", str(tmp_path / "out"), "--no-figures"]):
+            assert main(argv) == 2, (name, argv[0])
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and err.startswith("vehid: error: results database")
+            assert words in err, (name, argv[0], err)
+        if before is not None:  # neither command changed the file (no tables, no WAL switch)
+            assert db.read_bytes() == before, name
+    con = sqlite3.connect(tmp_path / "foreign.db")
+    assert con.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
+    assert [r[0] for r in con.execute("SELECT name FROM sqlite_master")] == ["runs"]
+    con.close()
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_full_disk_is_a_one_line_error_and_keeps_the_stored_runs(tmp_path, monkeypatch):
+    import vehid.experiments.store as store_module
+    from vehid.experiments.store import StoreError
+
+    real_connect = sqlite3.connect
+
+    def small_disk(*args, **kwargs):  # SQLite's own "database or disk is full" (SQLITE_FULL)
+        con = real_connect(*args, **kwargs)
+        con.execute("PRAGMA max_page_count = 12")
+        return con
+
+    monkeypatch.setattr(store_module.sqlite3, "connect", small_disk)
+    spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=3)
+    db = tmp_path / "full.db"
+    with pytest.raises(StoreError, match="disk is full") as info:
+        run_study(spec, db_path=db, workers=1, progress=False)
+    assert "\n" not in str(info.value)
+    monkeypatch.undo()
+    stored = _count(db)
+    assert 0 < stored < 12
+    summary = run_study(spec, db_path=db, workers=1, progress=False)  # space freed: resume
+    assert summary["stored_before"] == stored and _count(db) == 12
+
+
+def test_root_seed_beyond_64_bits_is_a_spec_error_and_the_plan_has_a_cap(tmp_path):
+    import time as _time
+
+    from vehid.experiments.runner import PlanError
+    from vehid.experiments.spec import MAX_PLANNED_RUNS, SpecError
+
+    path = helpers.write_spec(tmp_path / "s.toml", root_seed=99999999999999999999999)
+    with pytest.raises(SpecError, match=r"root_seed: must be at most 2\*\*63 - 1"):
+        load_spec(path)
+    assert load_spec(helpers.write_spec(tmp_path / "t.toml", root_seed=2**63 - 1))
+    t0 = _time.perf_counter()
+    with pytest.raises(SpecError, match=f"n_seeds: must be at most {MAX_PLANNED_RUNS}"):
+        load_spec(helpers.write_spec(tmp_path / "u.toml", n_seeds=1_000_000_000))
+    assert _time.perf_counter() - t0 < 5.0  # refused without planning anything
+    # the total: 2 noise levels x 2 strategies x n_seeds
+    with pytest.raises(SpecError, match=f"plans {4 * (MAX_PLANNED_RUNS // 2)} runs"):
+        load_spec(helpers.write_spec(tmp_path / "v.toml", n_seeds=MAX_PLANNED_RUNS // 2))
+    spec = load_spec(helpers.write_spec(tmp_path / "w.toml", n_seeds=2))
+    big = dataclasses.replace(spec, n_seeds=MAX_PLANNED_RUNS)
+    with pytest.raises(PlanError, match="more than the limit"):
+        plan_runs(big)
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_before_anything_runs(tmp_path, monkeypatch):
+    import vehid.limits
+    from vehid.experiments.runner import PlanError, run_memory
+
+    spec = load_spec(helpers.write_spec(tmp_path / "s.toml", n_seeds=1))
+    ((label, need),) = run_memory(spec)
+    assert label == "case1" and need == vehid.limits.run_memory_bytes(100, 3, 1, 1, 100)
+    monkeypatch.setattr(vehid.limits, "available_memory_bytes", lambda: int(3 * need))
+    db = tmp_path / "r.db"
+    assert run_study(spec, db_path=db, workers=2, progress=False)["ran"] == 4  # 1.5x each
+    with pytest.raises(PlanError, match=r"scenario case1: one run needs about .* shared by "
+                                        r"4 worker\(s\)"):
+        run_study(spec, db_path=tmp_path / "other.db", workers=4, progress=False)
+    assert not (tmp_path / "other.db").exists()
