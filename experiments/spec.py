@@ -37,6 +37,11 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
 table and key, and the problem: an unknown key, strategy, case or option, a bad value.
+Overrides are applied with ``Scenario.replace``, so they pass every check of
+:class:`vehid.Scenario` (stability of the integrator, size limits) exactly as a config file or
+the API does. ``root_seed`` is at most 2**63 - 1 (:data:`MAX_ROOT_SEED`, a 64-bit database
+integer) and a spec plans at most :data:`MAX_PLANNED_RUNS` runs; both are refused before
+anything is planned.
 """
 
 from __future__ import annotations

@@ -15,8 +15,8 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -143,7 +143,7 @@ def test_a_killed_pool_worker_is_an_infrastructure_failure_and_resume_completes(
                    if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()]
         assert workers
         os.kill(workers[0], signal.SIGKILL)
-        out, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=30)
     finally:
         _kill_session(proc.pid)
     text = err.decode()
@@ -172,7 +172,8 @@ def _dask_command(what: str) -> list[str]:
     exe = Path(sys.executable).with_name("dask")
     if exe.exists():
         return [str(exe), what]
-    module = {"scheduler": "distributed.cli.dask_scheduler", "worker": "distributed.cli.dask_worker"}
+    module = {"scheduler": "distributed.cli.dask_scheduler",
+              "worker": "distributed.cli.dask_worker"}
     return [sys.executable, "-m", module[what]]
 
 
@@ -184,7 +185,7 @@ class _Cluster:
         self.address = f"tcp://127.0.0.1:{self.port}"
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             [str(HERE), os.environ.get("PYTHONPATH", "")])}
-        log = open(tmp / f"dask-{self.port}.log", "wb")  # noqa: SIM115 - closed in stop()
+        log = open(tmp / f"dask-{self.port}.log", "wb")  # closed in stop()
         self._log = log
         self.scheduler = subprocess.Popen(
             [*_dask_command("scheduler"), "--host", "127.0.0.1", "--port", str(self.port),
@@ -228,7 +229,7 @@ def test_killed_dask_scheduler_then_plain_resume_stores_every_run_once(tmp_path,
     try:
         _wait_rows(db, 2, proc)
         os.kill(first.scheduler.pid, signal.SIGKILL)  # mid-study
-        out, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=60)
     finally:
         _kill_session(proc.pid)
     text = err.decode()
