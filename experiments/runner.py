@@ -529,8 +529,11 @@ def _exit_text(code: int | None) -> str:
 
 def _dead_workers(processes: Mapping[int, Any]) -> str:
     """``"pid 123 killed by SIGKILL"`` for each worker that is gone, for the failure message."""
-    dead = [f"pid {pid} {_exit_text(p.exitcode)}" for pid, p in list(processes.items())
-            if p.exitcode not in (None, 0)]
+    codes = [(pid, p.exitcode) for pid, p in list(processes.items())
+             if p.exitcode not in (None, 0)]
+    # the executor terminates (SIGTERM) the other workers of a broken pool: not the cause
+    cause = [(pid, c) for pid, c in codes if c != -signal.SIGTERM] or codes
+    dead = [f"pid {pid} {_exit_text(c)}" for pid, c in cause]
     return ", ".join(dead) if dead else "a worker process died"
 
 

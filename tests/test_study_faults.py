@@ -152,7 +152,8 @@ def test_a_killed_pool_worker_is_an_infrastructure_failure_and_resume_completes(
              and "warnings.warn" not in ln]
     assert len(lines) == 1 and "Traceback" not in text, text
     assert lines[0].startswith("vehid: infrastructure failure: worker process died")
-    assert "SIGKILL" in lines[0] and "run the study again to resume" in lines[0]
+    assert "SIGKILL" in lines[0] and "SIGTERM" not in lines[0]  # the cause, not the cleanup
+    assert "run the study again to resume" in lines[0]
     stored = _rows(db)
     assert stored and all(error is None for _, error in stored)  # nothing stored for it
     resumed = run_study(spec, db_path=db, workers=1, progress=False)  # a plain resume
