@@ -96,6 +96,30 @@ PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
 STALL_DISTANCE = 1.0
 
 
+def _sample_map(objective: Objective, n_times: int) -> Array:
+    """For each step of the filter's grid, the record sample measured there (-1: none).
+
+    A plain objective measures at every step. A record model without a filter measures at its
+    samples' steps (``steps_per_sample`` apart); a declared filter is refused: the filter's
+    output depends on the whole signal (zero-phase) or on a state the filters do not carry.
+    """
+    model = objective.record_model
+    if model is None:
+        return np.arange(n_times)
+    if model.chain.filter is not None or model.extrapolate:
+        what = "a declared filter" if model.chain.filter is not None else "extrapolation"
+        raise ValueError(
+            f"the Kalman filters step the model one step at a time and cannot model {what} "
+            f"of the record ({model.chain.describe()}); use a misfit-based strategy "
+            "(least_squares, multistage_ga, ...) for filtered records"
+        )
+    out = np.full(n_times, -1)
+    steps = model.sample_steps()
+    keep = steps >= 0
+    out[steps[keep]] = np.flatnonzero(keep)
+    return out
+
+
 class FilterFailure(Exception):
     """Raised inside a pass when the filter diverges."""
 
@@ -288,8 +312,11 @@ class KalmanIdentifier(Strategy):
     def _new_filter(self, ss: CoupledStateSpace) -> Any:
         raise NotImplementedError
 
-    def _filter_step(self, filt: Any, ss: CoupledStateSpace, k: int, z: Array) -> int:
-        """One predict + update at time index k; returns the number of step evaluations."""
+    def _filter_step(
+        self, filt: Any, ss: CoupledStateSpace, k: int, z: Array | None
+    ) -> int:
+        """One predict (+ update when ``z`` is given) at time index k; returns the number of
+        step evaluations."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ one pass
@@ -301,6 +328,7 @@ class KalmanIdentifier(Strategy):
         walk: float,
         R: Array,
         measured: Array,
+        sample_at: Array,
     ) -> _PassOutput:
         n, par = ss.n_state, ss.params
         p = ss.n_params
@@ -320,15 +348,16 @@ class KalmanIdentifier(Strategy):
         last_ell, last_P = ell.copy(), P_ell.copy()
         failure = ""
         for k in range(K1):
+            i = sample_at[k]
             try:
                 with np.errstate(all="ignore"):
-                    evals += self._filter_step(filt, ss, k, measured[:, k])
+                    evals += self._filter_step(filt, ss, k, measured[:, i] if i >= 0 else None)
                 _check_filter(filt, par)
             except (FilterFailure, np.linalg.LinAlgError, ValueError) as exc:
                 failure = f"filter diverged at t_{k} (t = {ss.geometry.t[k]:.3f} s): {exc}"
                 break
             last_ell, last_P = filt.x[par].copy(), filt.P[par, par].copy()
-            nis[k] = filt.nis
+            nis[k] = filt.nis if i >= 0 else np.nan
             ell_tr[k] = last_ell
             std_tr[k] = np.sqrt(np.diag(last_P))
         return _PassOutput(last_ell, last_P, nis, ell_tr, std_tr, evals, failure)
@@ -338,6 +367,7 @@ class KalmanIdentifier(Strategy):
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
         space = objective.space
         ss = CoupledStateSpace.from_scenario(objective.scenario)
+        sample_at = _sample_map(objective, ss.n_times)
         theta0, std0 = self._initial(space)
         meas = np.asarray(objective.measured)
         sigma = self._sigma_for(meas)
@@ -356,7 +386,9 @@ class KalmanIdentifier(Strategy):
                     s = np.maximum(std0 * self.cooling**ip, self.min_std)
                     P_prior = np.diag(s**2)
                 scale = self.cooling**ip if self.pass_prior == "cooled" else 1.0
-                out = self._run_pass(ss, ell, P_prior, self.param_walk * scale, R, meas)
+                out = self._run_pass(
+                    ss, ell, P_prior, self.param_walk * scale, R, meas, sample_at
+                )
                 n_evals += out.n_evals
                 passes.append(out)
                 history.append(_pass_record(ip, ell, out, P_prior, ss.n_stations))
@@ -560,6 +592,7 @@ class ExtendedKalmanFilter(KalmanIdentifier):
         steps[ss.params] = self.fd_step
         fx, F = finite_difference_jacobian(lambda X: ss.step(X, k), filt.x, steps)
         filt.predict(fx=lambda _x: fx, F=F)
-        H = ss.H
-        filt.update(z, lambda _x: H, lambda x: H @ x)
+        if z is not None:
+            H = ss.H
+            filt.update(z, lambda _x: H, lambda x: H @ x)
         return ss.n_state + 1

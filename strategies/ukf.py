@@ -84,8 +84,9 @@ class UnscentedKalmanFilter(KalmanIdentifier):
         )
 
     def _filter_step(
-        self, filt: Any, ss: CoupledStateSpace, k: int, z: NDArray[np.float64]
+        self, filt: Any, ss: CoupledStateSpace, k: int, z: NDArray[np.float64] | None
     ) -> int:
         filt.predict(lambda S: ss.step(S, k))
-        filt.update(z, lambda S: ss.measure(S))
+        if z is not None:
+            filt.update(z, lambda S: ss.measure(S))
         return 2 * ss.n_state + 1

@@ -178,3 +178,27 @@ def test_choose_settings_meets_its_tolerance_on_a_finer_truth() -> None:
     )[0]
     assert _true_error(report.model, truth, CASE1.theta()) < 2 * 0.01
     assert "recommended:" in report.to_text()
+
+
+# ---------------------------------------------------------------------- Kalman filters
+def test_kalman_filters_update_at_the_samples_of_a_fine_model() -> None:
+    # Record: 4 model steps per sample, from 0.3 s before entry, no filter; data made by the
+    # same model (noise-free), EKF started 20 % off. Measured max error 7e-11 % (UKF 0.002 %); tolerance 1 %.
+    chain = MeasurementChain(Sampling(25.0, 190), t_enter=0.3)
+    model = RecordModel(CASE1, chain, 4)
+    data = model.predict_batch(CASE1.theta()[None])[0]
+    truth = CASE1.theta()
+    space = vehid.ParameterSpace.from_bounds([(0.5 * x, 2.0 * x) for x in truth])
+    obj = vehid.Objective(model, data, space)
+    res = vehid.identify(obj, strategy="ekf", rng=0, x0=tuple(1.2 * truth), noise_level=0.01)
+    assert res.success, res.message
+    assert np.max(np.abs(res.x / truth - 1)) < 0.01
+
+
+def test_kalman_filters_refuse_a_filtered_record() -> None:
+    chain = MeasurementChain(Sampling(100.0, 780), t_enter=0.3, filter=Butterworth(4, 10.0))
+    model = RecordModel(CASE1, chain, 2)
+    obj = vehid.Objective(model, model.predict_batch(CASE1.theta()[None])[0])
+    for name in ("ekf", "ukf"):
+        with pytest.raises(ValueError, match="cannot model a declared filter"):
+            vehid.identify(obj, strategy=name, rng=0)

@@ -313,6 +313,16 @@ class RecordModel:
             out = (4.0 * fine - out) / 3.0
         return out
 
+    def sample_steps(self) -> NDArray[np.int64]:
+        """Index of each record sample on the simulation's grid, shape (K,).
+
+        -1 marks a sample before the simulation starts (the bridge at rest before the leading
+        vehicle enters). Without a filter the sample's predicted value is the simulated value
+        at that index; with one it is not (the filter mixes neighbouring times).
+        """
+        idx = self._sample_index - self._offset
+        return np.where(idx >= 0, idx, -1).astype(np.int64)
+
     def times(self) -> Array:
         """The record's sample times on its own clock, shape (K,), s."""
         return self.chain.sampling.times
