@@ -183,7 +183,8 @@ def test_choose_settings_meets_its_tolerance_on_a_finer_truth() -> None:
 # ---------------------------------------------------------------------- Kalman filters
 def test_kalman_filters_update_at_the_samples_of_a_fine_model() -> None:
     # Record: 4 model steps per sample, from 0.3 s before entry, no filter; data made by the
-    # same model (noise-free), EKF started 20 % off. Measured max error 7e-11 % (UKF 0.002 %); tolerance 1 %.
+    # same model (noise-free), EKF started 20 % off. Measured max error 7e-11 % (UKF
+    # 0.002 %); tolerance 1 %.
     chain = MeasurementChain(Sampling(25.0, 190), t_enter=0.3)
     model = RecordModel(CASE1, chain, 4)
     data = model.predict_batch(CASE1.theta()[None])[0]
