@@ -101,7 +101,7 @@ orders above anything physical; the Newmark instability of γ = 0.1 reached 1e14
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -164,11 +164,9 @@ class Geometry:
     #: Σ_j max_{k,s}|φ_js| · max_q|φ_j(x_q)|, 1/kg: station accelerations per newton of load
     accel_scale: float = 0.0
 
-    @cached_property
-    def packed(self) -> NDArray[np.float64]:
-        """(K+1, N, 7, n): φ, g, e1, e2, w, vφ', φ/dg stacked for the kernel."""
-        parts = (self.phi, self.gvec, self.e1, self.e2, self.wvec, self.vphi1, self.psi_s)
-        return np.ascontiguousarray(np.stack(parts, axis=2))
+    #: (K+1, N, 7, n): φ, g, e1, e2, w, vφ', φ/dg stacked for the kernel; the named per-step
+    #: arrays above are views into it (one copy of the geometry in memory)
+    packed: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 7, 0)))
 
     @cached_property
     def kernel_args(self) -> tuple[Any, ...]:
@@ -191,16 +189,24 @@ def build_geometry(scenario: Scenario) -> Geometry:
     L = scenario.bridge.length
     on = (x >= 0.0) & (x <= L)
     flat = x.ravel()
-    p0 = (basis.phi(flat, 0) @ psi).reshape(K1, N, n)
-    p1 = (basis.phi(flat, 1) @ psi).reshape(K1, N, n)
-    p2 = (basis.phi(flat, 2) @ psi).reshape(K1, N, n)
     beta, gamma = scenario.beta, scenario.gamma
     hb = (beta * h * h)[:, None, None]
     hg = (gamma * h)[:, None, None]
     vv = v[:, None, None]
-    e2 = vv * vv * p2 + a * p1
-    gvec = p0 + 2.0 * vv * hg * p1 + hb * e2
     dg = 1.0 + (beta * h * h)[:, None] * w2[None, :]
+    # every per-step vector is written straight into its slot of the packed array
+    packed = np.empty((K1, N, 7, n))
+    p0, gvec, e1, e2, wvec, vphi1, psi_s = (packed[:, :, i, :] for i in range(7))
+    p0[...] = (basis.phi(flat, 0) @ psi).reshape(K1, N, n)
+    p1 = (basis.phi(flat, 1) @ psi).reshape(K1, N, n)
+    e2[...] = (basis.phi(flat, 2) @ psi).reshape(K1, N, n)
+    e2 *= vv * vv
+    e2 += a * p1
+    np.multiply(2.0 * vv, p1, out=e1)
+    np.multiply(vv, p1, out=vphi1)
+    gvec[...] = p0 + hg * e1 + hb * e2
+    wvec[...] = hg * p0 + hb * vphi1
+    np.divide(p0, dg[:, None, :], out=psi_s)
     station_phi = basis.phi(np.asarray(scenario.stations), 0) @ psi
     accel_scale = float(np.abs(p0).max(axis=(0, 1)) @ np.abs(station_phi).max(axis=0))
     return Geometry(
@@ -215,16 +221,17 @@ def build_geometry(scenario: Scenario) -> Geometry:
         phi=p0,
         dphi=p1,
         gvec=gvec,
-        e1=2.0 * vv * p1,
+        e1=e1,
         e2=e2,
-        wvec=hg * p0 + vv * hb * p1,
-        vphi1=vv * p1,
-        psi_s=p0 / dg[:, None, :],
+        wvec=wvec,
+        vphi1=vphi1,
+        psi_s=psi_s,
         station_phi=station_phi,
         beta=beta,
         gamma=gamma,
         gravity=scenario.gravity,
         accel_scale=accel_scale,
+        packed=packed,
     )
 
 
