@@ -114,10 +114,38 @@ def test_write_rejects_bad_arrays(
     assert not path.exists()
 
 
-def test_write_into_missing_directory_is_oserror(tmp_path: Path) -> None:
-    with pytest.raises(OSError):
+def test_write_into_missing_directory_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"measurement file .* does not exist"):
         write_measurements(tmp_path / "no" / "m.csv", _grid(3), [[0.0, 1.0, 2.0]], [60.0])
     assert not (tmp_path / "no").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "symlink_to_fifo"])
+def test_write_refuses_a_target_that_is_not_a_regular_file(tmp_path: Path, kind: str) -> None:
+    path = tmp_path / "m.csv"
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "directory":
+        path.mkdir()
+    else:
+        os.mkfifo(tmp_path / "pipe")
+        path.symlink_to(tmp_path / "pipe")
+    before = os.lstat(path)
+    with pytest.raises(ValueError, match="not a regular file"):
+        write_measurements(path, _grid(3), [[0.0, 1.0, 2.0]], [60.0])
+    after = os.lstat(path)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)
+    assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+
+def test_write_through_a_symlink_keeps_the_link(tmp_path: Path) -> None:
+    real = tmp_path / "real.csv"
+    real.write_text("old")
+    link = tmp_path / "m.csv"
+    link.symlink_to(real)
+    write_measurements(link, _grid(3), [[0.0, 1.0, 2.0]], [60.0])
+    assert link.is_symlink()
+    assert read_measurements(real)[2].tolist() == [[0.0, 1.0, 2.0]]
 
 
 @pytest.mark.parametrize(

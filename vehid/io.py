@@ -12,9 +12,10 @@ the bridge; every further column holds the deck acceleration (m/s², upward posi
 station, its header being the station position in m (``repr`` of a float, e.g. ``60.0``).
 
 Reading is strict: every problem raises :class:`MeasurementError`, a :class:`ValueError` with a
-one-line message naming the file, the line or column and the problem. Writing is atomic: the
-data go to a temporary file in the target directory that replaces the target only when
-complete, so an error never leaves a partial file.
+one-line message naming the file, the line or column and the problem. Writing is atomic
+(:mod:`vehid._output`): the data go to a temporary file in the target directory that replaces
+the target only when complete, so an error never leaves a partial file, and an existing target
+that is not a regular file (a directory, device, FIFO, or a symlink to one) is refused.
 """
 
 from __future__ import annotations
@@ -23,13 +24,13 @@ import csv
 import io
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._output import atomic_write_text
 from ._validation import as_finite_array
 from ._validation import check_path as _path_name
 from .scenario import Scenario
@@ -94,7 +95,8 @@ def write_measurements(path: str | os.PathLike[str], t: Any, acceleration: Any,
     Parameters
     ----------
     path : str or path-like
-        Target file; replaced if it exists. Its directory must exist.
+        Target file; replaced if it is a regular file (a symlink to a regular file: the file
+        it points to is replaced, the link kept). Its directory must exist.
     t : array_like, shape (K+1,)
         Time grid, s (finite; at least 3 points).
     acceleration : array_like, shape (Q, K+1)
@@ -105,7 +107,8 @@ def write_measurements(path: str | os.PathLike[str], t: Any, acceleration: Any,
     Raises
     ------
     ValueError
-        For bad arrays (nothing is written).
+        For bad arrays, or a target that exists and is not a regular file
+        (:class:`~vehid._output.OutputPathError`); nothing is written.
     OSError
         If the file cannot be written (no partial file is left).
     """
@@ -122,27 +125,7 @@ def write_measurements(path: str | os.PathLike[str], t: Any, acceleration: Any,
     table = np.column_stack([tt, acc.T])
     for row in table:
         buf.write(",".join(repr(float(v)) for v in row) + "\n")
-    _atomic_write(name, buf.getvalue())
-
-
-def _atomic_write(name: str, text: str) -> None:
-    directory = os.path.dirname(os.path.abspath(name))
-    fd, tmp = tempfile.mkstemp(prefix=".vehid-", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, name)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+    atomic_write_text(name, buf.getvalue(), what="measurement file")
 
 
 # ---------------------------------------------------------------------- reading
