@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from vehid._output import atomic_path
+
 from .report import CONDITION, TARGETS, load_runs
 from .spec import scenario_from_dict
 
@@ -110,7 +112,8 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(p, dpi=110, bbox_inches="tight")  # "tight" keeps a legend outside the axes
+    with atomic_path(p) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")  # "tight" keeps a legend outside the axes
     plt.close(fig)
     return p
 

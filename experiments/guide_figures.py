@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 import vehid
+from vehid._output import atomic_path
 from vehid.placement import candidate_grid
 
 __all__ = [
@@ -104,7 +105,8 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(p, dpi=DPI)
+    with atomic_path(p) as tmp:
+        fig.savefig(tmp, dpi=DPI)
     plt.close(fig)
     return p
 

@@ -34,6 +34,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vehid._output import atomic_write_text
+
 from .store import ResultStore
 
 __all__ = [
@@ -582,9 +584,7 @@ def write_table(df: Any, out_dir: str | os.PathLike[str], stem: str) -> list[Pat
 
 
 def _atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    atomic_write_text(path, text)
 
 
 def _check_targets(targets: Sequence[float]) -> tuple[float, ...]:

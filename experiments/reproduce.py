@@ -14,7 +14,6 @@ same noise record, same GA seed, same estimate.
 from __future__ import annotations
 
 import csv
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 
 import vehid
+from vehid._output import atomic_path, atomic_write_text
 from vehid.cases import STATION_LAYOUTS
 
 from .paper_tables import PAPER_RESULTS, PaperResult
@@ -243,8 +243,7 @@ NOTES = (
 def _write_outputs(out: Path, case: int, groups: list[list[RunRecord]], text: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"case{case}_runs.csv"
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([
             "case", "condition", "seed_index", "parameter", "true", "paper_value",
@@ -262,8 +261,7 @@ def _write_outputs(out: Path, case: int, groups: list[list[RunRecord]], text: li
                         r.result.x[i], r.errors[i], r.stages, paper.stages if paper else "",
                         r.result.nfev, f"{r.result.wall_time:.4f}",
                     ])
-    os.replace(tmp, path)
-    (out / f"case{case}_summary.md").write_text("```\n" + "\n".join(text) + "\n```\n")
+    atomic_write_text(out / f"case{case}_summary.md", "```\n" + "\n".join(text) + "\n```\n")
     _plot_contact_forces(out, case, groups)
 
 
@@ -298,7 +296,8 @@ def _plot_contact_forces(out: Path, case: int, groups: list[list[RunRecord]]) ->
         ax.legend(fontsize=8)
         fig.tight_layout()
         suffix = f"_vehicle{s + 1}" if scenario.n_vehicles > 1 else ""
-        fig.savefig(out / f"case{case}_contact_force{suffix}.png", dpi=110)
+        with atomic_path(out / f"case{case}_contact_force{suffix}.png") as tmp:
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
 
 
