@@ -13,6 +13,7 @@ from vehid._output import (
     atomic_path,
     atomic_write_bytes,
     atomic_write_text,
+    check_output_dir,
     check_output_path,
 )
 
@@ -155,3 +156,23 @@ def test_wrong_content_types(tmp_path: Path) -> None:
     with pytest.raises(TypeError):
         atomic_write_bytes(tmp_path / "x", "text")  # type: ignore[arg-type]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_output_dir_checks(tmp_path: Path) -> None:
+    assert check_output_dir(tmp_path) == tmp_path
+    assert check_output_dir(tmp_path / "new" / "deeper") == tmp_path / "new" / "deeper"
+    assert not (tmp_path / "new").exists()  # nothing is created
+    (tmp_path / "f").write_text("")
+    with pytest.raises(OutputPathError, match="exists and is a regular file, not a directory"):
+        check_output_dir(tmp_path / "f", what="--out")
+    with pytest.raises(OutputPathError, match="not a directory"):
+        check_output_dir(tmp_path / "f" / "sub", what="--out")
+    os.mkfifo(tmp_path / "p")
+    with pytest.raises(OutputPathError, match="FIFO"):
+        check_output_dir(tmp_path / "p")
+    (tmp_path / "dl").symlink_to(tmp_path / "none")
+    with pytest.raises(OutputPathError, match="dangling"):
+        check_output_dir(tmp_path / "dl" / "x")
+    (tmp_path / "dirlink").symlink_to(tmp_path / "new2", target_is_directory=True)
+    (tmp_path / "new2").mkdir()
+    assert check_output_dir(tmp_path / "dirlink") == tmp_path / "dirlink"

@@ -37,6 +37,7 @@ __all__ = [
     "atomic_path",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_output_dir",
     "check_output_path",
 ]
 
@@ -49,7 +50,9 @@ class OutputPathError(ValueError):
 
 
 def _kind(mode: int) -> str:
-    """A short description of a non-regular file type."""
+    """A short description of a file type."""
+    if stat.S_ISREG(mode):
+        return "a regular file"
     if stat.S_ISDIR(mode):
         return "a directory"
     if stat.S_ISCHR(mode):
@@ -131,6 +134,55 @@ def check_output_path(path: str | os.PathLike[str], *, what: str = "output file"
         raise OutputPathError(
             f"{what} {name!r}: directory {str(parent)!r} does not exist or is not a directory"
         )
+    return target
+
+
+def check_output_dir(path: str | os.PathLike[str], *, what: str = "output folder") -> Path:
+    """Check that ``path`` is, or can be created as, a folder for output files.
+
+    Nothing is created: the folder is made when the first file is written. Call this before
+    long computations so that a bad ``--out`` fails at once.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The output folder: an existing directory (or a symlink to one), or a path that does
+        not exist yet whose nearest existing ancestor is a directory.
+    what : str
+        How error messages name the path, e.g. ``"--out"``.
+
+    Returns
+    -------
+    Path
+        The absolute path.
+
+    Raises
+    ------
+    OutputPathError
+        (a ValueError) if ``path`` is empty, holds a NUL byte, or it or an ancestor exists and
+        is not a directory.
+    """
+    name = _name(path, what)
+    target = Path(os.path.abspath(name))
+    for p in (target, *target.parents):
+        try:
+            st = os.stat(p)
+        except (FileNotFoundError, NotADirectoryError):
+            if os.path.lexists(p):
+                raise OutputPathError(
+                    f"{what} {name!r}: {str(p)!r} is a dangling symlink; refusing to write "
+                    "through it"
+                ) from None
+            continue
+        except OSError as exc:
+            raise OutputPathError(f"{what} {name!r}: cannot inspect {str(p)!r}: "
+                                  f"{exc.strerror}") from exc
+        if not stat.S_ISDIR(st.st_mode):
+            where = "exists and" if p == target else f"has {str(p)!r}, which"
+            raise OutputPathError(
+                f"{what} {name!r} {where} is {_kind(st.st_mode)}, not a directory"
+            )
+        break
     return target
 
 

@@ -7,6 +7,22 @@ or written (:class:`OSError`), a missing optional dependency (:class:`ImportErro
 as one line ``vehid: error: ...`` on stderr with exit code 2, as are usage errors. Anything else
 is a bug and keeps its traceback.
 
+Interruption and pipes:
+
+- Ctrl-C (SIGINT) at any point of :func:`main` — building the parser, the lazy imports of a
+  command, numba's first compile, the work itself — prints ``vehid: interrupted`` and exits
+  with 130 (128 + SIGINT), without a traceback; temporary output files are removed on the way
+  out. After the command's work is done, a Ctrl-C during interpreter shutdown exits at once
+  with the same line and code.
+- When stdout is a pipe whose reader has gone (``vehid strategies | head -1``), the command
+  stops quietly: no message, exit code 141 (128 + SIGPIPE, what a shell reports for a program
+  killed by SIGPIPE), following the Python documentation's advice on SIGPIPE (stdout is
+  pointed at ``/dev/null`` so that the interpreter's final flush does not complain). A broken
+  pipe elsewhere (a worker's pipe) is an ordinary one-line error.
+- Every output file is written through :mod:`vehid._output`: an existing target that is not
+  a regular file (device, FIFO, directory, symlink to one) is refused before any work, and
+  files appear by an atomic rename.
+
 Examples
 --------
 ::
@@ -24,6 +40,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import signal
 import sys
 import tomllib
 from collections.abc import Callable, Sequence
@@ -36,6 +54,10 @@ __all__ = ["COMMANDS", "Command", "build_parser", "main", "parse_option"]
 
 PROG = "vehid"
 EXIT_ERROR = 2
+#: Exit code after Ctrl-C: 128 + SIGINT.
+EXIT_INTERRUPTED = 130
+#: Exit code when stdout's reader has gone: 128 + SIGPIPE.
+EXIT_BROKEN_PIPE = 141
 
 
 class _Parser(argparse.ArgumentParser):
@@ -189,11 +211,13 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 
 
 def _simulate_run(args: argparse.Namespace) -> int:
+    from ._output import check_output_path
     from .config import load_scenario
     from .io import write_measurements
     from .noise import add_noise
     from .solver import simulate
 
+    check_output_path(args.out, what="--out")  # before the work, not after it
     scenario = load_scenario(args.config)
     response = simulate(scenario)
     acc = add_noise(response.acceleration, args.noise, rng=args.seed)
@@ -325,6 +349,10 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
 def _reproduce_run(args: argparse.Namespace) -> int:
     from vehid.experiments.reproduce import ROOT_SEED, reproduce
 
+    from ._output import check_output_dir
+
+    if args.out is not None:
+        check_output_dir(args.out, what="--out")  # before minutes of runs
     options = _options(args.option)
     _load_strategy("multistage_ga", options)  # validate the overrides before any run
     root = ROOT_SEED if args.seed is None else args.seed
@@ -452,13 +480,37 @@ def _describe(exc: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``vehid`` command line; return the exit code (0 success, 2 error).
+    """Run the ``vehid`` command line; return the exit code.
+
+    Exit codes: 0 success, 2 error (one line on stderr), 130 interrupted by Ctrl-C, 141 stdout
+    closed by its reader (no message).
 
     Parameters
     ----------
     argv : sequence of str, optional
-        Arguments without the program name; default ``sys.argv[1:]``.
+        Arguments without the program name; default ``sys.argv[1:]`` (the console script:
+        then a Ctrl-C after the work is done, during interpreter shutdown, also exits quietly).
     """
+    try:
+        try:
+            code = _main(argv)
+            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
+        except BrokenPipeError:
+            if not _stdout_is_broken():
+                raise
+            _silence_stdout()
+            code = EXIT_BROKEN_PIPE
+    except KeyboardInterrupt:
+        code = _interrupted()
+    except BrokenPipeError as exc:  # not stdout: an ordinary error
+        _error(_describe(exc))
+        code = EXIT_ERROR
+    if argv is None:
+        _quiet_sigint_until_exit()
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(None if argv is None else list(argv))
@@ -466,19 +518,80 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else EXIT_ERROR
     try:
         return int(args._run(args))
+    except BrokenPipeError:
+        raise
     except (ValueError, OSError, ImportError) as exc:
-        print(f"{PROG}: error: {_one_line(_describe(exc))}", file=sys.stderr)
+        _error(_describe(exc))
         return EXIT_ERROR
     except MemoryError:
-        print(
-            f"{PROG}: error: out of memory; the problem is too large (check n_steps, n_modes "
-            "and the number of stations)",
-            file=sys.stderr,
+        _error(
+            "out of memory; the problem is too large (check n_steps, n_modes and the number "
+            "of stations)"
         )
         return EXIT_ERROR
-    except KeyboardInterrupt:
+
+
+def _error(message: str) -> None:
+    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr)
+
+
+def _interrupted() -> int:
+    """Report a Ctrl-C in one line; a second Ctrl-C while reporting is ignored."""
+    previous = _set_sigint(signal.SIG_IGN)
+    try:
         print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    finally:
+        if previous is not None:
+            _set_sigint(previous)
+    return EXIT_INTERRUPTED
+
+
+def _set_sigint(handler: Any) -> Any:
+    """Install a SIGINT handler (main thread only); the previous one, or None."""
+    try:
+        return signal.signal(signal.SIGINT, handler)
+    except (ValueError, OSError):  # not the main thread
+        return None
+
+
+def _exit_interrupted(signum: int, frame: Any) -> None:
+    del signum, frame
+    try:
+        os.write(2, f"{PROG}: interrupted\n".encode())
+    finally:
+        os._exit(EXIT_INTERRUPTED)
+
+
+def _quiet_sigint_until_exit() -> None:
+    """After the work: a Ctrl-C during interpreter shutdown exits at once, quietly."""
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        _set_sigint(_exit_interrupted)
+
+
+def _stdout_is_broken() -> bool:
+    """True when stdout is a pipe or socket whose reading end has been closed."""
+    try:
+        import select
+
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush does not fail."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover
