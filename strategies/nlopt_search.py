@@ -33,12 +33,14 @@ from vehid.strategy import Strategy
 
 __all__ = [
     "ALGORITHMS",
+    "MAX_POPULATION",
     "NloptCRS2LM",
     "NloptDirectL",
     "NloptESCH",
     "NloptISRES",
     "NloptMLSL",
     "NloptSearch",
+    "min_population",
 ]
 
 
@@ -90,6 +92,35 @@ _RESULTS: dict[str, tuple[bool, str]] = {
 
 _LOCAL_OPTIMIZER = "LN_BOBYQA"
 
+#: Largest population accepted (NLopt allocates (n + 1)(population + 1) doubles or more).
+MAX_POPULATION = 1_000_000
+
+#: Parameters per vehicle (M1, M2, c, k): the fewest any search space has.
+_PARAMS_PER_VEHICLE = 4
+
+
+def min_population(name: str, n_params: int) -> int:
+    """The smallest population NLopt accepts for algorithm ``name`` in ``n_params`` dimensions.
+
+    CRS2-LM builds a simplex of ``n + 1`` points from its population and returns
+    ``NLOPT_INVALID_ARGS`` for a smaller one (NLopt ``src/algs/crs/crs.c``: "population must be
+    big enough for a simplex"); ISRES and ESCH run with any population >= 1 (checked against
+    NLopt 2.7-2.11 for n = 1..12).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`ALGORITHMS` whose algorithm takes a population.
+    n_params : int
+        Number of parameters searched (4 per vehicle).
+
+    Returns
+    -------
+    int
+        The minimum population.
+    """
+    return n_params + 1 if ALGORITHMS[name].constant == "GN_CRS2_LM" else 1
+
 
 @dataclass(frozen=True, kw_only=True)
 class NloptSearch(Strategy):
@@ -106,8 +137,11 @@ class NloptSearch(Strategy):
         NLopt's relative tolerances on x (in unit-scaled coordinates) and on the cost; 0
         disables (default: stop on budget or stopval only).
     population : int or None
-        Population size for CRS2-LM, ISRES and ESCH (>= 1; None: NLopt's default). Not
-        accepted by DIRECT-L or MLSL.
+        Population size for CRS2-LM, ISRES and ESCH (None: NLopt's default, 10 (n + 1) for
+        CRS2-LM, 20 (n + 1) for ISRES and ESCH, n parameters). ISRES and ESCH take any
+        population >= 1; CRS2-LM needs >= n + 1 (a simplex), so >= 5 is checked when the
+        strategy is made (one vehicle, 4 parameters) and >= n + 1 before a search runs (see
+        :func:`min_population`). Not accepted by DIRECT-L or MLSL.
     local_xtol_rel : float
         MLSL only: relative x tolerance of each BOBYQA local search, in (0, 1).
     local_max_nfev : int or None
@@ -163,7 +197,19 @@ class NloptSearch(Strategy):
                     f"population does not apply to {self.name} (got {self.population!r}); "
                     "leave it None"
                 )
-            check_int("population", self.population, minimum=1)
+            pop = check_int("population", self.population, minimum=1)
+            least = min_population(self.name, _PARAMS_PER_VEHICLE)
+            if pop < least:
+                raise ValueError(
+                    f"population must be >= {least} for {self.name} (CRS2-LM needs n_params + 1 "
+                    f"points for a simplex; one vehicle has {_PARAMS_PER_VEHICLE} parameters), "
+                    f"got {pop}"
+                )
+            if pop > MAX_POPULATION:
+                raise ValueError(
+                    f"population must be <= {MAX_POPULATION} (NLopt holds the whole population "
+                    f"in memory), got {pop}"
+                )
         tol = check_number("local_xtol_rel", self.local_xtol_rel, positive=True)
         if tol >= 1.0:
             raise ValueError(f"local_xtol_rel must be in (0, 1), got {tol!r}")
@@ -219,12 +265,24 @@ class NloptSearch(Strategy):
                 best["f"], best["u"] = f, uu.copy()
             return f
 
+        if self.population is not None and self.population < min_population(self.name, p):
+            raise ValueError(
+                f"population must be >= {min_population(self.name, p)} (n_params + 1, a "
+                f"simplex) for {self.name} on {p} parameters ({p // _PARAMS_PER_VEHICLE} "
+                f"vehicle(s)), got {self.population!r}"
+            )
         opt = self._build(nlopt, p)
         opt.set_min_objective(fun)
+        invalid = getattr(nlopt, "invalid_argument", ())
         try:
             opt.optimize(u0)
             code = _result_name(nlopt, opt.last_optimize_result())
             success, text = _RESULTS.get(code, (False, f"NLopt result {code}"))
+        except invalid as exc:  # our checks should make this unreachable; one line if not
+            raise ValueError(
+                f"NLopt rejected the settings of {self.name} ({self.info.constant}, "
+                f"{p} parameters): {exc or 'invalid argument'}"
+            ) from exc
         except nlopt.RoundoffLimited as exc:
             code, success = "ROUNDOFF_LIMITED", False
             text = f"NLopt stopped on round-off limits ({exc}); best point evaluated so far"

@@ -8,8 +8,11 @@ here (it does not depend on the strategies being written elsewhere).
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib.resources import files
@@ -174,7 +177,7 @@ def test_simulate_errors_write_nothing(capsys: pytest.CaptureFixture[str], tmp_p
     assert_one_line_error(*run(capsys, "simulate", CASE1), needle="--out")
     assert not out_csv.exists()
     assert_one_line_error(*run(capsys, "simulate", CASE1, "--out",
-                               str(tmp_path / "missing" / "x.csv")), needle="No such file")
+                               str(tmp_path / "missing" / "x.csv")), needle="does not exist")
     # An existing output file is left untouched by a failing run.
     out_csv.write_text("keep")
     assert_one_line_error(*run(capsys, "simulate", str(bad_config(tmp_path)), "--out",
@@ -380,3 +383,198 @@ def test_every_command_is_registered_once(capsys: pytest.CaptureFixture[str]) ->
 def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
     code, out, err = run(capsys, *argv)
     assert_one_line_error(code, out, err)
+
+
+# ---------------------------------------------------------------------- output targets
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "symlink_to_fifo", "dev_null"])
+def test_simulate_refuses_special_out_before_simulating(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    kind: str,
+) -> None:
+    target = tmp_path / "a.csv"
+    if kind == "fifo":
+        os.mkfifo(target)
+    elif kind == "directory":
+        target.mkdir()
+    elif kind == "symlink_to_fifo":
+        os.mkfifo(tmp_path / "pipe")
+        target.symlink_to(tmp_path / "pipe")
+    else:
+        target = Path("/dev/null")
+    before = os.lstat(target)
+    import vehid.solver
+
+    def no_simulation(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("simulated before checking --out")
+
+    monkeypatch.setattr(vehid.solver, "simulate", no_simulation)
+    assert_one_line_error(*run(capsys, "simulate", CASE1, "--out", str(target)),
+                          needle="not a regular file")
+    after = os.lstat(target)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)
+    assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+
+def test_simulate_through_a_symlink_writes_the_linked_file(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    real = tmp_path / "real.csv"
+    real.write_text("old")
+    (tmp_path / "a.csv").symlink_to(real)
+    code, _out, err = run(capsys, "simulate", CASE1, "--out", str(tmp_path / "a.csv"))
+    assert code == 0 and err == ""
+    assert (tmp_path / "a.csv").is_symlink()
+    assert read_measurements(real)[2].shape == (1, 201)
+
+
+def test_reproduce_refuses_a_file_as_out_dir_before_running(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vehid.experiments.reproduce as rep
+
+    monkeypatch.setattr(rep, "reproduce", lambda *a, **k: pytest.fail("ran before the check"))
+    (tmp_path / "f").write_text("keep")
+    assert_one_line_error(*run(capsys, "reproduce", "--case", "1", "--out",
+                               str(tmp_path / "f")), needle="not a directory")
+    os.mkfifo(tmp_path / "p")
+    assert_one_line_error(*run(capsys, "reproduce", "--case", "1", "--out",
+                               str(tmp_path / "p" / "sub")), needle="FIFO")
+    assert (tmp_path / "f").read_text() == "keep"
+
+
+# ---------------------------------------------------------------------- nlopt population
+
+
+def test_identify_crs2_population_below_a_simplex_is_one_line(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    csv_path = tmp_path / "a.csv"
+    assert run(capsys, "simulate", CASE1, "--out", str(csv_path))[0] == 0
+    for pop in ("2", "4"):
+        assert_one_line_error(
+            *run(capsys, "identify", CASE1_ID, "--measurements", str(csv_path), "--strategy",
+                 "nlopt_crs2_lm", "--option", f"population={pop}"),
+            needle=f"population must be >= 5 for nlopt_crs2_lm (CRS2-LM needs n_params + 1 "
+                   f"points for a simplex; one vehicle has 4 parameters), got {pop}",
+        )
+    code, _out, err = run(capsys, "identify", CASE1_ID, "--measurements", str(csv_path),
+                         "--strategy", "nlopt_crs2_lm", "--option", "population=5",
+                         "--option", "max_nfev=30")
+    assert code == 0 and err == "", err
+
+
+def test_nlopt_population_minimum_per_algorithm() -> None:
+    pytest.importorskip("nlopt")
+    from vehid.strategies.nlopt_search import (
+        MAX_POPULATION,
+        NloptCRS2LM,
+        NloptESCH,
+        NloptISRES,
+    )
+
+    NloptISRES(population=1)
+    NloptESCH(population=1)
+    NloptCRS2LM(population=5)
+    for bad in (0, 4):
+        with pytest.raises(ValueError, match="population must be >="):
+            NloptCRS2LM(population=bad)
+    with pytest.raises(ValueError, match=f"population must be <= {MAX_POPULATION}"):
+        NloptISRES(population=MAX_POPULATION + 1)
+    # three vehicles: 12 parameters, so CRS2-LM needs 13, checked before the search runs
+    case = vehid.paper_case(5)
+    objective = vehid.Objective(case.scenario, vehid.simulate(case.scenario).acceleration)
+    assert objective.space.n_params == 12
+    with pytest.raises(ValueError, match=r"population must be >= 13 .* got 12"):
+        NloptCRS2LM(population=12, max_nfev=20).identify(objective, rng=0)
+    assert objective.nfev == 0
+    res = NloptCRS2LM(population=13, max_nfev=20).identify(objective, rng=0)
+    assert np.all(np.isfinite(res.x))
+
+
+# ---------------------------------------------------------------------- pipes and Ctrl-C
+
+
+def test_strategies_into_a_closed_pipe_is_quiet() -> None:
+    proc = subprocess.Popen([str(VEHID), "strategies"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # the reader goes away before vehid writes (like `| head -0`)
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 141, err
+    assert err == b""
+
+
+def test_strategies_into_head_is_quiet() -> None:
+    proc = subprocess.run(
+        f"'{VEHID}' strategies | head -1; exit ${{PIPESTATUS[0]}}", shell=True,
+        executable="/bin/bash", capture_output=True, text=True, timeout=120, check=False,
+    )
+    assert proc.returncode in (0, 141)  # 0 when head read everything before leaving
+    assert proc.stdout.count("\n") == 1 and proc.stderr == ""
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_an_error(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vehid.cli as cli
+
+    def broken(args: Any) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_run(parser(), broken))
+    assert_one_line_error(*run(capsys, "strategies"), needle="Broken pipe")
+
+
+def _with_run(parser: Any, fn: Any) -> Any:
+    sub = next(a for a in parser._actions if a.dest == "command")
+    sub.choices["strategies"].set_defaults(_run=fn)
+    return parser
+
+
+def test_keyboard_interrupt_in_a_command_is_one_line(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vehid.cli as cli
+
+    def interrupted(args: Any) -> int:
+        raise KeyboardInterrupt
+
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_run(parser(), interrupted))
+    before = signal.getsignal(signal.SIGINT)
+    code = main(["strategies"])
+    out, err = capsys.readouterr()
+    assert code == 130 and err == "vehid: interrupted\n" and out == ""
+    assert signal.getsignal(signal.SIGINT) is before
+
+    def interrupted_parser() -> Any:
+        raise KeyboardInterrupt  # e.g. during the lazy imports of the parser set-up
+
+    monkeypatch.setattr(cli, "build_parser", interrupted_parser)
+    assert main(["strategies"]) == 130
+    assert capsys.readouterr().err == "vehid: interrupted\n"
+
+
+@pytest.mark.parametrize("delay", [0.25, 0.6, 1.0, 1.6, 2.4])
+def test_ctrl_c_early_is_one_line_and_exit_130(tmp_path: Path, delay: float) -> None:
+    """SIGINT while vehid starts: imports, parser, numba's first compile (empty cache)."""
+    out_csv = tmp_path / "a.csv"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    proc = subprocess.Popen(
+        [str(VEHID), "simulate", CASE1, "--out", str(out_csv)], env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    if proc.returncode == 0:  # finished before the signal
+        assert err == "" and out.startswith("wrote ")
+        return
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert err == "vehid: interrupted\n"
+    assert not out_csv.exists()
+    assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]

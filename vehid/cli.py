@@ -48,8 +48,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
-import numpy as np
-
 __all__ = ["COMMANDS", "Command", "build_parser", "main", "parse_option"]
 
 PROG = "vehid"
@@ -211,6 +209,8 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 
 
 def _simulate_run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ._output import check_output_path
     from .config import load_scenario
     from .io import write_measurements
@@ -485,29 +485,78 @@ def main(argv: Sequence[str] | None = None) -> int:
     Exit codes: 0 success, 2 error (one line on stderr), 130 interrupted by Ctrl-C, 141 stdout
     closed by its reader (no message).
 
+    While it runs (in the main thread), SIGINT raises KeyboardInterrupt as usual but is also
+    remembered: an exception that a Ctrl-C provoked indirectly (a KeyboardInterrupt swallowed
+    by a ctypes callback inside numba's compiler, and the error that follows from it) is
+    reported as the interruption, and the "Exception ignored" messages of objects it left
+    half-built are silenced. The previous SIGINT handler and ``sys.unraisablehook`` are
+    restored on return, except for the console script, where a Ctrl-C during interpreter
+    shutdown then exits at once with the same one line.
+
     Parameters
     ----------
     argv : sequence of str, optional
-        Arguments without the program name; default ``sys.argv[1:]`` (the console script:
-        then a Ctrl-C after the work is done, during interpreter shutdown, also exits quietly).
+        Arguments without the program name; default ``sys.argv[1:]`` (the console script).
     """
+    _STATE.interrupted = False
+    previous_handler = _set_sigint(_on_sigint)
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable_hook(previous_hook)
     try:
         try:
             code = _main(argv)
             sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
         except BrokenPipeError:
-            if not _stdout_is_broken():
+            if _STATE.interrupted or not _stdout_is_broken():
                 raise
             _silence_stdout()
             code = EXIT_BROKEN_PIPE
-    except KeyboardInterrupt:
-        code = _interrupted()
-    except BrokenPipeError as exc:  # not stdout: an ordinary error
-        _error(_describe(exc))
-        code = EXIT_ERROR
+    except BaseException as exc:
+        if not (_STATE.interrupted or isinstance(exc, KeyboardInterrupt)):
+            if not isinstance(exc, BrokenPipeError):
+                raise
+            _error(_describe(exc))  # not stdout: an ordinary error
+            code = EXIT_ERROR
+        else:
+            _STATE.interrupted = True
+            code = _interrupted()
     if argv is None:
+        if not _STATE.interrupted:
+            sys.unraisablehook = previous_hook
         _quiet_sigint_until_exit()
+    else:
+        sys.unraisablehook = previous_hook
+        if previous_handler is not None:
+            _set_sigint(previous_handler)
     return code
+
+
+class _State:
+    """Whether a SIGINT arrived during the current :func:`main`."""
+
+    interrupted = False
+
+
+_STATE = _State()
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    del signum, frame
+    _STATE.interrupted = True
+    raise KeyboardInterrupt
+
+
+def _unraisable_hook(previous: Callable[[Any], Any]) -> Callable[[Any], None]:
+    """An unraisablehook that drops what a Ctrl-C caused and passes anything else on."""
+
+    def hook(unraisable: Any) -> None:
+        exc_type = getattr(unraisable, "exc_type", None)
+        caused = isinstance(exc_type, type) and issubclass(exc_type, KeyboardInterrupt)
+        if _STATE.interrupted or caused:
+            return
+        previous(unraisable)
+
+    return hook
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -521,6 +570,8 @@ def _main(argv: Sequence[str] | None) -> int:
     except BrokenPipeError:
         raise
     except (ValueError, OSError, ImportError) as exc:
+        if _STATE.interrupted:  # an error provoked by a Ctrl-C is the interruption
+            raise KeyboardInterrupt from exc
         _error(_describe(exc))
         return EXIT_ERROR
     except MemoryError:
@@ -567,7 +618,7 @@ def _exit_interrupted(signum: int, frame: Any) -> None:
 
 def _quiet_sigint_until_exit() -> None:
     """After the work: a Ctrl-C during interpreter shutdown exits at once, quietly."""
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _on_sigint):
         _set_sigint(_exit_interrupted)
 
 
