@@ -266,6 +266,9 @@ class Inputs:
     foreign_db: bytes  # an SQLite file with a foreign `runs` table
     smoke: str  # experiments/specs/smoke.toml
 
+    def __repr__(self) -> str:
+        return f"Inputs(csv={len(self.csv)} B, db={len(self.db)} B)"
+
 
 def build_inputs(workdir: Path) -> Inputs:
     """Simulate Case 1 and run a one-run study in ``workdir``; return the file contents."""

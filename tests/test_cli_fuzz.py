@@ -9,7 +9,7 @@ choice only must not give a traceback). A few probes also go through the install
 script in a subprocess.
 
 Derandomized (``tests/conftest.py``), with a fixed number of examples per input kind; the
-whole module runs in about 30 s on the 2-core CI machine (budget 60 s). More probes, each in a
+whole module runs in about 15 s on the 2-core CI machine (budget 60 s). More probes, each in a
 forked child with a time limit, with counts: ``python tests/_probes.py --per-kind 100``.
 """
 
@@ -33,7 +33,7 @@ import _probes
 VEHID = Path(sys.executable).with_name("vehid")
 
 #: Examples per input kind (the suite's run time scales with these).
-EXAMPLES = {"config": 60, "csv": 50, "spec": 40, "option": 50, "database": 30, "flag": 40}
+EXAMPLES = {"config": 100, "csv": 80, "spec": 60, "option": 80, "database": 40, "flag": 60}
 
 
 @pytest.fixture(scope="module")
