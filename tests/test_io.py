@@ -243,7 +243,7 @@ def test_match_errors(scenario: vehid.Scenario, change: str, needle: str) -> Non
 
 
 def test_match_tolerance(scenario: vehid.Scenario) -> None:
-    acc = np.zeros((3, scenario.n_steps + 1))
+    acc = np.tile(np.arange(scenario.n_steps + 1.0), (3, 1))
     st3 = (18.0, 60.0, 102.0)
     t = scenario.time.copy()
     t[5] += 0.5 * GRID_RTOL * scenario.dt
@@ -379,3 +379,12 @@ def test_property_garbage_csv(data: str | bytes) -> None:
         else:
             path.write_text(data, encoding="utf-8")
         _expect_error(path, must_fail=False)
+
+
+@pytest.mark.parametrize("value", [0.0, 1.0, -3.5])
+def test_match_refuses_a_record_without_signal(scenario: vehid.Scenario, value: float) -> None:
+    acc = np.full((scenario.n_stations, scenario.n_steps + 1), value)
+    with pytest.raises(ValueError, match=f"constant .{value:g} m/s² at every time point"):
+        match_measurements(scenario, scenario.time, scenario.stations, acc, source="m.csv")
+    acc[:, 5] += 1e-3  # any variation is a signal
+    assert match_measurements(scenario, scenario.time, scenario.stations, acc).shape == acc.shape

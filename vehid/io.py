@@ -310,7 +310,8 @@ def match_measurements(
     Raises
     ------
     MeasurementError
-        (a ValueError) if the grid length or the crossing time differ or a station is missing.
+        (a ValueError) if the grid length or the crossing time differ, a station is missing,
+        or the record of a station is constant (zero or any other value: no signal).
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
@@ -364,4 +365,12 @@ def _match(
             + " m; their station columns are "
             + ", ".join(f"{x!r}" for x in st)
         )
-    return np.ascontiguousarray(acc[index])
+    out = np.ascontiguousarray(acc[index])
+    for x, row in zip(scenario.stations, out, strict=True):
+        if np.all(row == row[0]):
+            raise MeasurementError(
+                f"the accelerations at station {float(x)!r} m are constant "
+                f"({float(row[0]):g} m/s² at every time point): a record without signal "
+                "cannot identify anything (a dead or disconnected channel?)"
+            )
+    return out
