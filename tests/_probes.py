@@ -269,6 +269,9 @@ class Inputs:
     def __repr__(self) -> str:
         return f"Inputs(csv={len(self.csv)} B, db={len(self.db)} B)"
 
+    def _repr_pretty_(self, p: Any, cycle: bool) -> None:  # hypothesis's pretty printer
+        p.text(repr(self))
+
 
 def build_inputs(workdir: Path) -> Inputs:
     """Simulate Case 1 and run a one-run study in ``workdir``; return the file contents."""
