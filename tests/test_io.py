@@ -114,10 +114,38 @@ def test_write_rejects_bad_arrays(
     assert not path.exists()
 
 
-def test_write_into_missing_directory_is_oserror(tmp_path: Path) -> None:
-    with pytest.raises(OSError):
+def test_write_into_missing_directory_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"measurement file .* does not exist"):
         write_measurements(tmp_path / "no" / "m.csv", _grid(3), [[0.0, 1.0, 2.0]], [60.0])
     assert not (tmp_path / "no").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "symlink_to_fifo"])
+def test_write_refuses_a_target_that_is_not_a_regular_file(tmp_path: Path, kind: str) -> None:
+    path = tmp_path / "m.csv"
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "directory":
+        path.mkdir()
+    else:
+        os.mkfifo(tmp_path / "pipe")
+        path.symlink_to(tmp_path / "pipe")
+    before = os.lstat(path)
+    with pytest.raises(ValueError, match="not a regular file"):
+        write_measurements(path, _grid(3), [[0.0, 1.0, 2.0]], [60.0])
+    after = os.lstat(path)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)
+    assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+
+def test_write_through_a_symlink_keeps_the_link(tmp_path: Path) -> None:
+    real = tmp_path / "real.csv"
+    real.write_text("old")
+    link = tmp_path / "m.csv"
+    link.symlink_to(real)
+    write_measurements(link, _grid(3), [[0.0, 1.0, 2.0]], [60.0])
+    assert link.is_symlink()
+    assert read_measurements(real)[2].tolist() == [[0.0, 1.0, 2.0]]
 
 
 @pytest.mark.parametrize(
@@ -215,7 +243,7 @@ def test_match_errors(scenario: vehid.Scenario, change: str, needle: str) -> Non
 
 
 def test_match_tolerance(scenario: vehid.Scenario) -> None:
-    acc = np.zeros((3, scenario.n_steps + 1))
+    acc = np.tile(np.arange(scenario.n_steps + 1.0), (3, 1))
     st3 = (18.0, 60.0, 102.0)
     t = scenario.time.copy()
     t[5] += 0.5 * GRID_RTOL * scenario.dt
@@ -351,3 +379,12 @@ def test_property_garbage_csv(data: str | bytes) -> None:
         else:
             path.write_text(data, encoding="utf-8")
         _expect_error(path, must_fail=False)
+
+
+@pytest.mark.parametrize("value", [0.0, 1.0, -3.5])
+def test_match_refuses_a_record_without_signal(scenario: vehid.Scenario, value: float) -> None:
+    acc = np.full((scenario.n_stations, scenario.n_steps + 1), value)
+    with pytest.raises(ValueError, match=f"constant .{value:g} m/s² at every time point"):
+        match_measurements(scenario, scenario.time, scenario.stations, acc, source="m.csv")
+    acc[:, 5] += 1e-3  # any variation is a signal
+    assert match_measurements(scenario, scenario.time, scenario.stations, acc).shape == acc.shape

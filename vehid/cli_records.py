@@ -12,8 +12,6 @@ import math
 import sys
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 if TYPE_CHECKING:  # the command line imports the library only when a command runs
     from .config import LoadedConfig
     from .measurement import Sampling
@@ -117,6 +115,8 @@ def check_discretisation(
         One line when the estimated error exceeds the record's noise level or biases the
         estimate by more than half a standard deviation.
     """
+    import numpy as np
+
     from .convergence import estimate_error
 
     res = np.asarray(residual, dtype=np.float64)
@@ -163,6 +163,8 @@ def converge_args(p: argparse.ArgumentParser) -> None:
 
 
 def converge_run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .config import load_config
     from .convergence import choose_settings
     from .io import read_record
