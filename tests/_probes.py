@@ -392,7 +392,7 @@ def _csv_text(rows: list[list[str]]) -> bytes:
 
 
 def csv_probe(rng: random.Random, inputs: Inputs) -> Probe:
-    """The Case 1 measurement CSV with one mutation that makes it unusable, on identify."""
+    """The Case 1 measurement CSV with one mutation, on identify (most make it unusable)."""
     rows = _csv_rows(inputs.csv)
     n = len(rows)  # header + 201 rows
     dt = float(rows[2][0]) - float(rows[1][0])
@@ -406,7 +406,9 @@ def csv_probe(rng: random.Random, inputs: Inputs) -> Probe:
         rows[0][col] = new
         what = f"header column {col + 1} = {new!r}"
     elif how == "delete_row":
-        k = rng.randrange(1, n)
+        # an inner row: the grid loses its uniformity (the first or last row would leave a
+        # valid, shorter record on its own clock)
+        k = rng.randrange(2, n - 1)
         del rows[k]
         what = f"line {k + 1} deleted"
     elif how == "duplicate_row":
@@ -453,7 +455,10 @@ def csv_probe(rng: random.Random, inputs: Inputs) -> Probe:
         text = _csv_text(rows)
     argv = ["identify", str(CONFIGS / "case1_identify.toml"), "--measurements", "{d}/m.csv",
             *IDENTIFY_TAIL]
-    return Probe("csv", f"{how}: {what}", argv, files={"m.csv": text})
+    # a record keeps its own clock: scaled times are another sampling rate, and a file cut
+    # inside its last row may be a valid shorter record; either may be identified
+    expect = "no_traceback" if how in ("time_scale", "truncate") else "refuse"
+    return Probe("csv", f"{how}: {what}", argv, files={"m.csv": text}, expect=expect)
 
 
 SPEC_INVALID: dict[str, list[Any]] = {

@@ -461,7 +461,7 @@ def test_identify_crs2_population_below_a_simplex_is_one_line(
         )
     code, _out, err = run(capsys, "identify", CASE1_ID, "--measurements", str(csv_path),
                          "--strategy", "nlopt_crs2_lm", "--option", "population=5",
-                         "--option", "max_nfev=30")
+                         "--option", "max_nfev=30", "--no-check")
     assert code == 0 and err == "", err
 
 

@@ -2,35 +2,82 @@
 
 from __future__ import annotations
 
-from .bridge import Bridge, ModalBasis, modal_frequencies
-from .cases import PaperCase, paper_bridge, paper_case
-from .diagnostics import OptimumDistance, optimum_distance
-from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
-from .noise import add_noise, noise_sigma
-from .objective import Objective
-from .parameters import ParameterSpace
-from .placement import LayoutScore, PlacementResult, compare_layouts, optimal_stations
-from .plausibility import PlausibilityWarning
-from .result import IdentificationResult
-from .scenario import Scenario
-from .solver import NonFiniteResponse, Response, simulate, simulate_batch
-from .strategy import (
-    Strategy,
-    available_strategies,
-    get_strategy,
-    identify,
-    register_strategy,
-)
-from .vehicle import Vehicle
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .bridge import Bridge, ModalBasis, modal_frequencies
+    from .cases import PaperCase, paper_bridge, paper_case
+    from .diagnostics import OptimumDistance, optimum_distance
+    from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
+    from .measurement import Butterworth, MeasurementChain, Sampling
+    from .noise import add_noise, noise_sigma
+    from .objective import Objective
+    from .parameters import ParameterSpace
+    from .placement import LayoutScore, PlacementResult, compare_layouts, optimal_stations
+    from .plausibility import PlausibilityWarning
+    from .record_model import ModelSettings, RecordModel
+    from .result import IdentificationResult
+    from .scenario import Scenario
+    from .solver import NonFiniteResponse, Response, simulate, simulate_batch
+    from .strategy import Strategy, available_strategies, get_strategy, identify, register_strategy
+    from .vehicle import Vehicle
+
+#: Public name -> submodule that defines it; imported on first use (PEP 562), so that
+#: ``import vehid`` (and the command line's start-up) does not load numba or scipy.
+_EXPORTS: dict[str, str] = {
+    "Bridge": "bridge",
+    "ModalBasis": "bridge",
+    "modal_frequencies": "bridge",
+    "PaperCase": "cases",
+    "paper_bridge": "cases",
+    "paper_case": "cases",
+    "OptimumDistance": "diagnostics",
+    "optimum_distance": "diagnostics",
+    "CRLBResult": "fisher",
+    "crlb": "fisher",
+    "crlb_report": "fisher",
+    "fisher_information": "fisher",
+    "sensitivities": "fisher",
+    "Butterworth": "measurement",
+    "MeasurementChain": "measurement",
+    "Sampling": "measurement",
+    "add_noise": "noise",
+    "noise_sigma": "noise",
+    "Objective": "objective",
+    "ParameterSpace": "parameters",
+    "LayoutScore": "placement",
+    "PlacementResult": "placement",
+    "compare_layouts": "placement",
+    "optimal_stations": "placement",
+    "PlausibilityWarning": "plausibility",
+    "ModelSettings": "record_model",
+    "RecordModel": "record_model",
+    "IdentificationResult": "result",
+    "Scenario": "scenario",
+    "NonFiniteResponse": "solver",
+    "Response": "solver",
+    "simulate": "solver",
+    "simulate_batch": "solver",
+    "Strategy": "strategy",
+    "available_strategies": "strategy",
+    "get_strategy": "strategy",
+    "identify": "strategy",
+    "register_strategy": "strategy",
+    "Vehicle": "vehicle",
+}
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Bridge",
+    "Butterworth",
     "CRLBResult",
     "IdentificationResult",
     "LayoutScore",
+    "MeasurementChain",
     "ModalBasis",
+    "ModelSettings",
     "NonFiniteResponse",
     "Objective",
     "OptimumDistance",
@@ -38,7 +85,9 @@ __all__ = [
     "ParameterSpace",
     "PlacementResult",
     "PlausibilityWarning",
+    "RecordModel",
     "Response",
+    "Sampling",
     "Scenario",
     "Strategy",
     "Vehicle",
@@ -62,3 +111,23 @@ __all__ = [
     "simulate",
     "simulate_batch",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        if name.startswith("_"):
+            raise AttributeError(f"module 'vehid' has no attribute {name!r}")
+        try:  # a submodule, e.g. vehid.measurement
+            return importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module 'vehid' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
