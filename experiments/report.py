@@ -95,15 +95,37 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
 
     from .spec import scenario_from_dict
 
+    from .records import DataSpec, bound_model
+
     noise = float(condition["noise"])
     truth = np.asarray(_maybe_json(condition["truth"]), dtype=np.float64)
     if noise <= 0.0:
         return np.full(truth.size, np.nan)
-    scenario = scenario_from_dict(_maybe_json(condition["scenario_json"]))
+    scen_data = _maybe_json(condition["scenario_json"])
+    scenario = scenario_from_dict(scen_data)
     stations = _maybe_json(condition["stations"])
     scenario = scenario.replace(stations=tuple(float(x) for x in stations))
-    res = _crlb(scenario, theta=truth, noise_level=noise)
+    data = DataSpec.from_dict(scen_data.get("data"))
+    model: Any = scenario if data.is_plain else bound_model(data, scenario)
+    res = _crlb(model, theta=truth, noise_level=noise)
     return np.asarray(res.relative_std, dtype=np.float64) * 100.0
+
+
+def data_table(df: Any) -> Any:
+    """Which model made each scenario's data, how it was recorded, which model identified.
+
+    Columns ``scenario`` and ``data`` (one line, :meth:`DataSpec.describe`).
+    """
+    from .records import DataSpec
+    from .spec import scenario_from_dict
+
+    pd = _pandas()
+    rows = []
+    for label, g in df.groupby("scenario", sort=False):
+        scen_data = _maybe_json(g["scenario_json"].iloc[0])
+        text = DataSpec.from_dict(scen_data.get("data")).describe(scenario_from_dict(scen_data))
+        rows.append({"scenario": label, "data": text})
+    return _captioned(pd.DataFrame(rows), df)
 
 
 def _maybe_json(value: Any) -> Any:
@@ -813,6 +835,7 @@ def write_report(
     if not acc.empty:
         written += write_table(acc, out, "accuracy")
     written += write_table(ert_table(df, targets, n_boot=n_boot), out, "ert")
+    written += write_table(data_table(df), out, "data")
     for case, table in paper_tables(df).items():
         written += write_table(table, out, f"paper_case{case}")
     written.append(_write_runs_csv(df, out))

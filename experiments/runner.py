@@ -64,10 +64,12 @@ from typing import Any
 import numpy as np
 
 import vehid
-from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance, simulate
+from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance
+from vehid.record_model import RecordModel
 from vehid.result import IdentificationResult
 
 from ._faults import InfrastructureError, PlanError, worker_initializer
+from .records import DataSpec, clean_record
 from .spec import (
     MAX_PLANNED_RUNS,
     MAX_ROOT_SEED,
@@ -78,7 +80,6 @@ from .spec import (
     load_spec,
     resolve_placeholders,
     scenario_from_dict,
-    scenario_to_dict,
 )
 from .store import COLUMNS, ResultStore
 
@@ -184,7 +185,7 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
         for layout in sc.station_layouts:
             scenario = sc.scenario.replace(stations=layout)
             space = sc.bounds.space(scenario)
-            scen_json = canonical_json(scenario_to_dict(scenario))
+            scen_json = canonical_json(sc.scenario_data(scenario))
             bounds = {
                 "kind": sc.bounds.kind,
                 "lower": [float(v) for v in space.lower],
@@ -394,15 +395,17 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
-    scenario = scenario_from_dict(json.loads(task["scenario_json"]))
-    clean = simulate(scenario).acceleration
+    scen_data = json.loads(task["scenario_json"])
+    scenario = scenario_from_dict(scen_data)
+    truth_model, model = DataSpec.from_dict(scen_data.get("data")).models(scenario)
+    clean = clean_record(truth_model, scenario, task["scenario_json"])
     noise = float(task["noise"])
     measured = (
         add_noise(clean, noise, np.random.default_rng(task["noise_seed"])) if noise > 0 else clean
     )
     bounds = json.loads(task["bounds_json"])
     space = ParameterSpace(np.array(bounds["lower"]), np.array(bounds["upper"]))
-    objective = Objective(scenario, measured, space, task["cost_form"])
+    objective = Objective(model, measured, space, task["cost_form"])
     cls = _load_class(task["strategy_target"], task["strategy"])
     options = _tupled(json.loads(task["options_json"]))
     if any(isinstance(v, str) and v in PLACEHOLDERS for v in options.values()):
@@ -418,7 +421,7 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     truth = np.array(json.loads(task["truth_json"]))
     errors = res.errors(truth)
     extras = dict(res.extras)
-    extras["optimum_distance"] = _optimum_distance(scenario, measured, space, task, res.x, clean)
+    extras["optimum_distance"] = _optimum_distance(model, measured, space, task, res.x, clean)
     out: dict[str, Any] = {
         "estimate_json": json.dumps([float(v) for v in res.x]),
         "errors_json": json.dumps([float(v) for v in errors]),
@@ -766,10 +769,14 @@ def run_memory(spec: StudySpec) -> list[tuple[str, int]]:
 
     out = []
     for sc in spec.scenarios:
-        s = sc.scenario
         n_stations = max(len(layout) for layout in sc.station_layouts)
-        out.append((sc.label, run_memory_bytes(s.n_steps, s.n_modes, s.n_vehicles, n_stations,
-                                               PLAN_BATCH)))
+        need = 0
+        for model in sc.data.models(sc.scenario):  # the data model and the identifying one
+            s = model.simulation if isinstance(model, RecordModel) else model
+            factor = 3 if isinstance(model, RecordModel) and model.extrapolate else 1
+            need = max(need, factor * run_memory_bytes(
+                s.n_steps, s.n_modes, s.n_vehicles, n_stations, PLAN_BATCH))
+        out.append((sc.label, need))
     return out
 
 

@@ -64,8 +64,12 @@ from vehid import ParameterSpace, Scenario, paper_case
 from vehid.bridge import Bridge
 from vehid.cases import STATION_LAYOUTS
 from vehid.config import ConfigError
+from vehid.measurement import Butterworth
+from vehid.record_model import RecordModel
 from vehid.strategy import strategy_class
 from vehid.vehicle import Vehicle
+
+from .records import BRIDGE_FACTORS, DataSpec, ModelSpec, RecordSpec
 
 __all__ = [
     "MAX_PLANNED_RUNS",
@@ -87,8 +91,12 @@ _TOP_KEYS = (
 )
 _SCENARIO_KEYS = (
     "case", "config", "label", "noise_levels", "station_layouts", "strategies", "bounds",
-    "overrides",
+    "overrides", "record", "truth", "model",
 )
+_RECORD_KEYS = ("rate_hz", "lead", "tail", "filter")
+_FILTER_KEYS = ("order", "cutoff_hz", "zero_phase")
+_MODEL_KEYS = ("n_modes", "steps_per_sample", "extrapolate")
+_TRUTH_KEYS = (*_MODEL_KEYS, "bridge")
 _STRATEGY_KEYS = ("name", "label", "options", "budgets", "budget_option")
 _BOUNDS_KEYS = ("kind", "lower_factor", "upper_factor", "path")
 _BOUNDS_KINDS = ("paper", "around_truth", "config")
@@ -205,6 +213,9 @@ class ScenarioSpec:
         Labels of the strategy variants run on this scenario.
     bounds : BoundsSpec
         Search bounds.
+    data : DataSpec
+        The record, the model that makes the data and the identification model (all
+        undeclared: the inverse crime on the scenario's grid).
     """
 
     label: str
@@ -215,6 +226,14 @@ class ScenarioSpec:
     station_layouts: tuple[tuple[float, ...], ...]
     strategies: tuple[str, ...]
     bounds: BoundsSpec
+    data: DataSpec = field(default_factory=DataSpec)
+
+    def scenario_data(self, scenario: Scenario) -> dict[str, Any]:
+        """:func:`scenario_to_dict` of ``scenario`` plus this scenario's data spec (if any)."""
+        out = scenario_to_dict(scenario)
+        if not self.data.is_plain:
+            out["data"] = self.data.to_dict()
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -617,7 +636,7 @@ class _Loader:
             "strategies": [[s.label, s.name, s.options] for s in strategies],
             "scenarios": [
                 [
-                    s.label, scenario_to_dict(s.scenario), s.noise_levels, s.station_layouts,
+                    s.label, s.scenario_data(s.scenario), s.noise_levels, s.station_layouts,
                     s.strategies, dataclasses.asdict(s.bounds),
                 ]
                 for s in scenarios
@@ -794,9 +813,77 @@ class _Loader:
             bounds.space(scenario)
         except ValueError as exc:
             raise self.error(f"{loc} bounds", str(exc)) from exc
+        data = self._data(loc, table, scenario)
         return ScenarioSpec(
-            label, case_no, config, scenario, noise, layouts, chosen, bounds
+            label, case_no, config, scenario, noise, layouts, chosen, bounds, data
         )
+
+    # ---------------------------------------------------------------- records and models
+    def _data(self, loc: str, table: dict[str, Any], scenario: Scenario) -> DataSpec:
+        record = self._record(f"{loc} record", table["record"]) if "record" in table else None
+        truth = (
+            self._model(f"{loc} truth", table["truth"], _TRUTH_KEYS) if "truth" in table else None
+        )
+        model = (
+            self._model(f"{loc} model", table["model"], _MODEL_KEYS) if "model" in table else None
+        )
+        data = DataSpec(record, truth, model)
+        try:
+            for part in data.models(scenario):
+                if isinstance(part, RecordModel):
+                    part.simulation  # noqa: B018 - builds and validates the model's grid
+        except ValueError as exc:
+            raise self.error(loc, f"record/truth/model: {exc}") from exc
+        return data
+
+    def _record(self, loc: str, value: Any) -> RecordSpec:
+        table = self._keys(loc, value, _RECORD_KEYS)
+        if "rate_hz" not in table:
+            raise self.error(f"{loc} rate_hz", "missing required key")
+        rate = self._float(f"{loc} rate_hz", table["rate_hz"])
+        lead = self._float(f"{loc} lead", table.get("lead", 0.0))
+        tail = self._float(f"{loc} tail", table.get("tail", 0.0))
+        for key, v in (("rate_hz", rate), ("lead", lead), ("tail", tail)):
+            if v < 0.0 or (key == "rate_hz" and v == 0.0):
+                raise self.error(f"{loc} {key}", f"must be {'> 0' if key == 'rate_hz' else '>= 0'}"
+                                 f", got {v!r}")
+        filt = None
+        if "filter" in table:
+            ft = self._keys(f"{loc} filter", table["filter"], _FILTER_KEYS)
+            if "cutoff_hz" not in ft:
+                raise self.error(f"{loc} filter cutoff_hz", "missing required key")
+            zero_phase = ft.get("zero_phase", True)
+            if not isinstance(zero_phase, bool):
+                raise self.error(f"{loc} filter zero_phase", "must be true or false")
+            try:
+                filt = Butterworth(
+                    order=self._int(f"{loc} filter order", ft.get("order", 4), 1),
+                    cutoff_hz=self._float(f"{loc} filter cutoff_hz", ft["cutoff_hz"]),
+                    zero_phase=zero_phase,
+                )
+                filt.sos(rate)
+            except ValueError as exc:
+                raise self.error(f"{loc} filter", str(exc)) from exc
+        return RecordSpec(rate, lead, tail, filt)
+
+    def _model(self, loc: str, value: Any, keys: Sequence[str]) -> ModelSpec:
+        table = self._keys(loc, value, keys)
+        n_modes = (
+            self._int(f"{loc} n_modes", table["n_modes"], 1) if "n_modes" in table else None
+        )
+        r = self._int(f"{loc} steps_per_sample", table.get("steps_per_sample", 1), 1)
+        ext = table.get("extrapolate", False)
+        if not isinstance(ext, bool):
+            raise self.error(f"{loc} extrapolate", f"must be true or false, got {_show(ext)}")
+        factors: dict[str, float] = {}
+        if "bridge" in table:
+            bt = self._keys(f"{loc} bridge", table["bridge"], BRIDGE_FACTORS)
+            for key, v in bt.items():
+                f = self._float(f"{loc} bridge {key}", v)
+                if f <= 0.0:
+                    raise self.error(f"{loc} bridge {key}", f"a factor must be > 0, got {f!r}")
+                factors[key] = f
+        return ModelSpec(n_modes, r, ext, factors)
 
     def _load_config(self, loc: str, path: str) -> Scenario:
         try:

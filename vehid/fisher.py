@@ -48,6 +48,7 @@ from ._validation import as_finite_array, check_number, show
 from .noise import check_noise_level, noise_sigma
 from .parameters import UNITS, ParameterSpace
 from .scenario import Scenario
+from .record_model import RecordModel
 from .solver import simulate_batch
 from .vehicle import PARAMETER_NAMES
 
@@ -82,8 +83,23 @@ def _check_scenario(scenario: Any) -> Scenario:
     return scenario
 
 
-def _resolve_theta(scenario: Scenario, theta: Any) -> Array:
+def _check_model(scenario: Any) -> Scenario | RecordModel:
+    if not isinstance(scenario, (Scenario, RecordModel)):
+        raise ValueError(
+            "scenario must be a vehid.Scenario or a vehid.RecordModel, got "
+            f"{type(scenario).__name__}"
+        )
+    return scenario
+
+
+def _scenario_of(model: Scenario | RecordModel) -> Scenario:
+    """The simulated scenario of a model (itself for a Scenario)."""
+    return model.simulation if isinstance(model, RecordModel) else model
+
+
+def _resolve_theta(model: Scenario | RecordModel, theta: Any) -> Array:
     """Theta as a positive vector of shape (4 N,); the scenario's truth when None."""
+    scenario = _scenario_of(model)
     p = 4 * scenario.n_vehicles
     if theta is None:
         if not scenario.has_vehicles:
@@ -161,7 +177,7 @@ def _fisher(flat: Array, s: float) -> Array:
 
 # ---------------------------------------------------------------------------------- sensitivities
 def _station_records(
-    scenario: Scenario, theta: Array, step: float, richardson: bool
+    scenario: Scenario | RecordModel, theta: Array, step: float, richardson: bool
 ) -> tuple[Array, Array]:
     """Noise-free record and per-station sensitivities from one batched simulation.
 
@@ -179,7 +195,10 @@ def _station_records(
     if richardson:
         shifts += [2.0 * step * eye, -2.0 * step * eye]
     rows = np.vstack([z[None, :], *(z[None, :] + s for s in shifts)])
-    out = simulate_batch(scenario, np.exp(rows))
+    if isinstance(scenario, RecordModel):
+        out = scenario.predict_batch(np.exp(rows))
+    else:
+        out = simulate_batch(scenario, np.exp(rows))
     record = out[0]
     d1 = (out[1 : 1 + p] - out[1 + p : 1 + 2 * p]) / (2.0 * step)
     if richardson:
@@ -189,7 +208,7 @@ def _station_records(
 
 
 def sensitivities(
-    scenario: Scenario,
+    scenario: Scenario | RecordModel,
     theta: Any = None,
     step: float = DEFAULT_STEP,
     *,
@@ -215,14 +234,14 @@ def sensitivities(
         ``S[i, j] = ∂a_i / ∂ ln θ_j``, m/s², rows station-major (station 0 first, like
         :meth:`vehid.Objective.residual`).
     """
-    scenario = _check_scenario(scenario)
+    scenario = _check_model(scenario)
     th = _resolve_theta(scenario, theta)
     _, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
     return sens.reshape(-1, th.size)
 
 
 def fisher_information(
-    scenario: Scenario,
+    scenario: Scenario | RecordModel,
     theta: Any = None,
     noise_level: float | None = None,
     sigma: float | None = None,
@@ -253,7 +272,7 @@ def fisher_information(
         F in log-parameters (dimensionless). ``sqrt(diag(inv(F)))`` bounds the relative
         standard deviations of unbiased estimators of θ.
     """
-    scenario = _check_scenario(scenario)
+    scenario = _check_model(scenario)
     level, sig = _check_noise(noise_level, sigma)
     th = _resolve_theta(scenario, theta)
     record, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
@@ -480,7 +499,7 @@ def crlb_from_fisher(
 
 
 def crlb(
-    scenario: Scenario,
+    scenario: Scenario | RecordModel,
     theta: Any = None,
     noise_level: float | None = None,
     sigma: float | None = None,
@@ -492,8 +511,9 @@ def crlb(
 
     Parameters
     ----------
-    scenario : Scenario
-        The crossing and its station layout.
+    scenario : Scenario or RecordModel
+        The crossing and its station layout; or a record model (the bound of its record's
+        samples, through its measurement chain).
     theta : array_like, shape (4 N,), optional
         Parameters where the bound is evaluated (all > 0); default the scenario's vehicles.
     noise_level, sigma : float
@@ -513,7 +533,7 @@ def crlb(
     >>> res = crlb(vehid.paper_case(2).scenario, noise_level=0.05)
     >>> print(res.to_text())  # doctest: +SKIP
     """
-    scenario = _check_scenario(scenario)
+    scenario = _check_model(scenario)
     level, sig = _check_noise(noise_level, sigma)
     th = _resolve_theta(scenario, theta)
     record, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
@@ -524,7 +544,7 @@ def crlb(
         th,
         s,
         noise_level=level,
-        stations=scenario.stations,
+        stations=_scenario_of(scenario).stations,
         n_data=flat.shape[0],
     )
 

@@ -1,0 +1,288 @@
+"""Which model makes a study's data, how it is recorded, and which model identifies from it.
+
+By default a study commits the "inverse crime": the data come from the very model that
+identifies, on its own time grid. A ``[[scenarios]]`` table of a spec may instead say
+
+- ``[scenarios.record]``: how the data are recorded (:class:`RecordSpec`): a sampling rate, a
+  lead before the first vehicle enters and a tail after the last leaves, and the low-pass the
+  signal went through;
+- ``[scenarios.truth]``: the model that makes the data (:class:`ModelSpec`): finer modes and
+  steps, and bridge properties off by stated factors;
+- ``[scenarios.model]``: the identification model's own modes and steps.
+
+The three together are a :class:`DataSpec`, stored with each run (in its scenario JSON), so the
+report can say which model made the data.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vehid.bridge import Bridge
+from vehid.measurement import Butterworth, MeasurementChain, Sampling
+from vehid.record_model import RecordModel
+from vehid.scenario import Scenario
+
+__all__ = [
+    "BRIDGE_FACTORS",
+    "DataSpec",
+    "ModelSpec",
+    "RecordSpec",
+    "bound_model",
+    "clean_record",
+]
+
+Array = NDArray[np.float64]
+#: Bridge properties a truth model may scale.
+BRIDGE_FACTORS = ("E", "density", "area", "inertia")
+#: Noise-free records kept per process (a converged truth costs seconds to simulate and is
+#: the same for every noise seed and strategy of a condition).
+_CACHE_SIZE = 8
+_cache: OrderedDict[str, Array] = OrderedDict()
+
+
+@dataclass(frozen=True)
+class RecordSpec:
+    """How a study's records are made: sampling, lead, tail and filter.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Sampling rate, Hz.
+    lead : float
+        Seconds recorded before the leading vehicle enters (its entry time on the record's
+        clock, ``t_enter``).
+    tail : float
+        Seconds recorded after the last vehicle leaves.
+    filter : Butterworth or None
+        The low-pass applied before sampling (to the data and to every prediction).
+    """
+
+    rate_hz: float
+    lead: float = 0.0
+    tail: float = 0.0
+    filter: Butterworth | None = None
+
+    def chain(self, scenario: Scenario) -> MeasurementChain:
+        """The measurement chain of a record of ``scenario``'s crossing."""
+        length = self.lead + scenario.duration + self.tail
+        n = math.floor(length * self.rate_hz + 1e-9) + 1
+        return MeasurementChain(Sampling(self.rate_hz, n, 0.0), self.lead, self.filter)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"rate_hz": self.rate_hz, "lead": self.lead, "tail": self.tail}
+        if self.filter is not None:
+            f = self.filter
+            out["filter"] = {
+                "order": f.order, "cutoff_hz": f.cutoff_hz, "zero_phase": f.zero_phase
+            }
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RecordSpec:
+        filt = data.get("filter")
+        return cls(
+            rate_hz=float(data["rate_hz"]),
+            lead=float(data.get("lead", 0.0)),
+            tail=float(data.get("tail", 0.0)),
+            filter=None if filt is None else Butterworth(**filt),
+        )
+
+    def describe(self) -> str:
+        filt = "no filter" if self.filter is None else self.filter.describe()
+        return f"{self.rate_hz:g} Hz, {filt}"
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model's discretisation (and, for a truth model, its bridge's departures).
+
+    Attributes
+    ----------
+    n_modes : int or None
+        Modes (None: the scenario's).
+    steps_per_sample : int
+        Model steps per record sample.
+    extrapolate : bool
+        Richardson extrapolation from the step and half the step.
+    bridge : dict of str to float
+        Factors on bridge properties (:data:`BRIDGE_FACTORS`), e.g. ``{"E": 0.97}``.
+    """
+
+    n_modes: int | None = None
+    steps_per_sample: int = 1
+    extrapolate: bool = False
+    bridge: dict[str, float] = field(default_factory=dict)
+
+    def scenario(self, base: Scenario) -> Scenario:
+        """``base`` with this model's modes and bridge factors."""
+        out = base
+        if self.bridge:
+            b = base.bridge
+            props = {name: getattr(b, name) for name in BRIDGE_FACTORS}
+            for name, factor in self.bridge.items():
+                props[name] = props[name] * factor
+            out = out.replace(bridge=Bridge(spans=b.spans, **props))
+        if self.n_modes is not None:
+            out = out.replace(n_modes=self.n_modes)
+        return out
+
+    def model(self, base: Scenario, chain: MeasurementChain) -> RecordModel:
+        """The record model of ``base`` seen through ``chain`` with these settings."""
+        return RecordModel(
+            self.scenario(base), chain, self.steps_per_sample, extrapolate=self.extrapolate
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "steps_per_sample": self.steps_per_sample, "extrapolate": self.extrapolate
+        }
+        if self.n_modes is not None:
+            out["n_modes"] = self.n_modes
+        if self.bridge:
+            out["bridge"] = dict(sorted(self.bridge.items()))
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ModelSpec:
+        return cls(
+            n_modes=data.get("n_modes"),
+            steps_per_sample=int(data.get("steps_per_sample", 1)),
+            extrapolate=bool(data.get("extrapolate", False)),
+            bridge={k: float(v) for k, v in data.get("bridge", {}).items()},
+        )
+
+    def describe(self, base: Scenario) -> str:
+        n = base.n_modes if self.n_modes is None else self.n_modes
+        text = f"{n} modes, {self.steps_per_sample} steps/sample"
+        if self.extrapolate:
+            text += ", Richardson"
+        for name, factor in sorted(self.bridge.items()):
+            text += f", {name} x{factor:g}"
+        return text
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """The record, the truth model and the identification model of one study scenario.
+
+    A DataSpec with none of the three is the inverse crime on the scenario's own grid.
+    """
+
+    record: RecordSpec | None = None
+    truth: ModelSpec | None = None
+    model: ModelSpec | None = None
+
+    @property
+    def is_plain(self) -> bool:
+        """True for the inverse crime on the scenario's grid (nothing declared)."""
+        return self.record is None and self.truth is None and self.model is None
+
+    def chain(self, scenario: Scenario) -> MeasurementChain:
+        """The record's chain (the scenario's own grid when no record is declared)."""
+        if self.record is not None:
+            return self.record.chain(scenario)
+        T = scenario.duration
+        return MeasurementChain(Sampling(scenario.n_steps / T, scenario.n_steps + 1, 0.0))
+
+    def models(self, scenario: Scenario) -> tuple[Scenario | RecordModel, Scenario | RecordModel]:
+        """The model that makes the data and the one that identifies, for ``scenario``.
+
+        Each is the scenario itself (plain grid) or a :class:`~vehid.RecordModel`. With no
+        truth declared, the data come from the identification model (the inverse crime).
+        """
+        if self.is_plain:
+            return scenario, scenario
+        chain = self.chain(scenario)
+        ident = (self.model or ModelSpec()).model(scenario, chain)
+        truth = ident if self.truth is None else self.truth.model(scenario, chain)
+        return truth, ident
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for name in ("record", "truth", "model"):
+            part = getattr(self, name)
+            if part is not None:
+                out[name] = part.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> DataSpec:
+        if not data:
+            return cls()
+        return cls(
+            record=RecordSpec.from_dict(data["record"]) if "record" in data else None,
+            truth=ModelSpec.from_dict(data["truth"]) if "truth" in data else None,
+            model=ModelSpec.from_dict(data["model"]) if "model" in data else None,
+        )
+
+    def describe(self, scenario: Scenario) -> str:
+        """One line: what made the data, how it was recorded, what identifies.
+
+        E.g. ``data: truth 48 modes, 256 steps/sample; record 200 Hz, Butterworth ...;
+        identified by 32 modes, 4 steps/sample, Richardson``.
+        """
+        if self.is_plain:
+            return "data: the identification model itself (inverse crime), its own grid"
+        ident = (self.model or ModelSpec()).describe(scenario)
+        record = self.record.describe() if self.record is not None else "the scenario's grid"
+        truth = (
+            "the identification model itself (inverse crime)"
+            if self.truth is None
+            else f"truth {self.truth.describe(scenario)}"
+        )
+        return f"data: {truth}; record {record}; identified by {ident}"
+
+
+def bound_model(data: DataSpec, scenario: Scenario, tolerance: float = 0.01) -> RecordModel:
+    """A model of the data's record fine enough for its Cramér–Rao bound.
+
+    The bound belongs to the process that made the data: the truth's physics (its bridge
+    factors) seen through the record's chain, discretised by :func:`vehid.convergence.
+    choose_settings` for a relative error of at most ``tolerance`` (sensitivities converge with
+    the prediction, so the bound is that close too).
+    """
+    from vehid.convergence import choose_settings
+
+    base = data.truth.scenario(scenario) if data.truth is not None else scenario
+    base = base.replace(n_modes=scenario.n_modes)  # the search starts low and refines
+    start = RecordModel(base, data.chain(scenario))
+    return choose_settings(start, scenario.theta(), tolerance=tolerance).model
+
+
+def clean_record(model: Scenario | RecordModel, scenario: Scenario, key: str) -> Array:
+    """The noise-free record ``model`` makes of ``scenario``'s vehicles, cached by ``key``.
+
+    Parameters
+    ----------
+    model : Scenario or RecordModel
+        The data model (see :meth:`DataSpec.models`).
+    scenario : Scenario
+        Carries the true vehicles.
+    key : str
+        Identifies the record (e.g. the run's scenario JSON): equal keys, equal records.
+
+    Returns
+    -------
+    ndarray, shape (Q, K)
+        Station accelerations, m/s² (a copy; the cache keeps its own).
+    """
+    if key in _cache:
+        _cache.move_to_end(key)
+        return _cache[key].copy()
+    if isinstance(model, RecordModel):
+        out = model.predict_batch(scenario.theta()[None, :])[0]
+    else:
+        from vehid.solver import simulate
+
+        out = simulate(model).acceleration
+    _cache[key] = out
+    while len(_cache) > _CACHE_SIZE:
+        _cache.popitem(last=False)
+    return out.copy()
