@@ -93,9 +93,8 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     """
     from vehid.fisher import crlb as _crlb
 
-    from .spec import scenario_from_dict
-
     from .records import DataSpec, bound_model
+    from .spec import scenario_from_dict
 
     noise = float(condition["noise"])
     truth = np.asarray(_maybe_json(condition["truth"]), dtype=np.float64)

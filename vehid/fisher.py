@@ -47,8 +47,8 @@ from numpy.typing import NDArray
 from ._validation import as_finite_array, check_number, show
 from .noise import check_noise_level, noise_sigma
 from .parameters import UNITS, ParameterSpace
-from .scenario import Scenario
 from .record_model import RecordModel
+from .scenario import Scenario
 from .solver import simulate_batch
 from .vehicle import PARAMETER_NAMES
 
