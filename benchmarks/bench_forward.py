@@ -1,11 +1,16 @@
 """Forward-model speed: microseconds per evaluation of the batched kernel vs the plain reference.
 
-Run: python benchmarks/bench_forward.py [--repeat R]
+Run: python benchmarks/bench_forward.py [--repeat R] [--no-records]
 
 Absolute times drift on shared machines, so every figure is also given as the ratio to the
 plain per-time-step NumPy reference (vehid.reference), which solves the same equations. The
 one-off numba compile cost is measured in a fresh process with an empty cache directory, and
 the warm start (cache hit) in a second fresh process.
+
+The second table prices records: the model at the settings ``vehid converge`` recommends for a
+200 Hz record (0.5 s lead and tail, 4th-order zero-phase Butterworth low-pass) at the noise of
+the case, as a ratio to the paper's settings (3 modes, 200 steps) measured in the same run,
+with the share of the time spent in the measurement chain (padding, filter, sampling).
 """
 
 from __future__ import annotations
@@ -20,7 +25,17 @@ import time
 import numpy as np
 
 import vehid
+from vehid.measurement import Butterworth, MeasurementChain, Sampling
+from vehid.record_model import RecordModel
 from vehid.reference import reference_simulate
+
+#: (case, stations, cutoff Hz, modes, steps per sample, Richardson): the recommendations of
+#: vehid converge for a 200 Hz record at the case's noise (Case 1: 5 %, Case 5: 10 %).
+RECORD_SETTINGS = (
+    (1, None, 10.0, 32, 4, True),
+    (1, None, 25.0, 28, 32, False),
+    (5, 6, 10.0, 32, 4, True),
+)
 
 _STARTUP = (
     "import time; t0 = time.perf_counter(); import vehid; sc = vehid.paper_case({case}).scenario; "
@@ -62,9 +77,58 @@ def _reference_us(scenario: vehid.Scenario, repeat: int) -> float:
     return best * 1e6
 
 
+def _record_model(case: int, layout: int | None, cutoff: float, n: int, r: int,
+                  ext: bool) -> RecordModel:
+    sc = vehid.paper_case(case).scenario
+    if layout is not None:
+        sc = sc.replace(stations=vehid.cases.STATION_LAYOUTS[layout])
+    n_samples = int((0.5 + sc.duration + 0.5) * 200.0) + 1
+    chain = MeasurementChain(Sampling(200.0, n_samples), t_enter=0.5,
+                             filter=Butterworth(4, cutoff))
+    return RecordModel(sc.replace(n_modes=n), chain, r, extrapolate=ext)
+
+
+def _record_us(model: RecordModel, batch: int, repeat: int) -> tuple[float, float]:
+    """Microseconds per evaluation of the record model, and the chain's share of it."""
+    sc = model.simulation
+    rng = np.random.default_rng(0)
+    theta = sc.theta() * rng.uniform(0.8, 1.2, size=(batch, 4 * sc.n_vehicles))
+    model.predict_batch(theta[:1])
+    fine = vehid.simulate_batch(sc, theta)
+    best, chain = np.inf, np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        model.predict_batch(theta)
+        best = min(best, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        model.observe(fine)
+        chain = min(chain, time.perf_counter() - t0)
+    share = chain * (3 if model.extrapolate else 1) / best  # observe runs twice (r and 2r)
+    return best / batch * 1e6, min(share, 1.0)
+
+
+def records_table(repeat: int) -> None:
+    """Print the cost of record models at the recommended settings (see the module doc)."""
+    print()
+    print(f"{'record model':<46}{'batch':>6}{'us/eval':>11}{'x paper':>9}{'chain':>7}")
+    for case, layout, cutoff, n, r, ext in RECORD_SETTINGS:
+        paper = vehid.paper_case(case).scenario
+        if layout is not None:
+            paper = paper.replace(stations=vehid.cases.STATION_LAYOUTS[layout])
+        model = _record_model(case, layout, cutoff, n, r, ext)
+        label = (f"Case {case}, {cutoff:g} Hz: {n} modes, {r}/sample"
+                 + (", Richardson" if ext else ""))
+        for batch in (1, 30):
+            us, share = _record_us(model, batch, max(1, repeat // 2))
+            base = _per_eval_us(paper, batch, repeat)
+            print(f"{label:<46}{batch:>6}{us:>11.0f}{us / base:>8.0f}x{100 * share:>6.0f}%")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--no-records", action="store_true",
+                        help="skip the table of record models at recommended settings")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
@@ -83,6 +147,8 @@ def main() -> None:
         for batch in (1, 30, 1000):
             us = _per_eval_us(sc, batch, args.repeat)
             print(f"{label:<34}{batch:>7}{us:>12.2f}{ref:>15.0f}{ref / us:>10.0f}x")
+    if not args.no_records:
+        records_table(args.repeat)
 
 
 if __name__ == "__main__":
