@@ -188,3 +188,13 @@ def test_config_settings_build_the_record_model(tmp_path: Path) -> None:
     assert model.simulation.n_modes == 12 and model.extrapolate
     assert model.steps_per_sample == 12  # ceil((1/90) / 0.001)
     assert model.h <= 0.001 and cfg.filter is not None and cfg.filter.cutoff_hz == 10.0
+
+
+def test_auto_settings_meet_their_tolerance(tmp_path: Path) -> None:
+    path = _config(tmp_path, "case1_identify.toml", "auto.toml", "t_enter = 0.25\n",
+                   "auto = true\ntolerance = 0.02\n")
+    cfg = load_config(path)
+    model = cfg.record_model(vehid.measurement.Sampling(rate_hz=60.0, n_samples=460))
+    theta = 0.5 * (cfg.space.lower + cfg.space.upper)  # type: ignore[union-attr]
+    est = vehid.convergence.estimate_error(model, theta)
+    assert est.relative_error <= 0.02 and model.steps_per_sample >= 2

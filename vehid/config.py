@@ -216,8 +216,11 @@ class LoadedConfig:
         The model step follows ``[model]`` (or ``n_steps`` of ``[measurement]``: a step no
         longer than T / n_steps), aligned with the record's samples.
         """
+        theta = None
+        if self.space is not None:  # auto judges at the centre of the search bounds
+            theta = 0.5 * (self.space.lower + self.space.upper)
         try:
-            return self.model.build(self.scenario, self.chain(sampling))
+            return self.model.build(self.scenario, self.chain(sampling), theta)
         except ValueError as exc:
             raise ConfigError(self.path, "[model]", str(exc)) from exc
 

@@ -111,13 +111,19 @@ class ModelSettings:
             return steps_for_dt(chain, scenario.duration / self.n_steps)
         return 1
 
-    def build(self, scenario: Scenario, chain: MeasurementChain) -> RecordModel:
-        """The record model of ``scenario`` seen through ``chain`` with these settings."""
+    def build(
+        self, scenario: Scenario, chain: MeasurementChain, theta: Any = None
+    ) -> RecordModel:
+        """The record model of ``scenario`` seen through ``chain`` with these settings.
+
+        ``theta`` (shape (4 N,)) is where ``auto`` judges the error; default the scenario's
+        vehicles.
+        """
         if self.auto:
             from .convergence import choose_settings
 
             return choose_settings(
-                RecordModel(self._modes(scenario), chain), tolerance=self.tolerance
+                RecordModel(self._modes(scenario), chain), theta, tolerance=self.tolerance
             ).model
         return RecordModel(
             self._modes(scenario),
