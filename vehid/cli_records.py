@@ -27,31 +27,26 @@ __all__ = [
 ]
 
 
+def _number_arg(text: str, *, positive: bool, below_one: bool = False) -> float:
+    """An argparse value: a finite number > 0 (or >= 0), optionally < 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    low_ok = value > 0.0 if positive else value >= 0.0
+    if not math.isfinite(value) or not low_ok or (below_one and not value < 1.0):
+        want = ("in (0, 1)" if below_one else
+                "a finite number > 0" if positive else "a finite number >= 0")
+        raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}")
+    return value
+
+
 def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value < 0.0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return value
+    return _number_arg(text, positive=True)
 
 
 def _fraction(text: str) -> float:
-    value = _positive_float(text)
-    if not value < 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
-    return value
+    return _number_arg(text, positive=True, below_one=True)
 
 
 # ---------------------------------------------------------------------- record grids

@@ -217,12 +217,13 @@ def read_record(
 
 
 def select_stations(
-    want: Sequence[float], stations: Sequence[float], acceleration: Any, source: str = "record"
+    want: Sequence[float], stations: Sequence[float], acceleration: Any,
+    source: str | None = None,
 ) -> NDArray[np.float64]:
     """Rows of ``acceleration`` (shape (Q', K), one per entry of ``stations``) for ``want``.
 
-    Stations match within :data:`STATION_ATOL` m; a missing one is a MeasurementError naming
-    ``source``.
+    Stations match within :data:`STATION_ATOL` m; a missing one is a MeasurementError (its
+    message starts with ``source``, when given).
     """
     acc = as_finite_array("acceleration", acceleration, ndim=2)
     index = []
@@ -234,10 +235,11 @@ def select_stations(
         else:
             missing.append(x)
     if missing:
+        head = "" if source is None else f"{source}: "
         raise MeasurementError(
-            f"{source}: no column for station(s) "
+            f"{head}the measurements have no column for station(s) "
             + ", ".join(f"{x!r}" for x in missing)
-            + " m; its station columns are "
+            + " m; their station columns are "
             + ", ".join(f"{float(x)!r}" for x in stations)
         )
     return np.ascontiguousarray(acc[index])
@@ -414,22 +416,7 @@ def _match(
             f"(point {k}: {tt[k]:.9g} s vs {ref[k]:.9g} s; tolerance {rtol:g}·dt); check speed, "
             "spacing, acceleration and the bridge length"
         )
-    index = []
-    missing = []
-    for x in map(float, scenario.stations):
-        hits = [j for j, s in enumerate(st) if abs(s - x) <= STATION_ATOL]
-        if hits:
-            index.append(hits[0])
-        else:
-            missing.append(x)
-    if missing:
-        raise MeasurementError(
-            "the measurements have no column for station(s) "
-            + ", ".join(f"{x!r}" for x in missing)
-            + " m; their station columns are "
-            + ", ".join(f"{x!r}" for x in st)
-        )
-    out = np.ascontiguousarray(acc[index])
+    out = select_stations(scenario.stations, st, acc)
     for x, row in zip(scenario.stations, out, strict=True):
         if np.all(row == row[0]):
             raise MeasurementError(
