@@ -138,3 +138,26 @@ def test_cli_identify_runs_every_strategy(name, problem, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["strategy"] == name and out["names"] == space.names and out["nfev"] > 0
     assert space.contains(np.array(out["x"]))
+
+
+@pytest.fixture(scope="module")
+def record_problem():
+    """Case 1 seen as a 40 Hz record from 0.2 s before entry, two model steps per sample."""
+    from vehid.measurement import MeasurementChain, Sampling
+
+    case = vehid.paper_case(1)
+    truth = case.scenario.theta()
+    chain = MeasurementChain(Sampling(40.0, 300), t_enter=0.2)
+    model = vehid.RecordModel(case.scenario, chain, 2)
+    measured = model.predict_batch(truth[None])[0]
+    return model, measured, ParameterSpace(truth * 0.6, truth * 1.7)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_contract_on_a_record_model(name, record_problem):
+    # Every strategy works on a record on its own clock, counted by the same Objective.
+    model, measured, space = record_problem
+    obj = Objective(model, measured, space)
+    res = vehid.get_strategy(name, **FAST[name]).identify(obj, rng=5)
+    assert res.x.shape == (4,) and np.all(np.isfinite(res.x)) and space.contains(res.x)
+    assert res.nfev == obj.nfev and res.nfev > 0
