@@ -220,6 +220,10 @@ class ResultStore:
         } <= self._columns("studies"):
             raise StoreError(f"results database {name} has 'meta' / 'studies' tables that are "
                              "not vehid's")
+        damage = _short_file(self.path) or " ".join(
+            str(self._con.execute("PRAGMA quick_check(1)").fetchone()[0]).split())
+        if damage != "ok":
+            raise StoreError(f"results database {name} is damaged (truncated or corrupt: {damage})")
         version = self._con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
         if version is None or str(version[0]) != str(SCHEMA_VERSION):
             raise StoreError(
@@ -469,6 +473,28 @@ class ResultStore:
 
     def __exit__(self, *args: Any) -> None:
         self.close()
+
+
+def _short_file(path: Path) -> str:
+    """Why the file is shorter than its SQLite header says ('' if it is not): a truncated tail
+    of unused page space that SQLite itself reads without complaint. Not checked while the WAL
+    file holds frames: a writer's checkpoint may be extending the file."""
+    wal = path.with_name(path.name + "-wal")
+    if wal.exists() and wal.stat().st_size > 0:
+        return ""
+    with open(path, "rb") as fh:
+        head = fh.read(100)
+    if len(head) < 100:
+        return ""
+    page = int.from_bytes(head[16:18], "big")
+    page = 65536 if page == 1 else page
+    pages = int.from_bytes(head[28:32], "big")
+    if head[24:28] != head[92:96] or pages == 0:  # the header's size is not maintained
+        return ""
+    size = path.stat().st_size
+    if size < pages * page:
+        return f"the file has {size} bytes, its header says {pages} pages of {page} bytes"
+    return ""
 
 
 def _connect_readonly(path: Path) -> sqlite3.Connection:

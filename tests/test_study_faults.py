@@ -294,3 +294,29 @@ def test_a_dask_study_without_workers_says_so_and_stops(tmp_path):
                       progress=False, worker_timeout=1.0)
         assert time.monotonic() - t0 < 30
     assert _rows(tmp_path / "r.db") == []
+
+
+# ------------------------------------------------------------------ a damaged database
+@pytest.mark.parametrize("cut", [1, 1000])
+def test_a_database_with_a_truncated_tail_is_refused(tmp_path, cut, capsys):
+    """A copy cut short is damaged even where SQLite reads it (the lost tail held unused page
+    space, found by the fuzz suite): the report refuses it in one line, writing nothing."""
+    from vehid.cli import main
+    from vehid.experiments.store import ResultStore
+
+    spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.0,))
+    db = tmp_path / "r.db"
+    run_study(spec, db_path=db, workers=1, progress=False)
+    data = db.read_bytes()
+    bad = tmp_path / "cut.db"
+    bad.write_bytes(data[: len(data) - cut])
+    with pytest.raises(ValueError, match=r"cut\.db' is damaged \(truncated or corrupt"):
+        ResultStore(bad, readonly=True)
+    capsys.readouterr()
+    assert main(["report", str(bad), "--out", str(tmp_path / "rep"), "--no-figures",
+                 "--no-crlb"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is damaged" in err, err
+    assert not (tmp_path / "rep").exists() and bad.read_bytes() == data[: len(data) - cut]
+    with ResultStore(db, readonly=True) as store:  # the whole file still reads
+        assert store.count() == 2
