@@ -37,6 +37,7 @@ import tempfile
 import time
 import tomllib
 import traceback
+import typing
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -541,7 +542,10 @@ def spec_probe(rng: random.Random, inputs: Inputs) -> Probe:
                  files={"s.toml": text}, outputs=["out.db"], expect=expect)
 
 
-def _bad_option_values(default: Any) -> list[str]:
+def _bad_option_values(default: Any, annotation: str = "") -> list[str]:
+    """Values no option of this default (and type annotation) accepts."""
+    if isinstance(default, str) and "float" in annotation:  # e.g. x_scale: "jac" or a number
+        return ["-1", "nan", "true", "zz_not_a_choice"]
     if isinstance(default, bool):
         return ["5", "abc", "1.5", "nan"]
     if isinstance(default, int):
@@ -569,7 +573,8 @@ def option_probe(rng: random.Random, inputs: Inputs) -> Probe:
         value = rng.choice(["1", "abc", "0.5"])
     else:
         key = rng.choice(sorted(options))
-        value = rng.choice(_bad_option_values(options[key]))
+        annotation = str(typing.get_type_hints(strategy_class(name)).get(key, ""))
+        value = rng.choice(_bad_option_values(options[key], annotation))
     if key == "population" and name.startswith("nlopt_") and rng.random() < 0.3:
         value = rng.choice(["0", "-1", "2000000"] + (["2", "4"] if name == "nlopt_crs2_lm"
                                                       else []))

@@ -290,3 +290,20 @@ def test_absolute_sigma_that_overflows_is_refused(case1):
             vehid.crlb(case1.scenario, sigma=sigma)
     res = vehid.crlb(case1.scenario, noise_level=10.0)  # the maximum still works
     assert np.isfinite(res.relative_std).all()
+
+
+@pytest.mark.parametrize("E", [1e3, 3e10, 1e20])
+def test_modes_prints_soft_and_stiff_frequencies_to_seven_digits(tmp_path, capsys, E):
+    """`vehid modes` printed %f: a soft bridge showed 0.000000 Hz (or 2 significant digits)."""
+    from vehid.cli import main
+
+    path = _toml(tmp_path, _good().replace("E = 30e9", f"E = {E!r}"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", vehid.PlausibilityWarning)  # 1e3 and 1e20 Pa
+        code = main(["modes", str(path)])
+        expected = vehid.modal_frequencies(load_scenario(path).bridge, 3)
+    out = capsys.readouterr().out.splitlines()
+    assert code == 0 and out[0] == "mode  frequency (Hz)"
+    printed = [float(line.split()[1]) for line in out[1:]]
+    np.testing.assert_allclose(printed, expected, rtol=5e-7)
+    assert all(len(line.split()[1].replace(".", "").lstrip("0")) >= 6 for line in out[1:])

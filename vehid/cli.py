@@ -201,7 +201,7 @@ def _modes_run(args: argparse.Namespace) -> int:
     freqs = modal_frequencies(scenario.bridge, n)
     print("mode  frequency (Hz)")
     for i, f in enumerate(freqs, start=1):
-        print(f"{i:4d}  {f:.6f}")
+        print(f"{i:4d}  {float(f):.7g}")  # 7 significant digits, soft or stiff
     return 0
 
 
