@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int
 from vehid.scenario import Scenario
-from vehid.solver import Geometry
+from vehid.solver import RESPONSE_BOUND_FACTOR, Geometry
 
 __all__ = ["CoupledStateSpace"]
 
@@ -220,7 +220,8 @@ class CoupledStateSpace:
         -------
         ndarray, same shape
             States at :math:`t_k`; the log parameters are copied unchanged. Non-finite values
-            are propagated, not raised (the filters detect divergence themselves).
+            are propagated, not raised (the filters check every state with
+            :meth:`state_problem`).
         """
         arr, single = self._check_states(states)
         k = self._check_k(k)
@@ -271,6 +272,44 @@ class CoupledStateSpace:
         out[:, 3 * n + 2 * N : 3 * n + 3 * N] = a2
         out[:, self.params] = s[:, self.params]
         return out
+
+    def state_problem(self, state: Any) -> str:
+        """Why a filter state is not a response of the model ('' when it is plausible).
+
+        The Kalman filters step the model themselves, so the sanity bound of
+        :func:`vehid.simulate_batch` (:class:`vehid.NonFiniteResponse`) is applied here to the
+        filter's state after every step: its Newmark part and parameters must be finite, and
+        its station accelerations within :data:`vehid.solver.RESPONSE_BOUND_FACTOR` times the
+        load scale of the state's own vehicles (``Geometry.accel_scale`` times their weight).
+
+        Parameters
+        ----------
+        state : array_like, shape (n_state,)
+            An augmented state (dynamic part and log parameters).
+
+        Returns
+        -------
+        str
+            One line naming the problem, or ``""``.
+        """
+        s = np.asarray(state, dtype=np.float64)
+        if s.shape != (self.n_state,):
+            return f"state has shape {s.shape}, expected ({self.n_state},)"
+        if not np.all(np.isfinite(s[self.dynamic])):
+            return "non-finite state estimate"
+        with np.errstate(over="ignore", invalid="ignore"):
+            theta = np.exp(s[self.params]).reshape(self.n_vehicles, 4)
+            weight = float(theta[:, :2].sum()) * self.geometry.gravity
+        if not np.all(np.isfinite(theta)) or not np.isfinite(weight):
+            return "vehicle parameters of the state overflow"
+        limit = RESPONSE_BOUND_FACTOR * self.geometry.accel_scale * weight
+        peak = float(np.max(np.abs(self.H @ s), initial=0.0))
+        if not peak <= limit:
+            return (
+                f"station acceleration of the state is {peak:.3g} m/s², above the sanity bound "
+                f"{limit:.3g} m/s² ({RESPONSE_BOUND_FACTOR:g} × its load scale)"
+            )
+        return ""
 
     def measure(self, states: Any, k: int | None = None) -> Array:
         """Station accelerations of a batch of states at :math:`t_k`, m/s².

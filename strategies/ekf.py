@@ -352,7 +352,7 @@ class KalmanIdentifier(Strategy):
             try:
                 with np.errstate(all="ignore"):
                     evals += self._filter_step(filt, ss, k, measured[:, i] if i >= 0 else None)
-                _check_filter(filt, par)
+                _check_filter(filt, par, ss)
             except (FilterFailure, np.linalg.LinAlgError, ValueError) as exc:
                 failure = f"filter diverged at t_{k} (t = {ss.geometry.t[k]:.3f} s): {exc}"
                 break
@@ -549,10 +549,22 @@ def _pass_record(
     }
 
 
-def _check_filter(filt: Any, par: slice) -> None:
-    """Raise FilterFailure if the filter state is non-finite or its covariance is broken."""
+def _check_prediction(filt: Any, ss: CoupledStateSpace) -> None:
+    """Raise FilterFailure if the model's one-step prediction is not finite or absurdly large
+    (before the update can pull it back towards the record)."""
+    problem = ss.state_problem(filt.x)
+    if problem:
+        raise FilterFailure(f"the model's prediction: {problem}")
+
+
+def _check_filter(filt: Any, par: slice, ss: CoupledStateSpace) -> None:
+    """Raise FilterFailure if the filter state is non-finite or absurdly large (the sanity
+    bound of :meth:`CoupledStateSpace.state_problem`) or its covariance is broken."""
     if not np.all(np.isfinite(filt.x)):
         raise FilterFailure("non-finite state estimate")
+    problem = ss.state_problem(filt.x)
+    if problem:
+        raise FilterFailure(problem)
     if not np.all(np.isfinite(filt.P)):
         raise FilterFailure("non-finite covariance")
     try:
@@ -592,6 +604,7 @@ class ExtendedKalmanFilter(KalmanIdentifier):
         steps[ss.params] = self.fd_step
         fx, F = finite_difference_jacobian(lambda X: ss.step(X, k), filt.x, steps)
         filt.predict(fx=lambda _x: fx, F=F)
+        _check_prediction(filt, ss)
         if z is not None:
             H = ss.H
             filt.update(z, lambda _x: H, lambda x: H @ x)

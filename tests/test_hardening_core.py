@@ -307,3 +307,33 @@ def test_modes_prints_soft_and_stiff_frequencies_to_seven_digits(tmp_path, capsy
     printed = [float(line.split()[1]) for line in out[1:]]
     np.testing.assert_allclose(printed, expected, rtol=5e-7)
     assert all(len(line.split()[1].replace(".", "").lstrip("0")) >= 6 for line in out[1:])
+
+
+# ------------------------------------------------------------------ Kalman filters' own march
+@pytest.mark.parametrize("strategy", ["ekf", "ukf"])
+@pytest.mark.parametrize(("blowup", "words"), [
+    (1e12, "station acceleration of the state is"),  # finite but absurd: before the fix the
+    (np.nan, "non-finite state estimate"),  # filter went on and reported other symptoms
+])
+def test_kalman_filter_state_out_of_bounds_is_a_divergence(case1, monkeypatch, strategy,
+                                                           blowup, words):
+    """The filters step the model themselves (outside vehid.simulate_batch's sanity bound): a
+    state that stops being a response of the model ends the pass as a divergence."""
+    from vehid.strategies._statespace import CoupledStateSpace
+
+    sc = case1.scenario.replace(n_steps=60)
+    objective = vehid.Objective(sc, vehid.simulate(sc).acceleration)
+    step = CoupledStateSpace._step
+
+    def unstable(self, s, k):  # a numerical blow-up of the march at t_20
+        out = step(self, s, k)
+        if k == 20:
+            out[:, : self.n_dynamic] *= blowup
+        return out
+
+    monkeypatch.setattr(CoupledStateSpace, "_step", unstable)
+    result = vehid.identify(objective, strategy=strategy, rng=0, n_passes=2)
+    assert not result.success
+    assert "pass 1: filter diverged at t_20" in result.message and words in result.message, (
+        result.message)
+    assert "\n" not in result.message and "np.float64" not in result.message
