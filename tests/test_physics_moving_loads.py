@@ -91,6 +91,7 @@ def test_fryba_series_reduces_to_static_midspan_deflection() -> None:
 
 
 @pytest.mark.parametrize("speed", [17.0, 40.0])
+@pytest.mark.filterwarnings("ignore::vehid.PlausibilityWarning")  # sc.replace repeats it
 def test_moving_force_matches_fryba(speed: float) -> None:
     # vehid with 5 modes (exact sines on one span) against the 5-term series. The remaining
     # difference is Newmark's O(h²) error on the free-vibration terms: measured max |Δy| /
@@ -98,14 +99,16 @@ def test_moving_force_matches_fryba(speed: float) -> None:
     # 40 m/s; it falls to ~0.35-0.4 of that at 4000 steps. Tolerance 2e-3 of the peak.
     veh = _moving_force_vehicle()
     stations = (SPAN / 2, SPAN / 4)
-    sc = vehid.Scenario(
-        bridge=_simple_span(),
-        vehicles=(veh,),
-        speed=speed,
-        stations=stations,
-        n_modes=5,
-        n_steps=2000,
-    )
+    # the moving-force stand-in (1 g wheel, 300 N/m suspension) is implausible by design
+    with pytest.warns(vehid.PlausibilityWarning, match=r"suspension frequency = 0\.0159"):
+        sc = vehid.Scenario(
+            bridge=_simple_span(),
+            vehicles=(veh,),
+            speed=speed,
+            stations=stations,
+            n_modes=5,
+            n_steps=2000,
+        )
     P = (veh.unsprung_mass + veh.sprung_mass) * sc.gravity
     errors = []
     for n_steps in (2000, 4000):
@@ -203,14 +206,16 @@ def test_stiff_suspension_approaches_moving_mass() -> None:
     # 1e12 N/m: 3.1e-3, 6.6e-4, 1.7e-4, 8.1e-5 (the last is Newmark's step error). Tolerance
     # 1e-3 at k = 1e12; the moving *force* is 12.7 % away, so the mass effect is resolved.
     m1, m2, v = 4800.0, 27_000.0, 40.0
-    sc = vehid.Scenario(
-        bridge=_simple_span(),
-        vehicles=(vehid.Vehicle(m1, m2, 0.0, 1e12),),
-        speed=v,
-        stations=(SPAN / 2,),
-        n_modes=5,
-        n_steps=4000,
-    )
+    # k = 1e12 N/m (969 Hz) is implausible by design: the limit of a rigid suspension
+    with pytest.warns(vehid.PlausibilityWarning, match="suspension frequency = 968.586 Hz"):
+        sc = vehid.Scenario(
+            bridge=_simple_span(),
+            vehicles=(vehid.Vehicle(m1, m2, 0.0, 1e12),),
+            speed=v,
+            stations=(SPAN / 2,),
+            n_modes=5,
+            n_steps=4000,
+        )
     basis = sc.basis
     q = _moving_mass_history(basis, m1 + m2, v, sc.time)
     y_mass = basis.phi([SPAN / 2], 0)[0] @ q
