@@ -4,7 +4,8 @@ Every probe is one command line on inputs that vehid must refuse — a mutated s
 (``experiments/configs/*.toml``), a mutated measurement CSV, a mutated study spec
 (``experiments/specs/smoke.toml``), a bad ``--option`` value, a bad database, a bad flag or
 output path — built from a :class:`random.Random`, so the same seed gives the same probe. The
-contract for every probe: exit code 2, exactly one line ``vehid...: error: ...`` on stderr,
+contract for every probe: exit code 2, exactly one line ``vehid...: error: ...`` on stderr
+(after any one-line ``vehid: warning: ...`` about an implausible input that preceded it),
 nothing on stdout, no traceback, no output file written and no input file changed.
 
 Probes marked ``expect="no_traceback"`` are inputs whose right answer is a policy choice
@@ -825,6 +826,9 @@ def classify(probe: Probe, outcome: Outcome, workdir: Path) -> tuple[str, str]:
     if outcome.code == 0:
         return "silent", "exit 0; stdout: " + outcome.out.strip()[:200].replace("\n", " | ")
     lines = outcome.err.splitlines()
+    warned = [ln for ln in lines[:-1] if ln.startswith("vehid: warning: ")]
+    if len(warned) == len(lines) - 1:  # one-line plausibility warnings may precede the error
+        lines = lines[-1:]
     problems = []
     if outcome.code != 2:
         problems.append(f"exit code {outcome.code}")
