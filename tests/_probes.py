@@ -4,7 +4,8 @@ Every probe is one command line on inputs that vehid must refuse — a mutated s
 (``experiments/configs/*.toml``), a mutated measurement CSV, a mutated study spec
 (``experiments/specs/smoke.toml``), a bad ``--option`` value, a bad database, a bad flag or
 output path — built from a :class:`random.Random`, so the same seed gives the same probe. The
-contract for every probe: exit code 2, exactly one line ``vehid...: error: ...`` on stderr,
+contract for every probe: exit code 2, exactly one line ``vehid...: error: ...`` on stderr
+(after any one-line ``vehid: warning: ...`` about an implausible input that preceded it),
 nothing on stdout, no traceback, no output file written and no input file changed.
 
 Probes marked ``expect="no_traceback"`` are inputs whose right answer is a policy choice
@@ -37,6 +38,7 @@ import tempfile
 import time
 import tomllib
 import traceback
+import typing
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -541,7 +543,10 @@ def spec_probe(rng: random.Random, inputs: Inputs) -> Probe:
                  files={"s.toml": text}, outputs=["out.db"], expect=expect)
 
 
-def _bad_option_values(default: Any) -> list[str]:
+def _bad_option_values(default: Any, annotation: str = "") -> list[str]:
+    """Values no option of this default (and type annotation) accepts."""
+    if isinstance(default, str) and "float" in annotation:  # e.g. x_scale: "jac" or a number
+        return ["-1", "nan", "true", "zz_not_a_choice"]
     if isinstance(default, bool):
         return ["5", "abc", "1.5", "nan"]
     if isinstance(default, int):
@@ -569,7 +574,8 @@ def option_probe(rng: random.Random, inputs: Inputs) -> Probe:
         value = rng.choice(["1", "abc", "0.5"])
     else:
         key = rng.choice(sorted(options))
-        value = rng.choice(_bad_option_values(options[key]))
+        annotation = str(typing.get_type_hints(strategy_class(name)).get(key, ""))
+        value = rng.choice(_bad_option_values(options[key], annotation))
     if key == "population" and name.startswith("nlopt_") and rng.random() < 0.3:
         value = rng.choice(["0", "-1", "2000000"] + (["2", "4"] if name == "nlopt_crs2_lm"
                                                       else []))
@@ -820,6 +826,9 @@ def classify(probe: Probe, outcome: Outcome, workdir: Path) -> tuple[str, str]:
     if outcome.code == 0:
         return "silent", "exit 0; stdout: " + outcome.out.strip()[:200].replace("\n", " | ")
     lines = outcome.err.splitlines()
+    warned = [ln for ln in lines[:-1] if ln.startswith("vehid: warning: ")]
+    if len(warned) == len(lines) - 1:  # one-line plausibility warnings may precede the error
+        lines = lines[-1:]
     problems = []
     if outcome.code != 2:
         problems.append(f"exit code {outcome.code}")

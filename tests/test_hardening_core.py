@@ -290,3 +290,50 @@ def test_absolute_sigma_that_overflows_is_refused(case1):
             vehid.crlb(case1.scenario, sigma=sigma)
     res = vehid.crlb(case1.scenario, noise_level=10.0)  # the maximum still works
     assert np.isfinite(res.relative_std).all()
+
+
+@pytest.mark.parametrize("E", [1e3, 3e10, 1e20])
+def test_modes_prints_soft_and_stiff_frequencies_to_seven_digits(tmp_path, capsys, E):
+    """`vehid modes` printed %f: a soft bridge showed 0.000000 Hz (or 2 significant digits)."""
+    from vehid.cli import main
+
+    path = _toml(tmp_path, _good().replace("E = 30e9", f"E = {E!r}"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", vehid.PlausibilityWarning)  # 1e3 and 1e20 Pa
+        code = main(["modes", str(path)])
+        expected = vehid.modal_frequencies(load_scenario(path).bridge, 3)
+    out = capsys.readouterr().out.splitlines()
+    assert code == 0 and out[0] == "mode  frequency (Hz)"
+    printed = [float(line.split()[1]) for line in out[1:]]
+    np.testing.assert_allclose(printed, expected, rtol=5e-7)
+    assert all(len(line.split()[1].replace(".", "").lstrip("0")) >= 6 for line in out[1:])
+
+
+# ------------------------------------------------------------------ Kalman filters' own march
+@pytest.mark.parametrize("strategy", ["ekf", "ukf"])
+@pytest.mark.parametrize(("blowup", "words"), [
+    (1e12, "station acceleration of the state is"),  # finite but absurd: before the fix the
+    (np.nan, "non-finite state estimate"),  # filter went on and reported other symptoms
+])
+def test_kalman_filter_state_out_of_bounds_is_a_divergence(case1, monkeypatch, strategy,
+                                                           blowup, words):
+    """The filters step the model themselves (outside vehid.simulate_batch's sanity bound): a
+    state that stops being a response of the model ends the pass as a divergence."""
+    from vehid.strategies._statespace import CoupledStateSpace
+
+    sc = case1.scenario.replace(n_steps=60)
+    objective = vehid.Objective(sc, vehid.simulate(sc).acceleration)
+    step = CoupledStateSpace._step
+
+    def unstable(self, s, k):  # a numerical blow-up of the march at t_20
+        out = step(self, s, k)
+        if k == 20:
+            out[:, : self.n_dynamic] *= blowup
+        return out
+
+    monkeypatch.setattr(CoupledStateSpace, "_step", unstable)
+    result = vehid.identify(objective, strategy=strategy, rng=0, n_passes=2)
+    assert not result.success
+    assert "pass 1: filter diverged at t_20" in result.message and words in result.message, (
+        result.message)
+    assert "\n" not in result.message and "np.float64" not in result.message
