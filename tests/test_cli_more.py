@@ -1,5 +1,6 @@
 """`vehid crlb`: the bound printed for a config, and one-line errors."""
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +84,9 @@ def test_third_party_strategy_through_entry_points(monkeypatch):
     ep = EntryPoint("plugin_lsq", "vehid.strategies.least_squares:LeastSquares",
                     registry.ENTRY_POINT_GROUP)
     monkeypatch.setattr(registry, "entry_points", lambda group: [ep] if group == ep.group else [])
+    # the group is read once per process: a fresh cache for the patched metadata, the real one back
+    fresh = functools.cache(registry._entry_points.__wrapped__)
+    monkeypatch.setattr(registry, "_entry_points", fresh)
     assert "plugin_lsq" in vehid.available_strategies()
     strat = vehid.get_strategy("plugin_lsq", n_starts=1)
     assert type(strat).__name__ == "LeastSquares"

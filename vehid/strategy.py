@@ -6,17 +6,21 @@ but measures the objective's evaluation count and the wall time around :meth:`_i
 checks the estimate, and fills the bookkeeping fields of the result. Subclasses implement only
 ``_identify(objective, rng)`` and, if needed, ``_validate()``.
 
-Built-in strategies are resolved lazily from a name -> "module:Class" table; third-party ones
-come from the entry-point group ``vehid.strategies``.
+Every strategy, built-in or third-party, is an entry point of the group ``vehid.strategies``
+(vehid's own are declared in its ``pyproject.toml``) and is imported only when asked for by
+name; :func:`register_strategy` adds one at run time without packaging.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import time
+import tomllib
 from dataclasses import dataclass
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -38,21 +42,6 @@ __all__ = [
 
 ENTRY_POINT_GROUP = "vehid.strategies"
 
-#: name -> "module:Class" of the strategies shipped with vehid.
-_BUILTIN: dict[str, str] = {
-    "multistage_ga": "vehid.strategies.multistage_ga:MultiStageGA",
-    "least_squares": "vehid.strategies.least_squares:LeastSquares",
-    "differential_evolution": "vehid.strategies.differential_evolution:DifferentialEvolution",
-    "nlopt_direct_l": "vehid.strategies.nlopt_search:NloptDirectL",
-    "nlopt_crs2_lm": "vehid.strategies.nlopt_search:NloptCRS2LM",
-    "nlopt_isres": "vehid.strategies.nlopt_search:NloptISRES",
-    "nlopt_esch": "vehid.strategies.nlopt_search:NloptESCH",
-    "nlopt_mlsl": "vehid.strategies.nlopt_search:NloptMLSL",
-    "mcmc_emcee": "vehid.strategies.mcmc_emcee:EmceeMCMC",
-    "pygad_ga": "vehid.strategies.pygad_ga:PygadGA",
-    "ekf": "vehid.strategies.ekf:ExtendedKalmanFilter",
-    "ukf": "vehid.strategies.ukf:UnscentedKalmanFilter",
-}
 _REGISTERED: dict[str, type[Strategy] | str] = {}
 
 
@@ -145,26 +134,45 @@ def register_strategy(name: str, target: type[Strategy] | str) -> None:
             "target must be a subclass of vehid.Strategy or a 'module:Class' string, got "
             f"{show(target)} ({type(target).__name__})"
         )
-    if name in _BUILTIN or name in _REGISTERED:
+    if name in _entry_points() or name in _REGISTERED:
         raise ValueError(f"a strategy named {show(name)} is already registered")
     _REGISTERED[name] = target
 
 
 def unregister_strategy(name: str) -> None:
-    """Remove a strategy added with :func:`register_strategy` (built-ins cannot be removed)."""
+    """Remove a strategy added with :func:`register_strategy` (entry points cannot be removed)."""
     if name not in _REGISTERED:
         raise ValueError(f"no strategy named {show(name)} was registered with register_strategy")
     del _REGISTERED[name]
 
 
-def _entry_points() -> dict[str, Any]:
-    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+@functools.cache
+def _entry_points() -> dict[str, EntryPoint]:
+    """name -> entry point of the group, read once per process from the installed metadata
+    (the first distribution to declare a name keeps it)."""
+    out: dict[str, EntryPoint] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        out.setdefault(ep.name, ep)
+    return out
+
+
+def _declared_in_source() -> set[str]:
+    """Strategy names vehid's source tree declares in its ``pyproject.toml`` (empty when vehid
+    runs from an installed wheel, which has no ``pyproject.toml`` beside the package)."""
+    pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
+    try:
+        project = tomllib.loads(pyproject.read_text(encoding="utf-8")).get("project", {})
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return set()
+    if project.get("name") != "vehid":
+        return set()
+    return set(project.get("entry-points", {}).get(ENTRY_POINT_GROUP, {}))
 
 
 def available_strategies() -> list[str]:
-    """Names of every strategy: built-in, registered and from entry points, sorted."""
-    names = set(_BUILTIN) | set(_REGISTERED) | set(_entry_points())
-    return sorted(names)
+    """Names of every strategy: from entry points (vehid's own and third-party) and
+    registered with :func:`register_strategy`, sorted."""
+    return sorted(set(_REGISTERED) | set(_entry_points()))
 
 
 def _load(target: str) -> type[Strategy]:
@@ -173,17 +181,41 @@ def _load(target: str) -> type[Strategy]:
 
 
 def strategy_class(name: str) -> type[Strategy]:
-    """The class registered under ``name``; ValueError listing the names if unknown."""
-    if name in _BUILTIN:
-        return _load(_BUILTIN[name])
+    """The class registered under ``name``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, listing the available ones; for a strategy vehid's source
+        declares but the installed metadata lacks (installed before the strategy was added),
+        saying to reinstall.
+    """
     if name in _REGISTERED:
         target = _REGISTERED[name]
         return _load(target) if isinstance(target, str) else target
     eps = _entry_points()
     if name in eps:
-        return eps[name].load()
+        cls = eps[name].load()
+        if not (isinstance(cls, type) and issubclass(cls, Strategy)):
+            raise ValueError(
+                f"entry point {show(name)} of group {ENTRY_POINT_GROUP!r} ({eps[name].value}) "
+                f"is not a vehid.Strategy subclass but {show(cls)}"
+            )
+        return cls
+    missing = _declared_in_source() - set(eps)
+    if name in missing:
+        raise ValueError(
+            f"strategy {show(name)} ships with vehid but is missing from the installed package "
+            "metadata (installed before it was added): reinstall vehid (pip install -e .)"
+        )
+    stale = (
+        f" ({len(missing)} of vehid's own strategies are missing from the installed metadata: "
+        "reinstall vehid (pip install -e .))"
+        if missing
+        else ""
+    )
     raise ValueError(
-        f"unknown strategy {show(name)}; available: {', '.join(available_strategies())}"
+        f"unknown strategy {show(name)}; available: {', '.join(available_strategies())}{stale}"
     )
 
 
