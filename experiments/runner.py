@@ -255,65 +255,23 @@ def _load_class(target: str, name: str) -> type[vehid.Strategy]:
     return obj
 
 
-def _finite_list(values: Any) -> list[float] | None:
-    arr = np.asarray(values, dtype=np.float64).ravel()
-    return [float(v) for v in arr] if np.all(np.isfinite(arr)) else None
-
-
 def result_interval(
     result: IdentificationResult, level: float = INTERVAL_LEVEL
 ) -> tuple[list[float], list[float], str] | None:
-    """The ``level`` uncertainty interval of every parameter a result provides, if any.
-
-    Looks, in order, for ``extras["credible_interval_90"]`` (shape (p, 2), MCMC; only for
-    ``level`` 0.9), a posterior sample ``extras["chain"]`` (shape (n, p); central quantiles),
-    ``extras["standard_errors"]`` (shape (p,)) or ``extras["covariance"]`` (shape (p, p)); the
-    last two give the normal interval ``x ± z σ`` (least squares, Kalman filters).
+    """A result's ``level`` uncertainty interval as a row stores it (``result.interval``).
 
     Returns
     -------
     (lower, upper, source) or None
-        Bounds as lists of p floats (SI units) and the extras key used; None when the result
-        has no (finite) uncertainty.
+        Bounds as lists of p floats (SI units) and ``result.interval_source``
+        (``"samples"`` or ``"covariance"``); None when the result has no finite uncertainty.
     """
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
-    from scipy.stats import norm
-
-    ex = result.extras
-    p = np.asarray(result.x).size
-    ci = ex.get("credible_interval_90")
-    if ci is not None and math.isclose(level, 0.9):
-        arr = np.asarray(ci, dtype=np.float64)
-        if arr.shape == (p, 2):
-            lo, hi = _finite_list(arr[:, 0]), _finite_list(arr[:, 1])
-            if lo is not None and hi is not None:
-                return lo, hi, "credible_interval_90"
-    chain = ex.get("chain")
-    if chain is not None:
-        arr = np.asarray(chain, dtype=np.float64)
-        if arr.ndim >= 2 and arr.shape[-1] == p:
-            flat = arr.reshape(-1, p)
-            q = np.quantile(flat, [0.5 - level / 2, 0.5 + level / 2], axis=0)
-            lo, hi = _finite_list(q[0]), _finite_list(q[1])
-            if lo is not None and hi is not None:
-                return lo, hi, "chain"
-    z = float(norm.ppf(0.5 + level / 2))
-    for key in ("standard_errors", "covariance"):
-        if key not in ex:
-            continue
-        arr = np.asarray(ex[key], dtype=np.float64)
-        if key == "covariance":
-            if arr.shape != (p, p):
-                continue
-            arr = np.sqrt(np.diag(arr))
-        if arr.shape != (p,):
-            continue
-        x = np.asarray(result.x, dtype=np.float64)
-        lo, hi = _finite_list(x - z * arr), _finite_list(x + z * arr)
-        if lo is not None and hi is not None:
-            return lo, hi, key
-    return None
+    bounds = result.interval(level)
+    if bounds is None:
+        return None
+    source = result.interval_source
+    assert source is not None
+    return [float(v) for v in bounds[0]], [float(v) for v in bounds[1]], source
 
 
 def downsample_trace(trace: Any, max_points: int) -> list[list[float]]:

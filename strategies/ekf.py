@@ -199,8 +199,9 @@ class KalmanIdentifier(Strategy):
     """Shared options and driver of the Kalman-filter strategies (not registered itself).
 
     The filters are deterministic: ``rng`` is ignored. ``nit`` counts completed passes; the
-    result's ``extras`` hold ``covariance`` (physical units, delta method), ``covariance_log``,
-    ``std``, ``filter_covariance_log`` (the filter's own last posterior, prior included),
+    result's ``covariance`` is the data-only covariance in physical units (delta method; NaN
+    when undefined); its ``extras`` hold ``covariance_log``, ``filter_covariance_log`` (the
+    filter's own last posterior, prior included),
     ``parameter_trace`` (passes, n_steps + 1, 4 N; physical), ``log_std_trace``, ``nis``
     (passes, n_steps + 1), ``mean_nis`` (last pass, per station), ``sigma``,
     ``initial_theta``, ``initial_log_std``, ``n_step_evaluations``, ``time`` and
@@ -473,9 +474,7 @@ class KalmanIdentifier(Strategy):
                 pass
         extras: dict[str, Any] = {
             "optimum_distance": distance,
-            "covariance": cov,
             "covariance_log": cov_log,
-            "std": np.sqrt(np.diag(cov)),
             "filter_covariance_log": passes[-1].P if passes else np.diag(std0**2),
             "parameter_trace": _exp(np.array([o.ell_trace for o in passes]))
             if passes
@@ -517,6 +516,7 @@ class KalmanIdentifier(Strategy):
             success=not issues,
             message=message,
             nit=len(passes),
+            covariance=cov,
             extras=extras,
         )
 

@@ -126,8 +126,9 @@ class _Problem:
 
 def _covariance(
     jac_z: Array, dtheta_dz: Array, sse: float, n_data: int, rank_rtol: float
-) -> dict[str, Any]:
-    """Linearised covariance ``s² (JᵀJ)⁻¹`` in physical units and its summaries."""
+) -> tuple[Array, dict[str, Any]]:
+    """Linearised covariance ``s² (JᵀJ)⁻¹`` in physical units, shape (p, p) (NaN when the
+    Jacobian is rank-deficient), and its summaries."""
     p = jac_z.shape[1]
     norms = np.linalg.norm(jac_z, axis=0)
     safe = np.where(norms > 0.0, norms, 1.0)
@@ -145,9 +146,7 @@ def _covariance(
     se = np.sqrt(np.diag(cov))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
-    return {
-        "covariance": cov,
-        "standard_errors": se,
+    return cov, {
         "correlation": corr,
         "sigma2": s2,
         "sigma": float(np.sqrt(s2)) if np.isfinite(s2) else float("nan"),
@@ -199,9 +198,11 @@ class LeastSquares(Strategy):
     Notes
     -----
     ``nit`` is the total number of Jacobian evaluations (≈ accepted trust-region steps) over
-    all starts. ``extras`` holds ``covariance``, ``standard_errors``, ``correlation`` (physical
-    units, theta order), ``sigma2`` and ``sigma`` (noise estimate, (m/s²)² and m/s), ``dof``,
-    ``jacobian`` (dr/dθ at the estimate, shape (m, p)), ``jacobian_rank``,
+    all starts. The result's ``covariance`` is ``s² (JᵀJ)⁻¹`` (physical units, theta order;
+    NaN when rank-deficient), so ``standard_errors()`` and ``interval(level)`` give the
+    linearised confidence intervals. ``extras`` holds ``correlation``, ``sigma2`` and
+    ``sigma`` (noise estimate, (m/s²)² and m/s), ``dof``, ``jacobian`` (dr/dθ at the
+    estimate, shape (m, p)), ``jacobian_rank``,
     ``singular_value_ratio``, ``active_bounds`` (names of parameters on a bound), ``starts``
     (per start: ``x0``, ``x``, ``sse``, ``status``, ``message``, ``nfev`` as counted by the
     Objective), ``n_best`` (starts within 1e-3 in scaled coordinates of the best) and
@@ -301,7 +302,7 @@ class LeastSquares(Strategy):
             int(np.max(np.abs(np.clip(s.x, 0.0, 1.0) - z_best)) <= _SAME_MINIMUM) for s in solutions
         )
         theta = scaling.to_theta(z_best)
-        stats = _covariance(
+        cov, stats = _covariance(
             np.asarray(best.jac),
             scaling.dtheta_dz(z_best),
             float(sses[ib]),
@@ -335,5 +336,6 @@ class LeastSquares(Strategy):
             success=success,
             message=message,
             nit=int(sum(int(s.njev or 0) for s in solutions)),
+            covariance=cov,
             extras=extras,
         )

@@ -251,6 +251,11 @@ def _log_probability(objective: Objective, coords: _Coordinates) -> Any:
 class EmceeMCMC(Strategy):
     """Posterior sampling with emcee's affine-invariant ensemble sampler.
 
+    The result's ``samples`` are the pooled post-burn-in draws in physical units, shape
+    (ensembles × kept steps × walkers, p), so ``interval(level)`` is the central credible
+    interval; ``extras`` hold the posterior summaries (``posterior_mean``, ``_median``,
+    ``_std``, ``map``) and the sampler diagnostics (``rhat``, ``ess``, ``autocorr_time``, ...).
+
     Parameters
     ----------
     sigma : float or None
@@ -461,12 +466,10 @@ class EmceeMCMC(Strategy):
                 f"(< {_AUTOCORR_TOL:.0f}): run longer to trust ESS"
             )
         extras: dict[str, Any] = {
-            "chain": chain,
             "log_prob": flat_logp,
             "posterior_mean": mean,
             "posterior_median": median,
             "posterior_std": chain.std(axis=0, ddof=1),
-            "credible_interval_90": np.percentile(chain, [5.0, 95.0], axis=0).T,
             "map": x_map,
             "acceptance_fraction": accept,
             "autocorr_time": tau,
@@ -502,6 +505,7 @@ class EmceeMCMC(Strategy):
             message=message,
             nit=self.n_steps,
             history=history,
+            samples=chain,
             extras=extras,
         )
 

@@ -60,7 +60,7 @@ class SlowRandomSearch(vehid.Strategy):
         i = int(np.argmin(cost))
         return IdentificationResult(
             x=pts[i], fun=float(cost[i]), success=True, message="best random candidate", nit=1,
-            extras={"standard_errors": 0.1 * space.width},
+            covariance=np.diag((0.1 * space.width) ** 2),
         )
 
 

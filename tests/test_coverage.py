@@ -103,12 +103,12 @@ def study() -> Study:
         measured = vehid.add_noise(clean, LEVEL, np.random.default_rng(noise_seeds[i]))
         objective = vehid.Objective(scenario, measured, space)
         res = mcmc.identify(objective, rng=np.random.default_rng(sampler_seeds[i]))
-        ci = res.extras["credible_interval_90"]
-        mc_lo.append(ci[:, 0])
-        mc_hi.append(ci[:, 1])
+        lo, hi = res.interval(NOMINAL)
+        mc_lo.append(lo)
+        mc_hi.append(hi)
         mc_ok.append(res.success)
         fit = ls.identify(objective, rng=np.random.default_rng(sampler_seeds[i]))
-        se = fit.extras["standard_errors"]
+        se = fit.standard_errors()
         ls_lo.append(fit.x - z * se)
         ls_hi.append(fit.x + z * se)
         ls_ok.append(fit.success)

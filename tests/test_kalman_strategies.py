@@ -68,7 +68,7 @@ def test_noise_free_case1_accuracy_covariance_and_cost(case1, cls, tol_percent, 
     J, _ = _jacobian_log(sc, truth)
     gn_std = _sigma(clean) * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
     np.testing.assert_allclose(np.sqrt(np.diag(res.extras["covariance_log"])), gn_std, rtol=0.03)
-    np.testing.assert_allclose(res.extras["std"], gn_std * res.x, rtol=0.03)
+    np.testing.assert_allclose(res.standard_errors(), gn_std * res.x, rtol=0.03)
     ex = res.extras
     assert ex["parameter_trace"].shape == (8, sc.n_steps + 1, 4)
     assert ex["nis"].shape == (8, sc.n_steps + 1)
@@ -91,7 +91,7 @@ def test_five_percent_noise_reports_a_consistent_covariance(case1, cls):
     obj = vehid.Objective(sc, noisy)
     res = cls(x0=tuple(truth * START)).identify(obj, rng=0)
     assert res.success, res.message
-    cov = res.extras["covariance"]
+    cov = res.covariance
     assert np.all(np.isfinite(cov)) and np.all(np.linalg.eigvalsh(cov) > 0)
     std_log = np.sqrt(np.diag(res.extras["covariance_log"]))
     mle, cov_gn = _gauss_newton(sc, noisy, truth.copy())

@@ -88,7 +88,7 @@ def test_standard_errors_agree_with_monte_carlo_spread() -> None:
         res = LeastSquares(n_starts=4).identify(_objective(measured), rng=1000 + seed)
         assert res.success
         estimates.append(res.x)
-        ses.append(res.extras["standard_errors"])
+        ses.append(res.standard_errors())
         sigmas.append(res.extras["sigma"])
     spread = np.std(estimates, axis=0, ddof=1)
     ratio = np.mean(ses, axis=0) / spread
@@ -109,7 +109,7 @@ def test_covariance_is_invariant_to_log_scaling() -> None:
     log = LeastSquares(n_starts=2, scaling="log").identify(_objective(measured, space), rng=0)
     np.testing.assert_allclose(log.x, lin.x, rtol=1e-6)
     np.testing.assert_allclose(
-        log.extras["standard_errors"], lin.extras["standard_errors"], rtol=1e-3
+        log.standard_errors(), lin.standard_errors(), rtol=1e-3
     )
     corr = lin.extras["correlation"]
     np.testing.assert_allclose(np.diag(corr), 1.0, rtol=1e-12)
@@ -128,7 +128,7 @@ def test_no_excitation_gives_rank_deficient_jacobian_and_failure() -> None:
     assert not res.success
     assert "rank-deficient" in res.message
     assert res.extras["jacobian_rank"] < 4
-    assert np.all(np.isnan(res.extras["standard_errors"]))
+    assert np.all(np.isnan(res.standard_errors()))
 
 
 def test_same_seed_same_x_and_strategy_unchanged() -> None:

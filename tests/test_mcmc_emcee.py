@@ -62,7 +62,7 @@ def test_linear_gaussian_posterior_is_recovered(parametrization, init):
     strat = EmceeMCMC(sigma=1.0, parametrization=parametrization, init=init, **FAST)
     res = strat.identify(obj, rng=0)
     assert res.success, res.message
-    chain = res.extras["chain"]
+    chain = res.samples
     z = (chain.mean(axis=0) - mean) / sd
     # ESS ~ 1000 -> standard error of a mean ~ 0.03 sd. Dropping the log-Jacobian (prior
     # sum z_i) shifts every mean by about -0.14 sd: the average bound 0.06 catches it.
@@ -121,9 +121,9 @@ def test_case1_noisy_credible_intervals_contain_truth(case1_noisy):
     obj, truth, sigma = case1_noisy
     res = EmceeMCMC(sigma=sigma, **FAST).identify(obj, rng=1)
     assert res.success, res.message
-    ci = res.extras["credible_interval_90"]
-    assert ci.shape == (4, 2)
-    assert np.all(ci[:, 0] <= truth) and np.all(truth <= ci[:, 1]), (ci, truth)
+    lo, hi = res.interval(0.9)
+    assert res.interval_source == "samples" and lo.shape == hi.shape == (4,)
+    assert np.all(lo <= truth) and np.all(truth <= hi), (lo, hi, truth)
     assert np.all(res.extras["rhat"] < 1.05)
     acc = res.extras["acceptance_fraction"]
     assert acc.shape == (4, 16) and 0.2 < acc.mean() < 0.8
@@ -131,7 +131,7 @@ def test_case1_noisy_credible_intervals_contain_truth(case1_noisy):
     ratio = res.extras["posterior_std"] / _crlb_sd(obj, truth, sigma)
     assert np.all((ratio > 0.75) & (ratio < 1.33)), ratio
     assert np.all(res.errors(truth) < 5.0)
-    assert res.extras["chain"].shape == (4 * 500 * 16, 4)
+    assert res.samples.shape == (4 * 500 * 16, 4)
 
 
 def test_same_seed_same_x_and_nfev_is_the_objectives_count(case1_noisy):
@@ -145,7 +145,7 @@ def test_same_seed_same_x_and_nfev_is_the_objectives_count(case1_noisy):
     b = strat.identify(obj, rng=7)
     c = strat.identify(obj, rng=8)
     np.testing.assert_array_equal(a.x, b.x)
-    np.testing.assert_array_equal(a.extras["chain"], b.extras["chain"])
+    np.testing.assert_array_equal(a.samples, b.samples)
     assert not np.array_equal(a.x, c.x)
     assert obj.space.contains(a.x)
     assert strat == EmceeMCMC(sigma=sigma, n_walkers=10, n_steps=60, n_burn=20, n_ensembles=2)

@@ -136,19 +136,16 @@ options = {{ fail = true }}
 def test_result_interval_adapter():
     res = vehid.IdentificationResult(x=np.array([1.0, 2.0]), fun=0.0, success=True, message="")
     assert result_interval(res) is None
-    res.extras = {"standard_errors": np.array([0.1, 0.2])}
+    res.covariance = np.diag([0.1, 0.2]) ** 2
     lo, hi, src = result_interval(res)
     np.testing.assert_allclose(hi, [1.0 + 1.6448536 * 0.1, 2.0 + 1.6448536 * 0.2], rtol=1e-6)
-    assert src == "standard_errors"
-    res.extras = {"covariance": np.diag([np.nan, 1.0])}
+    assert src == "covariance" and all(type(v) is float for v in lo + hi)
+    res.covariance = np.diag([np.nan, 1.0])
     assert result_interval(res) is None
-    res.extras = {"credible_interval_90": np.array([[0.5, 1.5], [1.0, 3.0]])}
-    assert result_interval(res) == ([0.5, 1.0], [1.5, 3.0], "credible_interval_90")
-    chain = np.random.default_rng(0).normal(size=(20000, 2))
-    res.extras = {"chain": chain}
-    lo, hi, _ = result_interval(res)
-    np.testing.assert_allclose(lo, [-1.645, -1.645], atol=0.05)
-    np.testing.assert_allclose(hi, [1.645, 1.645], atol=0.05)
+    res.samples = np.random.default_rng(0).normal(size=(20000, 2))
+    lo, hi, src = result_interval(res)
+    assert src == "samples"
+    assert (lo, hi) == tuple(np.percentile(res.samples, [5.0, 95.0], axis=0).tolist())
 
 
 def test_downsample_trace_keeps_the_step_function():

@@ -24,7 +24,7 @@ def test_least_squares_errors_match_mcmc_posterior_spread():
         Objective(case.scenario, measured, space), "mcmc_emcee", rng=0,
         sigma=vehid.noise_sigma(clean, 0.05), n_walkers=16, n_steps=800, n_burn=300,
     )
-    se = ls.extras["standard_errors"]
+    se = ls.standard_errors()
     sd = mc.extras["posterior_std"]
     ratio = se / sd
     assert np.all((ratio > 1 / 1.3) & (ratio < 1.3)), ratio
