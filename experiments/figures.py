@@ -51,6 +51,15 @@ def _plt() -> Any:
     return plt
 
 
+def _pd() -> Any:
+    from vehid._optional import require
+
+    require("pandas", "experiments")
+    import pandas as pd
+
+    return pd
+
+
 _MARKERS = ("o", "s", "^", "D", "v", "P")
 _LINESTYLES = ("-", "--", ":", "-.")
 
@@ -95,10 +104,11 @@ def _figure_legend(fig: Any, axes: Sequence[Any]) -> None:
 
 
 def _grid(
-    n: int, width: float = 4.2, height: float = 3.3, max_cols: int = 3
+    n: int, width: float = 4.2, height: float = 3.3, max_cols: int | None = None
 ) -> tuple[Any, Any, list[Any]]:
+    """``n`` panels, ``max_cols`` per row (default 3, or 4 for four panels)."""
     plt = _plt()
-    cols = min(n, max_cols if n != 4 else 4)
+    cols = min(n, max_cols if max_cols is not None else 4 if n == 4 else 3)
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(width * cols, height * rows), squeeze=False)
     flat = list(axes.ravel())
@@ -107,13 +117,14 @@ def _grid(
     return fig, axes, flat[:n]
 
 
-def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
+def _save(fig: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
+    """Write ``fig`` as a PNG at ``path`` (atomically, folders created) and close it."""
     plt = _plt()
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     with atomic_path(p) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")  # "tight" keeps a legend outside the axes
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")  # "tight" keeps a legend outside the axes
     plt.close(fig)
     return p
 
@@ -143,12 +154,60 @@ def _ok(df: Any) -> Any:
 
 
 # ------------------------------------------------------------------------------ figures
-def plot_accuracy_vs_cost(df: Any, path: str | os.PathLike[str]) -> Path:
+def _panel_title(by: Sequence[str], key: Any) -> str:
+    """``"noise 5 %"``, ``"stations 60"``: a panel of the groups of columns ``by``."""
+    values = key if isinstance(key, tuple) else (key,)
+    return ", ".join(
+        f"noise {100 * float(v):g} %" if col == "noise" else f"{col} {v}"
+        for col, v in zip(by, values, strict=True)
+    )
+
+
+def plot_accuracy_vs_cost(
+    df: Any,
+    path: str | os.PathLike[str],
+    *,
+    by: Sequence[str] | None = None,
+    max_cols: int | None = None,
+    title: str | None = None,
+    dpi: int = 110,
+) -> Path:
     """Max error (%) against forward evaluations: every run faint, the median bold with IQR
-    bars, one panel per condition, one colour per strategy."""
+    bars, one panel per condition, one colour per strategy.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Runs as :func:`vehid.experiments.report.load_runs` returns them.
+    path : path
+        PNG to write.
+    by : sequence of str, optional
+        Columns whose values make the panels, in sorted order (e.g. ``("noise",)`` for one
+        panel per noise level over merged scenario labels). Default: the condition
+        (scenario, stations, noise), in order of appearance.
+    max_cols : int, optional
+        Panels per row (default 3, or 4 for four panels).
+    title : str, optional
+        Figure title (default "Accuracy vs cost").
+    dpi : int
+        Resolution of the PNG.
+
+    Returns
+    -------
+    Path
+    """
     styles = _styles(_strategies(df))
-    conds, title = _limited(_conditions(df), "Accuracy vs cost")
-    fig, _, axes = _grid(len(conds))
+    cols = list(by) if by is not None else None
+    if cols is None:
+        groups = _conditions(df)
+    else:
+        groups = list(df.groupby(cols, sort=True, observed=True))
+
+    def label(key: Any) -> str:
+        return _cond_title(key) if cols is None else _panel_title(cols, key)
+
+    conds, title = _limited(groups, title or "Accuracy vs cost")
+    fig, _, axes = _grid(len(conds), max_cols=max_cols)
     for ax, (key, g) in zip(axes, conds, strict=True):
         for strat, s in _ok(g).groupby("strategy", sort=False):
             x = s["nfev"].to_numpy(dtype=float)
@@ -164,11 +223,11 @@ def plot_accuracy_vs_cost(df: Any, path: str | os.PathLike[str]) -> Path:
         ax.set_yscale("log")
         ax.set_xlabel("forward evaluations")
         ax.set_ylabel("max parameter error (%)")
-        ax.set_title(_cond_title(key), fontsize=9)
+        ax.set_title(label(key), fontsize=9)
         ax.grid(True, which="both", alpha=0.2)
     _figure_legend(fig, axes)
     fig.suptitle(title)
-    return _save(fig, path)
+    return _save(fig, path, dpi)
 
 
 def plot_ecdf(
