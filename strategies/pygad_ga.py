@@ -1,6 +1,7 @@
 """pygad's real-coded genetic algorithm, configured as close to the paper's GA as pygad allows.
 
-The reference GA of Au, Jiang & Cheung (2004) (D. L. Carroll's driver, DESIGN.md §5) uses
+The reference GA of Au, Jiang & Cheung (2004) (D. L. Carroll's driver; see
+:mod:`vehid.strategies.multistage_ga` and :mod:`vehid.strategies.ga_operators`) uses
 binary strings, binary tournaments, uniform crossover, elitism, jump and creep mutation,
 niching and several stages of shrinking domains. pygad offers a single-stage, real-coded GA;
 the closest configuration is
