@@ -578,3 +578,26 @@ def test_ctrl_c_early_is_one_line_and_exit_130(tmp_path: Path, delay: float) -> 
     assert err == "vehid: interrupted\n"
     assert not out_csv.exists()
     assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+
+def test_warnings_are_one_line_after_the_output_and_dropped_on_error(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    fast = tmp_path / "fast.toml"
+    fast.write_text(Path(CASE1).read_text().replace("speed = 17.0", "speed = 170.0"))
+    code, out, err = run(capsys, "modes", str(fast))
+    assert code == 0 and out.startswith("mode")
+    assert err.splitlines() == [err.strip()] and err.startswith("vehid: warning: speed = 170")
+    # implausible and fatal: the error alone (exactly one line)
+    soft = tmp_path / "soft.toml"
+    soft.write_text(Path(CASE1).read_text().replace("E = 30e9", "E = 1e-300"))
+    assert_one_line_error(*run(capsys, "modes", str(soft)), needle="Ritz frequencies are zero")
+
+
+def test_a_span_lost_to_round_off_is_refused(capsys: pytest.CaptureFixture[str],
+                                             tmp_path: Path) -> None:
+    bad = tmp_path / "span.toml"
+    bad.write_text(Path(CASE1).read_text().replace("spans = [36.0, 48.0, 36.0]",
+                                                   "spans = [36.0, 1e-300, 36.0]"))
+    assert_one_line_error(*run(capsys, "modes", str(bad)),
+                          needle="spans[1] = 1e-300 m is lost to round-off")

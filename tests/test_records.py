@@ -203,3 +203,17 @@ def test_kalman_filters_refuse_a_filtered_record() -> None:
     for name in ("ekf", "ukf"):
         with pytest.raises(ValueError, match="cannot model a declared filter"):
             vehid.identify(obj, strategy=name, rng=0)
+
+
+def test_bias_at_a_degenerate_estimate_is_an_error_not_a_warning() -> None:
+    # An estimate with M1 at ~0 (what the paper's settings give on a converged record) leaves
+    # the sensitivities singular: one clear ValueError, no RuntimeWarning from a sqrt.
+    chain = MeasurementChain(Sampling(40.0, 300), t_enter=0.2, filter=Butterworth(4, 8.0))
+    model = RecordModel(CASE1, chain)
+    theta = CASE1.theta() * np.array([1e-40, 1.0, 1.0, 1.0])
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(ValueError, match="singular"):
+            estimate_error(model, theta, noise_level=0.05)

@@ -111,6 +111,14 @@ class Bridge:
         checked = tuple(check_number(f"spans[{i}]", s, positive=True) for i, s in enumerate(raw))
         object.__setattr__(self, "spans", checked)
         supports = np.concatenate([[0.0], np.cumsum(checked)])
+        lost = np.flatnonzero(np.diff(supports) <= 0.0)
+        if lost.size:  # a span below the round-off of the supports before it
+            i = int(lost[0])
+            raise ValueError(
+                f"spans[{i}] = {checked[i]:g} m is lost to round-off next to a bridge of "
+                f"{supports[i]:g} m (the supports would coincide); expected a span length "
+                "that changes the support positions"
+            )
         object.__setattr__(self, "supports", supports)
         probe = _span_gauss_points(supports, 24)
         for name, value in zip(_PROPERTY_NAMES, (E, density, area, inertia), strict=True):

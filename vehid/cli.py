@@ -38,13 +38,15 @@ Examples
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import signal
 import sys
 import tomllib
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
@@ -638,8 +640,13 @@ def _main(argv: Sequence[str] | None) -> int:
         args = parser.parse_args(None if argv is None else list(argv))
     except SystemExit as exc:  # usage errors (2), --help and --version (0)
         return exc.code if isinstance(exc.code, int) else EXIT_ERROR
+    pending: list[str] = []
     try:
-        return int(args._run(args))
+        with _one_line_warnings(pending):
+            code = int(args._run(args))
+        for text in pending:  # after the output; a failed command prints its error alone
+            print(f"{PROG}: warning: {text}", file=sys.stderr)
+        return code
     except BrokenPipeError:
         raise
     except (ValueError, OSError, ImportError) as exc:
@@ -657,6 +664,29 @@ def _main(argv: Sequence[str] | None) -> int:
 
 def _error(message: str) -> None:
     print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _one_line_warnings(pending: list[str]) -> Iterator[None]:
+    """While a command runs, collect its warnings into ``pending`` as one line each (once per
+    message), for ``vehid: warning: ...`` lines after the command's output. Numerical
+    RuntimeWarnings of numpy/scipy are silenced: a computation that goes wrong fails with an
+    error, and one that does not needs no warning."""
+
+    def show(message: Any, category: Any, filename: str, lineno: int, file: Any = None,
+             line: Any = None) -> None:
+        text = _one_line(str(message))
+        if text not in pending:
+            pending.append(text)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("always", UserWarning)
+        previous, warnings.showwarning = warnings.showwarning, show
+        try:
+            yield
+        finally:
+            warnings.showwarning = previous
 
 
 def _interrupted() -> int:

@@ -232,7 +232,13 @@ class _Bias:
                 "the record's sensitivities to the vehicle parameters are singular at theta = "
                 f"{np.array2string(theta, precision=4)}: no bias can be estimated there"
             ) from None
-        self.sd = sigma * np.sqrt(np.diag(self.gram_inv))
+        diag = np.diag(self.gram_inv)
+        if not (np.isfinite(diag).all() and (diag > 0.0).all()):
+            raise ValueError(
+                "the record's sensitivities to the vehicle parameters are numerically singular "
+                f"at theta = {np.array2string(theta, precision=4)}: no bias can be estimated there"
+            )
+        self.sd = sigma * np.sqrt(diag)
 
     def __call__(self, err: Array) -> Array:
         delta = -self.gram_inv @ (self.S.T @ err.ravel())
