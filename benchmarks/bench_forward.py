@@ -33,7 +33,7 @@ from vehid.reference import reference_simulate
 #: vehid converge for a 200 Hz record at the case's noise (Case 1: 5 %, Case 5: 10 %).
 RECORD_SETTINGS = (
     (1, None, 10.0, 32, 4, True),
-    (1, None, 25.0, 28, 32, False),
+    (1, None, 25.0, 28, 16, True),
     (5, 6, 10.0, 32, 4, True),
 )
 

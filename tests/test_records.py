@@ -217,3 +217,28 @@ def test_bias_at_a_degenerate_estimate_is_an_error_not_a_warning() -> None:
         warnings.simplefilter("error", RuntimeWarning)
         with pytest.raises(ValueError, match="singular"):
             estimate_error(model, theta, noise_level=0.05)
+
+
+def test_recommended_settings_meet_the_bias_tolerance_on_a_finer_truth() -> None:
+    # Each row's bias goes through that row's own sensitivities (with the starting model's,
+    # a 25 Hz record was once recommended at a setting that biased M1 by 3.5 σ). Here: every
+    # row equals estimate_error of its own model, and the recommendation's bias against a
+    # truth with 4x the modes and a 4x finer step stays below twice the tolerance.
+    chain = MeasurementChain(Sampling(100.0, 800), t_enter=0.3, filter=Butterworth(4, 20.0))
+    start = RecordModel(CASE1, chain)
+    report = choose_settings(start, noise_level=0.05, bias_tolerance=0.5, max_modes=32)
+    for row in report.rows[:3]:
+        model = start.with_settings(n_modes=row.n_modes, steps_per_sample=row.steps_per_sample,
+                                    extrapolate=row.extrapolate)
+        own = estimate_error(model, noise_level=0.05).bias_sigma
+        np.testing.assert_allclose(row.bias_sigma, own, rtol=1e-9, atol=1e-12)
+    assert report.met
+    rec = report.recommended
+    truth = RecordModel(CASE1.replace(n_modes=4 * rec.n_modes), chain,
+                        4 * rec.steps_per_sample * (2 if rec.extrapolate else 1))
+    from vehid.convergence import _Bias
+
+    err = report.model.predict_batch(CASE1.theta()[None])[0] - truth.predict_batch(
+        CASE1.theta()[None])[0]
+    true_bias = _Bias(report.model, CASE1.theta(), 0.05)(err)
+    assert np.max(np.abs(true_bias)) < 2 * 0.5, true_bias

@@ -185,8 +185,10 @@ class _Predictions:
 
 
 def _estimate(
-    pred: _Predictions, n: int, r: int, extrapolate: bool, bias: _Bias | None
+    pred: _Predictions, n: int, r: int, extrapolate: bool, noise_level: float | None
 ) -> SettingError:
+    """The error estimate of one setting; with a noise level, its bias through the setting's
+    own sensitivities (those of a coarser model can point elsewhere entirely)."""
     p = pred.get(n, r, extrapolate)
     scale = _rms(p)
     if not scale > 0.0:
@@ -204,7 +206,10 @@ def _estimate(
         relative_error=_rms(err) / scale,
         step_error=_rms(e_step) / scale,
         mode_error=_rms(e_mode) / scale,
-        bias_sigma=None if bias is None else bias(err),
+        bias_sigma=None if noise_level is None else _Bias(
+            pred.base.with_settings(n_modes=n, steps_per_sample=r, extrapolate=extrapolate),
+            pred.theta, noise_level,
+        )(err),
         cost=base_cost,
     )
 
@@ -269,12 +274,12 @@ def estimate_error(
     if not isinstance(model, RecordModel):
         raise ValueError(f"model must be a vehid.RecordModel, got {type(model).__name__}")
     th = _theta_for(model, theta)
-    bias = None
+    level = None
     if noise_level is not None:
-        bias = _Bias(model, th, check_number("noise_level", noise_level, positive=True))
+        level = check_number("noise_level", noise_level, positive=True)
     pred = _Predictions(model, th)
     return _estimate(
-        pred, model.simulation.n_modes, model.steps_per_sample, model.extrapolate, bias
+        pred, model.simulation.n_modes, model.steps_per_sample, model.extrapolate, level
     )
 
 
@@ -325,17 +330,17 @@ def choose_settings(
         tolerance = check_number("tolerance", tolerance, positive=True)
         if not tolerance < 1.0:
             raise ValueError(f"tolerance must be in (0, 1), got {tolerance:g}")
-    bias = None
+    level: float | None = None
+    bias_tol = BIAS_TOLERANCE
     if noise_level is not None:
         level = check_number("noise_level", noise_level, positive=True)
         bias_tol = check_number("bias_tolerance", bias_tolerance, positive=True)
-        bias = _Bias(model, th, level)
     r_max = check_int("max_steps_per_sample", max_steps_per_sample, minimum=1)
     n_max = check_int("max_modes", max_modes, minimum=1)
 
     def meets(row: SettingError) -> bool:
         ok = tolerance is None or row.relative_error <= tolerance
-        return ok and (bias is None or row.max_bias_sigma <= bias_tol)
+        return ok and (level is None or row.max_bias_sigma <= bias_tol)
 
     n0 = max(model.simulation.n_modes, _modes_below_cutoff(model))
     pred = _Predictions(model, th)
@@ -344,7 +349,7 @@ def choose_settings(
     stalled = False
     for extrapolate in (False, True):
         n, r = n0, 1
-        row = _estimate(pred, n, r, extrapolate, bias)
+        row = _estimate(pred, n, r, extrapolate, level)
         rows.append(row)
         best_err, stall = row.relative_error, 0
         while not meets(row) and stall < _STALL:
@@ -360,7 +365,7 @@ def choose_settings(
             if _mode_steps(model, 2 * nxt[0], nxt[1] * (4 if extrapolate else 2)) > MAX_MODE_STEPS:
                 break
             n, r = nxt
-            row = _estimate(pred, n, r, extrapolate, bias)
+            row = _estimate(pred, n, r, extrapolate, level)
             rows.append(row)
             if row.relative_error < 0.5 * best_err:
                 best_err, stall = row.relative_error, 0
@@ -378,8 +383,8 @@ def choose_settings(
     crit = []
     if tolerance is not None:
         crit.append(f"relative error <= {tolerance:g}")
-    if bias is not None and noise_level is not None:
-        crit.append(f"|bias| <= {bias_tolerance:g} σ at {100 * float(noise_level):g} % noise")
+    if level is not None:
+        crit.append(f"|bias| <= {bias_tolerance:g} σ at {100 * level:g} % noise")
     out_model = model.with_settings(
         n_modes=chosen.n_modes,
         steps_per_sample=chosen.steps_per_sample,
