@@ -1,11 +1,10 @@
-"""The EKF / UKF classes on problems with known answers, and the coupled-model state space."""
+"""The EKF / UKF classes on problems with known answers (the coupled-model state space is in
+test_model_agreement.py)."""
 
 import numpy as np
 import pytest
 import scipy.linalg
 
-import vehid
-from vehid.reference import reference_simulate
 from vehid.strategies._filters import (
     EKF,
     UKF,
@@ -14,7 +13,6 @@ from vehid.strategies._filters import (
     finite_difference_jacobian,
     psd_sqrt,
 )
-from vehid.strategies._statespace import CoupledStateSpace
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -237,70 +235,3 @@ def test_ukf_validates_batched_functions():
         ukf.predict()
     with pytest.raises(ValueError, match="hx must be given"):
         UKF(2, 1).update(np.zeros(1))
-
-
-# ---------------------------------------------------------------------------------- model
-def _rel(a, b):
-    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
-
-
-@pytest.mark.parametrize("case", [1, 5])
-def test_state_space_reproduces_simulate_batch(case):
-    sc = vehid.paper_case(case).scenario
-    if case == 5:  # three vehicles entering and leaving, accelerating convoy
-        sc = sc.replace(stations=(18.0, 60.0, 100.0), acceleration=0.4)
-    ss = CoupledStateSpace.from_scenario(sc)
-    rng = np.random.default_rng(11)
-    thetas = sc.theta() * rng.uniform(0.6, 1.4, size=(4, 4 * sc.n_vehicles))
-    assert _rel(ss.simulate(thetas), vehid.simulate_batch(sc, thetas)) < 1e-9
-
-
-def test_state_space_states_match_the_reference_integrator():
-    # the Newmark states themselves (not only the outputs) against the plain full-matrix march
-    sc = vehid.paper_case(5).scenario
-    ss = CoupledStateSpace.from_scenario(sc)
-    theta = sc.theta()
-    s = ss.initial_state(theta)
-    states = []
-    for k in range(ss.n_times):
-        s = ss.step(s, k)
-        states.append(s)
-    S = np.array(states)
-    ref = reference_simulate(sc, theta)
-    psi = sc.geometry.psi
-    assert _rel(ss.block(S, "eta") @ psi.T, ref["q"].T) < 1e-9
-    assert _rel(ss.block(S, "ddeta") @ psi.T, ref["ddq"].T) < 1e-9
-    assert _rel(ss.block(S, "y2"), ref["y2"].T) < 1e-9
-    assert _rel(ss.block(S, "ddy2"), ref["ddy2"].T) < 1e-9
-    np.testing.assert_array_equal(ss.block(S, "log_theta"), np.tile(np.log(theta), (len(S), 1)))
-    assert _rel(ss.measure(S), ref["acceleration"].T) < 1e-9
-
-
-def test_state_space_step_is_affine_in_the_dynamic_state():
-    sc = vehid.paper_case(1).scenario
-    ss = CoupledStateSpace.from_scenario(sc)
-    rng = np.random.default_rng(2)
-    a = ss.initial_state(sc.theta())
-    b = a.copy()
-    a[ss.dynamic] = rng.standard_normal(ss.n_dynamic)
-    b[ss.dynamic] = rng.standard_normal(ss.n_dynamic)
-    mid = 0.5 * (a + b)
-    k = 100
-    out = ss.step(np.stack([a, b, mid]), k)
-    np.testing.assert_allclose(out[2], 0.5 * (out[0] + out[1]), rtol=1e-12, atol=1e-12)
-
-
-def test_state_space_validates_inputs():
-    sc = vehid.paper_case(1).scenario
-    ss = CoupledStateSpace.from_scenario(sc)
-    with pytest.raises(ValueError, match="states must have shape"):
-        ss.step(np.zeros(3), 0)
-    with pytest.raises(ValueError, match="k must be <"):
-        ss.step(np.zeros(ss.n_state), ss.n_times)
-    with pytest.raises(ValueError, match="theta"):
-        ss.initial_state(np.array([1.0, -1.0, 1.0, 1.0]))
-    with pytest.raises(ValueError, match="scenario"):
-        CoupledStateSpace.from_scenario("case 1")
-    assert ss.H.shape == (1, ss.n_state)
-    nonfinite = ss.step(np.full(ss.n_state, np.nan), 5)
-    assert np.all(np.isnan(nonfinite[ss.dynamic]))

@@ -1,0 +1,114 @@
+"""The three forms of the coupled equations agree: the batched kernel, the plain per-step NumPy
+reference and the Kalman filters' state space (same discrete equations, rounding only)."""
+
+import numpy as np
+import pytest
+
+import vehid
+from vehid.reference import reference_simulate
+from vehid.strategies._statespace import CoupledStateSpace
+
+
+def _rel(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("case", [1, 5])
+def test_simulate_matches_reference(case):
+    sc = vehid.paper_case(case).scenario
+    if case == 5:
+        sc = sc.replace(stations=(18.0, 60.0, 100.0), acceleration=0.4)
+    r = vehid.simulate(sc)
+    ref = reference_simulate(sc, sc.theta())
+    assert _rel(r.acceleration, ref["acceleration"]) < 1e-9
+    assert _rel(r.displacement, ref["displacement"]) < 1e-9
+    assert _rel(r.contact_force, ref["contact_force"]) < 1e-9
+    assert _rel(r.modal_displacement, ref["q"]) < 1e-9
+    assert _rel(r.sprung_displacement, ref["y2"]) < 1e-9
+    assert _rel(r.sprung_acceleration, ref["ddy2"]) < 1e-9
+
+
+def test_batch_matches_reference_for_many_candidates():
+    sc = vehid.paper_case(5).scenario.replace(stations=(12.0, 60.0, 108.0))
+    rng = np.random.default_rng(3)
+    truth = sc.theta()
+    thetas = truth * rng.uniform(0.5, 1.5, size=(4, truth.size))
+    out = vehid.simulate_batch(sc, thetas)
+    assert out.shape == (4, 3, sc.n_steps + 1)
+    for i in range(4):
+        ref = reference_simulate(sc, thetas[i])
+        assert _rel(out[i], ref["acceleration"]) < 1e-9
+
+
+def test_contact_force_zero_off_bridge_and_static_on_average():
+    sc = vehid.paper_case(5).scenario
+    r = vehid.simulate(sc)
+    x = r.position
+    off = (x < 0) | (x > sc.bridge.length)
+    assert np.all(r.contact_force[off] == 0.0)
+    w = np.array([(v.unsprung_mass + v.sprung_mass) * sc.gravity for v in sc.vehicles])
+    on_mean = np.array([r.contact_force[s, ~off[s]].mean() for s in range(3)])
+    np.testing.assert_allclose(on_mean, w, rtol=0.02)
+
+
+# ---------------------------------------------------------------------- state space vs kernel
+@pytest.mark.parametrize("case", [1, 5])
+def test_state_space_reproduces_simulate_batch(case):
+    sc = vehid.paper_case(case).scenario
+    if case == 5:  # three vehicles entering and leaving, accelerating convoy
+        sc = sc.replace(stations=(18.0, 60.0, 100.0), acceleration=0.4)
+    ss = CoupledStateSpace.from_scenario(sc)
+    rng = np.random.default_rng(11)
+    thetas = sc.theta() * rng.uniform(0.6, 1.4, size=(4, 4 * sc.n_vehicles))
+    assert _rel(ss.simulate(thetas), vehid.simulate_batch(sc, thetas)) < 1e-9
+
+
+def test_state_space_states_match_the_reference_integrator():
+    # the Newmark states themselves (not only the outputs) against the plain full-matrix march
+    sc = vehid.paper_case(5).scenario
+    ss = CoupledStateSpace.from_scenario(sc)
+    theta = sc.theta()
+    s = ss.initial_state(theta)
+    states = []
+    for k in range(ss.n_times):
+        s = ss.step(s, k)
+        states.append(s)
+    S = np.array(states)
+    ref = reference_simulate(sc, theta)
+    psi = sc.geometry.psi
+    assert _rel(ss.block(S, "eta") @ psi.T, ref["q"].T) < 1e-9
+    assert _rel(ss.block(S, "ddeta") @ psi.T, ref["ddq"].T) < 1e-9
+    assert _rel(ss.block(S, "y2"), ref["y2"].T) < 1e-9
+    assert _rel(ss.block(S, "ddy2"), ref["ddy2"].T) < 1e-9
+    np.testing.assert_array_equal(ss.block(S, "log_theta"), np.tile(np.log(theta), (len(S), 1)))
+    assert _rel(ss.measure(S), ref["acceleration"].T) < 1e-9
+
+
+def test_state_space_step_is_affine_in_the_dynamic_state():
+    sc = vehid.paper_case(1).scenario
+    ss = CoupledStateSpace.from_scenario(sc)
+    rng = np.random.default_rng(2)
+    a = ss.initial_state(sc.theta())
+    b = a.copy()
+    a[ss.dynamic] = rng.standard_normal(ss.n_dynamic)
+    b[ss.dynamic] = rng.standard_normal(ss.n_dynamic)
+    mid = 0.5 * (a + b)
+    k = 100
+    out = ss.step(np.stack([a, b, mid]), k)
+    np.testing.assert_allclose(out[2], 0.5 * (out[0] + out[1]), rtol=1e-12, atol=1e-12)
+
+
+def test_state_space_validates_inputs():
+    sc = vehid.paper_case(1).scenario
+    ss = CoupledStateSpace.from_scenario(sc)
+    with pytest.raises(ValueError, match="states must have shape"):
+        ss.step(np.zeros(3), 0)
+    with pytest.raises(ValueError, match="k must be <"):
+        ss.step(np.zeros(ss.n_state), ss.n_times)
+    with pytest.raises(ValueError, match="theta"):
+        ss.initial_state(np.array([1.0, -1.0, 1.0, 1.0]))
+    with pytest.raises(ValueError, match="scenario"):
+        CoupledStateSpace.from_scenario("case 1")
+    assert ss.H.shape == (1, ss.n_state)
+    nonfinite = ss.step(np.full(ss.n_state, np.nan), 5)
+    assert np.all(np.isnan(nonfinite[ss.dynamic]))
