@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from ._validation import show
 from .bridge import Bridge
 from .scenario import Scenario
-from .vehicle import Vehicle
+from .vehicle import TWO_DOF, Vehicle
 
 __all__ = ["PAPER_VEHICLES", "PaperCase", "paper_bridge", "paper_case"]
 
@@ -28,13 +28,9 @@ STATION_LAYOUTS: dict[int, tuple[float, ...]] = {
 }
 
 #: §4.2: initial search domain of one vehicle (M1, M2, c, k) and the string lengths.
-INITIAL_BOUNDS: tuple[tuple[float, float], ...] = (
-    (0.0, 10_000.0),
-    (0.0, 60_000.0),
-    (0.0, 200_000.0),
-    (0.0, 2.0e7),
-)
-STRING_LENGTHS: tuple[int, int, int, int] = (7, 8, 8, 8)
+#: (The two_dof model's ParameterSpec bounds and bits.)
+INITIAL_BOUNDS: tuple[tuple[float, float], ...] = tuple(p.bounds for p in TWO_DOF.parameters)
+STRING_LENGTHS: tuple[int, ...] = tuple(p.bits for p in TWO_DOF.parameters)
 
 
 def paper_bridge() -> Bridge:

@@ -21,7 +21,6 @@ damping ratio          <= 5                         c / (2 sqrt(k M2)); real sus
 
 from __future__ import annotations
 
-import math
 import warnings
 from typing import Any
 
@@ -95,10 +94,8 @@ def check_scenario(scenario: Any) -> None:
     x = _span_gauss_points(bridge.supports, 8)
     w = np.concatenate([np.full(8, s / 8.0) for s in bridge.spans])  # rough, only a scale
     deck_mass = float(np.sum(w * bridge.section("density", x) * bridge.section("area", x)))
-    convoy = sum(v.unsprung_mass + v.sprung_mass for v in scenario.vehicles)
+    convoy = sum(v.model.total_mass(v.values) for v in scenario.vehicles)
     _warn("convoy mass / bridge mass", convoy / deck_mass, 5)
     for v in scenario.vehicles:
-        if v.stiffness > 0.0:
-            freq = math.sqrt(v.stiffness / v.sprung_mass) / (2 * math.pi)
-            _warn("suspension frequency", freq, 5)
-            _warn("damping ratio", v.damping / (2.0 * math.sqrt(v.stiffness * v.sprung_mass)), 5)
+        for quantity, value in v.model.plausibility(v.as_array()):
+            _warn(quantity, value, 5)
