@@ -112,3 +112,25 @@ def test_state_space_validates_inputs():
     assert ss.H.shape == (1, ss.n_state)
     nonfinite = ss.step(np.full(ss.n_state, np.nan), 5)
     assert np.all(np.isnan(nonfinite[ss.dynamic]))
+
+
+# ---------------------------------------------------------------------- generic vs fast path
+@pytest.mark.parametrize("case", [1, 5])
+def test_generic_kernel_matches_two_dof_fast_path(case):
+    # the generic step of vehid.kernel, reduced to two_dof, is the fast path's step: this pins
+    # the derivation of the generalised equations to the paper's model
+    from vehid.solver import _run_batch
+
+    sc = vehid.paper_case(case).scenario
+    if case == 5:
+        sc = sc.replace(stations=(18.0, 60.0, 100.0), acceleration=0.4)
+    rng = np.random.default_rng(7)
+    thetas = np.ascontiguousarray(sc.theta() * rng.uniform(0.5, 1.5, size=(8, sc.n_params)))
+    fast = _run_batch(sc, thetas)
+    generic = _run_batch(sc, thetas, path="generic")
+    assert _rel(generic, fast) < 1e-13
+    r_fast = vehid.simulate(sc)
+    r_gen = vehid.simulate(sc, _path="generic")
+    for name in ("contact_force", "dof_displacement", "dof_acceleration", "modal_displacement",
+                 "unsprung_acceleration"):
+        assert _rel(getattr(r_gen, name), getattr(r_fast, name)) < 1e-13, name

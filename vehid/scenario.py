@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from . import limits, plausibility
 from ._validation import check_int, check_number, show
 from .bridge import Bridge, ModalBasis, _check_stations
-from .vehicle import Vehicle, vehicles_to_vector
+from .vehicle import TWO_DOF, Vehicle, VehicleModel, vehicles_to_vector
 
 __all__ = ["Scenario"]
 
@@ -29,14 +29,15 @@ class Scenario:
     ----------
     bridge : Bridge
         The continuous beam.
-    vehicles : sequence of Vehicle or int
-        The convoy, leading vehicle first; or only the number of vehicles N when their
-        parameters are unknown (identification). ``simulate`` needs vehicles, ``simulate_batch``
-        only N.
+    vehicles : sequence of Vehicle, sequence of VehicleModel, or int
+        The convoy, leading vehicle first; or only its models (or the number N of two_dof
+        vehicles) when the parameters are unknown (identification). ``simulate`` needs
+        vehicles, ``simulate_batch`` only the models.
     speed : float
         Entry speed v of the convoy, m/s, > 0.
     spacing : float
-        Distance between consecutive vehicles, m, >= 0 (required > 0 for N > 1).
+        Distance between the leading axles of consecutive vehicles, m, >= 0 (required larger
+        than the preceding vehicle's axle spread, and > 0, for N > 1).
     acceleration : float
         Constant horizontal acceleration a of the convoy, m/s² (eq. 3). A deceleration must
         still let the last vehicle leave the bridge.
@@ -67,14 +68,15 @@ class Scenario:
 
     Notes
     -----
-    Vehicle s (0-based) is at ``x_s(t) = v t + a t²/2 - s * spacing`` for t >= 0; before t = 0
+    Vehicle s (0-based) has its leading axle at ``x_s(t) = v t + a t²/2 - s * spacing`` for
+    t >= 0 and its other axles at their model's offsets behind it; before t = 0
     the convoy approaches at the constant speed v, and a decelerating convoy that comes to rest
     stays where it stopped. The time grid runs from ``t_start`` to ``t_end``, by default from
-    the leading vehicle entering at x = 0 (t = 0) to the last vehicle leaving at x = L (t = T).
+    the leading vehicle entering at x = 0 (t = 0) to the last axle leaving at x = L (t = T).
     """
 
     bridge: Bridge
-    vehicles: Sequence[Vehicle] | Vehicle | int
+    vehicles: Sequence[Vehicle] | Sequence[VehicleModel] | Vehicle | int
     speed: float
     spacing: float = 0.0
     acceleration: float = 0.0
@@ -105,9 +107,11 @@ class Scenario:
                 ) from exc
             if not veh_t:
                 raise ValueError("vehicles must contain at least one vehid.Vehicle, got []")
+            kind = VehicleModel if isinstance(veh_t[0], VehicleModel) else Vehicle
             for i, v in enumerate(veh_t):
-                if not isinstance(v, Vehicle):
-                    raise ValueError(f"vehicles[{i}] must be a vehid.Vehicle, got {show(v)}")
+                if not isinstance(v, kind):
+                    what = "a vehid.Vehicle" if kind is Vehicle else "a vehid.VehicleModel"
+                    raise ValueError(f"vehicles[{i}] must be {what}, got {show(v)}")
             object.__setattr__(self, "vehicles", veh_t)
         object.__setattr__(self, "speed", check_number("speed", self.speed, positive=True))
         object.__setattr__(
@@ -117,6 +121,12 @@ class Scenario:
             raise ValueError(
                 f"spacing must be > 0 for a convoy of {self.n_vehicles} vehicles, "
                 f"got {self.spacing:g}"
+            )
+        spread = max(m.axle_offsets[-1] for m in self.models[:-1]) if self.n_vehicles > 1 else 0.0
+        if self.n_vehicles > 1 and not self.spacing > spread:
+            raise ValueError(
+                f"spacing must exceed the axle spread of the preceding vehicles ({spread:g} m), "
+                f"got {self.spacing:g} m"
             )
         object.__setattr__(
             self, "acceleration", check_number("acceleration", self.acceleration)
@@ -181,13 +191,50 @@ class Scenario:
 
     @property
     def has_vehicles(self) -> bool:
-        """True when the vehicle parameters are known (not only their number)."""
-        return not isinstance(self.vehicles, int)
+        """True when the vehicle parameters are known (not only the models or their number)."""
+        if isinstance(self.vehicles, int):
+            return False
+        return isinstance(cast(tuple[Any, ...], self.vehicles)[0], Vehicle)
+
+    @cached_property
+    def models(self) -> tuple[VehicleModel, ...]:
+        """The vehicle model of every vehicle (two_dof for a vehicle count)."""
+        if isinstance(self.vehicles, int):
+            return (TWO_DOF,) * self.vehicles
+        vs = cast(tuple[Any, ...], self.vehicles)
+        return tuple(v.model if isinstance(v, Vehicle) else v for v in vs)
+
+    @cached_property
+    def all_two_dof(self) -> bool:
+        """True when every vehicle is the paper's two_dof model (the solver's fast path)."""
+        return all(m == TWO_DOF for m in self.models)
+
+    @property
+    def n_params(self) -> int:
+        """Length P of the full parameter vector, Σ p_s."""
+        return sum(m.n_params for m in self.models)
+
+    @cached_property
+    def axle_vehicle(self) -> NDArray[np.int64]:
+        """Vehicle index of every axle, shape (A,), leading vehicle's axles first."""
+        return np.array([s for s, m in enumerate(self.models) for _ in m.axle_offsets],
+                        dtype=np.int64)
+
+    @cached_property
+    def axle_offsets(self) -> NDArray[np.float64]:
+        """Offset of every axle behind its vehicle's leading axle, shape (A,), m."""
+        return np.array([o for m in self.models for o in m.axle_offsets], dtype=np.float64)
+
+    @property
+    def n_axles(self) -> int:
+        """Number of axles A of the convoy."""
+        return int(self.axle_offsets.size)
 
     @property
     def travel(self) -> float:
-        """Distance covered by the leading vehicle until the last one leaves, m."""
-        return self.bridge.length + (self.n_vehicles - 1) * self.spacing
+        """Distance covered by the leading axle until the last axle leaves, m."""
+        last = self.models[-1].axle_offsets[-1]
+        return self.bridge.length + (self.n_vehicles - 1) * self.spacing + last
 
     @property
     def duration(self) -> float:
@@ -227,15 +274,22 @@ class Scenario:
         x = self.speed * np.minimum(t, 0.0) + self.speed * tau + 0.5 * self.acceleration * tau**2
         return x - s * self.spacing
 
+    def axle_positions(self, t: Any = None) -> NDArray[np.float64]:
+        """Axle positions x_a(t), shape (A, len(t)), m (default: the time grid)."""
+        x = self.positions(t)
+        return x[self.axle_vehicle] - self.axle_offsets[:, None]
+
     def velocities(self, t: Any = None) -> NDArray[np.float64]:
         """Convoy speed v(t) = v + a t (v before entry), shape (len(t),), m/s."""
         t = self.time if t is None else np.asarray(t, dtype=np.float64)
         return self.speed + self.acceleration * self._motion_time(t)
 
     def theta(self) -> NDArray[np.float64]:
-        """True parameter vector (M1, M2, c, k per vehicle), shape (4 N,)."""
-        if isinstance(self.vehicles, int):
-            raise ValueError("this scenario has no vehicle parameters (vehicles is a count)")
+        """True parameter vector (each vehicle's parameters in its model's order), shape (P,)."""
+        if not self.has_vehicles:
+            raise ValueError(
+                "this scenario has no vehicle parameters (vehicles is a count or only models)"
+            )
         return vehicles_to_vector(cast(tuple[Vehicle, ...], self.vehicles))
 
     def replace(self, **changes: Any) -> Scenario:
@@ -255,8 +309,10 @@ class Scenario:
         fields.update(changes)
         return Scenario(**fields)
 
-    def with_vehicles(self, vehicles: Sequence[Vehicle] | int) -> Scenario:
-        """The same scenario with other vehicles (or only a vehicle count)."""
+    def with_vehicles(
+        self, vehicles: Sequence[Vehicle] | Sequence[VehicleModel] | int
+    ) -> Scenario:
+        """The same scenario with other vehicles (or only their models, or a vehicle count)."""
         return self.replace(vehicles=vehicles)
 
     @cached_property

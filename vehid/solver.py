@@ -82,6 +82,11 @@ is the same up to rounding):
 
 All theta-independent vectors (:math:`\phi_s, g_s, \dots` per step) are computed once per
 scenario (:func:`build_geometry`); per candidate and step the kernel does O(nN + N³) work.
+This is the **two_dof fast path**, taken when every vehicle is the paper's model. Any other
+convoy (quarter cars, half cars, moving masses and forces, mixes) runs the generic step of
+:mod:`vehid.kernel`, derived there for any :class:`vehid.vehicle.VehicleModel` over the same
+per-axle geometry (for two_dof one axle per vehicle, so the arrays below are the same), which
+reduces to the steps above for two_dof (tested to 1e-13).
 Station accelerations are eq. (26), :math:`\sum_j \ddot q_j\Phi_j(x)`.
 
 Sanity bound
@@ -101,6 +106,8 @@ orders above anything physical; the Newmark instability of γ = 0.1 reached 1e14
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -110,8 +117,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validation import as_finite_array
+from .kernel import _march_generic, vehicle_coefficients
 from .scenario import Scenario
-from .vehicle import Vehicle
+from .vehicle import TWO_DOF, Vehicle, VehicleModel
 
 __all__ = [
     "RESPONSE_BOUND_FACTOR",
@@ -138,25 +146,27 @@ class NonFiniteResponse(ValueError):
 class Geometry:
     """Theta-independent arrays of a scenario's discretised coupled model.
 
-    Shapes: K = n_steps, N vehicles, n modes, Q stations. Vectors are in Ritz (η) coordinates.
+    Shapes: K = n_steps, A axles (one per vehicle when every vehicle is two_dof; leading
+    vehicle's axles first), n modes, Q stations. Vectors are in Ritz (η) coordinates; the index
+    ``s`` of the per-axle arrays is an axle (for two_dof, the vehicle).
     """
 
     t: NDArray[np.float64]  # (K+1,) s
     h: NDArray[np.float64]  # (K+1,) step used to reach t_k (0 at k = 0), s
     speed: NDArray[np.float64]  # (K+1,) m/s
-    x: NDArray[np.float64]  # (K+1, N) m
-    on: NDArray[np.bool_]  # (K+1, N)
+    x: NDArray[np.float64]  # (K+1, A) axle positions, m
+    on: NDArray[np.bool_]  # (K+1, A)
     omega2: NDArray[np.float64]  # (n,) rad²/s²
     psi: NDArray[np.float64]  # (n, n) q = psi @ eta
     dg: NDArray[np.float64]  # (K+1, n) 1 + beta h² Ω²
-    phi: NDArray[np.float64]  # (K+1, N, n) φ_s
-    dphi: NDArray[np.float64]  # (K+1, N, n) φ'_s
-    gvec: NDArray[np.float64]  # (K+1, N, n) g_s
-    e1: NDArray[np.float64]  # (K+1, N, n) 2 v φ'_s
-    e2: NDArray[np.float64]  # (K+1, N, n) v² φ''_s + a φ'_s
-    wvec: NDArray[np.float64]  # (K+1, N, n) γ h φ_s + v β h² φ'_s
-    vphi1: NDArray[np.float64]  # (K+1, N, n) v φ'_s
-    psi_s: NDArray[np.float64]  # (K+1, N, n) φ_s / dg
+    phi: NDArray[np.float64]  # (K+1, A, n) φ_s
+    dphi: NDArray[np.float64]  # (K+1, A, n) φ'_s
+    gvec: NDArray[np.float64]  # (K+1, A, n) g_s
+    e1: NDArray[np.float64]  # (K+1, A, n) 2 v φ'_s
+    e2: NDArray[np.float64]  # (K+1, A, n) v² φ''_s + a φ'_s
+    wvec: NDArray[np.float64]  # (K+1, A, n) γ h φ_s + v β h² φ'_s
+    vphi1: NDArray[np.float64]  # (K+1, A, n) v φ'_s
+    psi_s: NDArray[np.float64]  # (K+1, A, n) φ_s / dg
     station_phi: NDArray[np.float64]  # (Q, n)
     beta: float
     gamma: float
@@ -164,9 +174,11 @@ class Geometry:
     #: Σ_j max_{k,s}|φ_js| · max_q|φ_j(x_q)|, 1/kg: station accelerations per newton of load
     accel_scale: float = 0.0
 
-    #: (K+1, N, 7, n): φ, g, e1, e2, w, vφ', φ/dg stacked for the kernel; the named per-step
+    #: (K+1, A, 7, n): φ, g, e1, e2, w, vφ', φ/dg stacked for the kernel; the named per-step
     #: arrays above are views into it (one copy of the geometry in memory)
     packed: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 7, 0)))
+    #: (A,): vehicle index of every axle
+    axle_vehicle: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @cached_property
     def kernel_args(self) -> tuple[Any, ...]:
@@ -180,12 +192,12 @@ def build_geometry(scenario: Scenario) -> Geometry:
     w2, psi = basis.eigen
     t = scenario.time
     K1 = t.size
-    N, n = scenario.n_vehicles, scenario.n_modes
+    N, n = scenario.n_axles, scenario.n_modes  # N: axles (= vehicles for two_dof)
     h = np.full(K1, scenario.dt)
     h[0] = 0.0
     v = scenario.velocities(t)
     a = scenario.acceleration
-    x = scenario.positions(t).T  # (K+1, N)
+    x = scenario.axle_positions(t).T  # (K+1, A)
     L = scenario.bridge.length
     on = (x >= 0.0) & (x <= L)
     flat = x.ravel()
@@ -232,6 +244,7 @@ def build_geometry(scenario: Scenario) -> Geometry:
         gravity=scenario.gravity,
         accel_scale=accel_scale,
         packed=packed,
+        axle_vehicle=scenario.axle_vehicle,
     )
 
 
@@ -421,6 +434,9 @@ _EMPTY3 = np.zeros((0, 0, 0))
 class Response:
     """Result of :func:`simulate`.
 
+    Shapes: Q stations, N vehicles, A axles (A = N when every vehicle is two_dof), D internal
+    vehicle DOFs in total, n modes, K + 1 times.
+
     Attributes
     ----------
     t : ndarray, shape (K+1,)
@@ -429,18 +445,28 @@ class Response:
         Deck acceleration at each station (eq. 26), m/s², upward positive.
     displacement : ndarray, shape (Q, K+1)
         Deck deflection at each station, m, upward positive.
-    contact_force : ndarray, shape (N, K+1)
-        Contact force of each vehicle on the deck (eq. 7, gravity included), N; 0 off the bridge.
+    contact_force : ndarray, shape (A, K+1)
+        Contact force of each axle on the deck (eq. 7, gravity included), N; 0 off the bridge.
     position : ndarray, shape (N, K+1)
-        Vehicle positions x_s(t), m.
-    unsprung_displacement, unsprung_velocity, unsprung_acceleration : ndarray, shape (N, K+1)
-        y_s1 and its derivatives (eqs. 1–3), m, m/s, m/s²; zero off the bridge.
-    sprung_displacement, sprung_velocity, sprung_acceleration : ndarray, shape (N, K+1)
-        y_s2 and its derivatives, m, m/s, m/s².
+        Positions of the vehicles' leading axles x_s(t), m.
+    unsprung_displacement, unsprung_velocity, unsprung_acceleration : ndarray, shape (A, K+1)
+        Deck motion under each axle, w_a and its derivatives (for two_dof y_s1, eqs. 1–3), m,
+        m/s, m/s²; zero off the bridge. Aliases: ``contact_displacement`` etc.
+    dof_displacement, dof_velocity, dof_acceleration : ndarray, shape (D, K+1)
+        Internal vehicle DOFs (named by ``dof_names``), m or rad and their rates.
     modal_displacement, modal_velocity, modal_acceleration : ndarray, shape (n, K+1)
         Generalised coordinates q_i of the modified vibration functions and derivatives.
     stations : tuple of float
         Station positions, m.
+    axle_position : ndarray, shape (A, K+1)
+        Axle positions x_a(t), m.
+    axle_vehicle : ndarray of int, shape (A,)
+        Vehicle index of every axle.
+    dof_names : tuple of str
+        ``y2_1``, ``pitch_2``…: DOF name and 1-based vehicle number.
+    sprung_displacement, sprung_velocity, sprung_acceleration : ndarray, shape (N, K+1)
+        y_s2 and its derivatives, m, m/s, m/s² — the DOF histories when every vehicle is
+        two_dof (ValueError otherwise).
     """
 
     t: NDArray[np.float64]
@@ -451,13 +477,56 @@ class Response:
     unsprung_displacement: NDArray[np.float64]
     unsprung_velocity: NDArray[np.float64]
     unsprung_acceleration: NDArray[np.float64]
-    sprung_displacement: NDArray[np.float64]
-    sprung_velocity: NDArray[np.float64]
-    sprung_acceleration: NDArray[np.float64]
+    dof_displacement: NDArray[np.float64]
+    dof_velocity: NDArray[np.float64]
+    dof_acceleration: NDArray[np.float64]
     modal_displacement: NDArray[np.float64]
     modal_velocity: NDArray[np.float64]
     modal_acceleration: NDArray[np.float64]
     stations: tuple[float, ...]
+    axle_position: NDArray[np.float64]
+    axle_vehicle: NDArray[np.int64]
+    dof_names: tuple[str, ...]
+
+    @property
+    def contact_displacement(self) -> NDArray[np.float64]:
+        """Alias of ``unsprung_displacement`` (deck under each axle), shape (A, K+1), m."""
+        return self.unsprung_displacement
+
+    @property
+    def contact_velocity(self) -> NDArray[np.float64]:
+        """Alias of ``unsprung_velocity``, shape (A, K+1), m/s."""
+        return self.unsprung_velocity
+
+    @property
+    def contact_acceleration(self) -> NDArray[np.float64]:
+        """Alias of ``unsprung_acceleration``, shape (A, K+1), m/s²."""
+        return self.unsprung_acceleration
+
+    def _sprung(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
+        if not all(n.startswith("y2_") for n in self.dof_names) or len(self.dof_names) != len(
+            self.position
+        ):
+            raise ValueError(
+                "sprung_* histories exist only when every vehicle is two_dof; use dof_* with "
+                "dof_names"
+            )
+        return values
+
+    @property
+    def sprung_displacement(self) -> NDArray[np.float64]:
+        """y_s2 of two_dof vehicles, shape (N, K+1), m."""
+        return self._sprung(self.dof_displacement)
+
+    @property
+    def sprung_velocity(self) -> NDArray[np.float64]:
+        """ẏ_s2 of two_dof vehicles, shape (N, K+1), m/s."""
+        return self._sprung(self.dof_velocity)
+
+    @property
+    def sprung_acceleration(self) -> NDArray[np.float64]:
+        """ÿ_s2 of two_dof vehicles, shape (N, K+1), m/s²."""
+        return self._sprung(self.dof_acceleration)
 
 
 def _kernel_args(g: Geometry) -> tuple[Any, ...]:
@@ -465,11 +534,21 @@ def _kernel_args(g: Geometry) -> tuple[Any, ...]:
     return (g.h, g.beta, g.gamma, g.gravity, g.omega2, g.dg, g.packed, g.on, g.station_phi, bound)
 
 
+def _weight(scenario: Scenario, theta: NDArray[np.float64]) -> float:
+    """Σ static loads of one full parameter vector ``theta`` (P,), N."""
+    total, col = 0.0, 0
+    for m in scenario.models:
+        total += float(m.static_loads(theta[None, col : col + m.n_params],
+                                      scenario.gravity).sum())
+        col += m.n_params
+    return total
+
+
 def _refuse(scenario: Scenario, theta: NDArray[np.float64], out: Any, b: int) -> None:
     """Raise :class:`NonFiniteResponse` for candidate ``b`` (the kernel's verdict)."""
     g = scenario.geometry
     with np.errstate(all="ignore"):
-        weight = float(theta[b].reshape(-1, 4)[:, :2].sum()) * scenario.gravity
+        weight = _weight(scenario, theta[b])
         limit = RESPONSE_BOUND_FACTOR * g.accel_scale * weight
     with np.errstate(all="ignore"):
         row = np.abs(np.asarray(out[b], dtype=np.float64)).ravel()
@@ -490,20 +569,57 @@ def _refuse(scenario: Scenario, theta: NDArray[np.float64], out: Any, b: int) ->
     )
 
 
-def _check_theta(theta: Any, n_vehicles: int) -> NDArray[np.float64]:
+@functools.lru_cache(maxsize=64)
+def _theta_columns(
+    models: tuple[VehicleModel, ...],
+) -> tuple[NDArray[np.bool_], tuple[str, ...]]:
+    """Columns of the full θ that must be > 0 (the others >= 0), and their names."""
+    positive = np.array([p.positive for m in models for p in m.parameters])
+    names = tuple(f"{p.name}_{s + 1}" for s, m in enumerate(models) for p in m.parameters)
+    positive.setflags(write=False)
+    return positive, names
+
+
+def _check_theta(
+    theta: Any, models: int | Sequence[VehicleModel]
+) -> NDArray[np.float64]:
+    """Validate a batch of full parameter vectors, shape (B, P); ``models`` or a two_dof count."""
     arr = as_finite_array("theta", theta)
-    if arr.ndim != 2 or arr.shape[1] != 4 * n_vehicles:
-        raise ValueError(
-            f"theta must have shape (n_candidates, {4 * n_vehicles}) (M1, M2, c, k per vehicle "
-            f"for {n_vehicles} vehicle(s)), got {arr.shape}"
+    if isinstance(models, (int, np.integer)):
+        n_vehicles = int(models)
+        mods: tuple[VehicleModel, ...] = (TWO_DOF,) * n_vehicles
+    else:
+        mods = tuple(models)
+        n_vehicles = len(mods)
+    two_dof = all(m == TWO_DOF for m in mods)
+    P = sum(m.n_params for m in mods)
+    if arr.ndim != 2 or arr.shape[1] != P:
+        what = (
+            "M1, M2, c, k per vehicle" if two_dof
+            else ", ".join(m.describe() for m in mods) + " parameters"
         )
-    m = arr.reshape(arr.shape[0], n_vehicles, 4)
-    if (m[:, :, :2] <= 0.0).any():
-        bad = float(m[:, :, :2][m[:, :, :2] <= 0.0][0])
-        raise ValueError(f"theta masses (M1, M2 columns) must be > 0, got {bad!r}")
-    if (m[:, :, 2:] < 0.0).any():
-        bad = float(m[:, :, 2:][m[:, :, 2:] < 0.0][0])
-        raise ValueError(f"theta damping and stiffness (c, k columns) must be >= 0, got {bad!r}")
+        raise ValueError(
+            f"theta must have shape (n_candidates, {P}) ({what} for {n_vehicles} vehicle(s)), "
+            f"got {arr.shape}"
+        )
+    if two_dof:  # the historical messages
+        m = arr.reshape(arr.shape[0], n_vehicles, 4)
+        if (m[:, :, :2] <= 0.0).any():
+            bad = float(m[:, :, :2][m[:, :, :2] <= 0.0][0])
+            raise ValueError(f"theta masses (M1, M2 columns) must be > 0, got {bad!r}")
+        if (m[:, :, 2:] < 0.0).any():
+            bad = float(m[:, :, 2:][m[:, :, 2:] < 0.0][0])
+            raise ValueError(
+                f"theta damping and stiffness (c, k columns) must be >= 0, got {bad!r}"
+            )
+        return np.ascontiguousarray(arr)
+    positive, names = _theta_columns(mods)
+    bad_cols = np.flatnonzero(((arr <= 0.0) & positive).any(axis=0)
+                              | ((arr < 0.0) & ~positive).any(axis=0))
+    if bad_cols.size:
+        i = int(bad_cols[0])
+        want = "> 0 (a mass, inertia or force)" if positive[i] else ">= 0"
+        raise ValueError(f"theta {names[i]} must be {want}, got {float(arr[:, i].min())!r}")
     return np.ascontiguousarray(arr)
 
 
@@ -513,10 +629,11 @@ def simulate_batch(scenario: Scenario, theta: Any) -> NDArray[np.float64]:
     Parameters
     ----------
     scenario : Scenario
-        Bridge, motion, stations and time grid; only ``scenario.n_vehicles`` is used of its
+        Bridge, motion, stations and time grid; only ``scenario.models`` is used of its
         vehicles.
-    theta : array_like, shape (n_candidates, 4 N)
-        Candidate parameters, columns per vehicle M1 (kg), M2 (kg), c (N·s/m), k (N/m).
+    theta : array_like, shape (n_candidates, P)
+        Candidate full parameter vectors, each vehicle's parameters in its model's order
+        (two_dof: M1 kg, M2 kg, c N·s/m, k N/m), P = Σ p_s.
 
     Returns
     -------
@@ -531,28 +648,60 @@ def simulate_batch(scenario: Scenario, theta: Any) -> NDArray[np.float64]:
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
-    return _run_batch(scenario, _check_theta(theta, scenario.n_vehicles))
+    models: int | tuple[VehicleModel, ...] = (
+        scenario.n_vehicles if scenario.all_two_dof else scenario.models
+    )
+    return _run_batch(scenario, _check_theta(theta, models))
 
 
-def _run_batch(scenario: Scenario, theta: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`simulate_batch` without input checks (theta already validated, C-contiguous)."""
+def _coefficients(scenario: Scenario, theta: NDArray[np.float64]) -> Any:
+    return vehicle_coefficients(
+        scenario.models, theta, scenario.dt, scenario.beta, scenario.gamma, scenario.gravity
+    )
+
+
+def _generic_args(scenario: Scenario, theta: NDArray[np.float64]) -> tuple[Any, ...]:
+    c = _coefficients(scenario, theta)
+    ka = scenario.geometry.kernel_args  # (h, beta, gamma, gravity, omega2, ...): no gravity
+    return (c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, *ka[:3], *ka[4:])
+
+
+def _run_batch(
+    scenario: Scenario, theta: NDArray[np.float64], path: str = "auto"
+) -> NDArray[np.float64]:
+    """:func:`simulate_batch` without input checks (theta already validated, C-contiguous).
+
+    ``path`` (private, for tests and benchmarks): ``"auto"`` takes the two_dof fast path when
+    every vehicle is two_dof, ``"generic"`` forces the generic kernel of :mod:`vehid.kernel`.
+    """
     g = scenario.geometry
     out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size))
-    bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
+    if path == "auto" and scenario.all_two_dof:
+        bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
+    else:
+        bad = _march_generic(*_generic_args(scenario, theta), out, False, _EMPTY3, _EMPTY3,
+                             _EMPTY2)
     if bad >= 0:
         _refuse(scenario, theta, out, bad)
     return out
 
 
-def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
+_EMPTY2 = np.zeros((0, 0))
+
+
+def _dof_names(scenario: Scenario) -> tuple[str, ...]:
+    return tuple(f"{d}_{s + 1}" for s, m in enumerate(scenario.models) for d in m.dofs)
+
+
+def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -> Response:
     """Simulate one crossing and return every response history.
 
     Parameters
     ----------
     scenario : Scenario
         The crossing; its vehicles are used unless ``vehicles`` is given.
-    vehicles : sequence of Vehicle or array_like of shape (4 N,), optional
-        Override of the vehicle parameters.
+    vehicles : sequence of Vehicle or array_like of shape (P,), optional
+        Override of the vehicle parameters (Vehicle objects must have the scenario's models).
 
     Returns
     -------
@@ -576,20 +725,38 @@ def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
         isinstance(vehicles, (list, tuple)) and vehicles and isinstance(vehicles[0], Vehicle)
     ):
         vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
+        if tuple(v.model for v in vs) != scenario.models[: len(vs)] or len(vs) != len(
+            scenario.models
+        ):
+            raise ValueError(
+                "vehicles must have the scenario's models "
+                f"({', '.join(m.describe() for m in scenario.models)}), got "
+                f"{', '.join(v.model.describe() for v in vs)}"
+            )
         theta = np.concatenate([v.as_array() for v in vs])
     else:
         theta = np.asarray(vehicles, dtype=np.float64).ravel()
-    theta = _check_theta(theta[None, :], scenario.n_vehicles)[0]
+    fast = _path == "auto" and scenario.all_two_dof
+    theta = _check_theta(theta[None, :], scenario.n_vehicles if fast else scenario.models)[0]
     g = scenario.geometry
     K1, n, N = g.t.size, g.omega2.size, g.on.shape[1]
     rec_q = np.empty((K1, 3, n))
-    rec_v = np.empty((K1, 4, N))
     acc_st = np.empty((1, g.station_phi.shape[0], K1))
-    bad = _kernel(theta[None, :], *g.kernel_args, acc_st, True, rec_q, rec_v)
-    if bad >= 0 or not (np.isfinite(rec_q).all() and np.isfinite(rec_v).all()):
+    if fast:
+        rec_v = np.empty((K1, 4, N))
+        bad = _kernel(theta[None, :], *g.kernel_args, acc_st, True, rec_q, rec_v)
+        rec_z, rec_f = rec_v[:, :3], rec_v[:, 3]
+    else:
+        D = sum(m.n_dofs for m in scenario.models)
+        rec_z = np.empty((K1, 3, D))
+        rec_f = np.empty((K1, N))
+        bad = _march_generic(*_generic_args(scenario, theta[None, :]), acc_st, True, rec_q,
+                             rec_z, rec_f)
+    if bad >= 0 or not (
+        np.isfinite(rec_q).all() and np.isfinite(rec_z).all() and np.isfinite(rec_f).all()
+    ):
         _refuse(scenario, theta[None, :], acc_st, 0)
     eta, deta, ddeta = rec_q[:, 0], rec_q[:, 1], rec_q[:, 2]
-    y2, dy2, ddy2, force = rec_v[:, 0], rec_v[:, 1], rec_v[:, 2], rec_v[:, 3]
     # back to the generalised coordinates of the modified functions and to physical outputs
     q, dq, ddq = (g.psi @ e.T for e in (eta, deta, ddeta))
     y1 = np.einsum("ksj,kj->sk", g.phi, eta)
@@ -603,16 +770,19 @@ def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
         t=g.t.copy(),
         acceleration=acc_st[0],
         displacement=g.station_phi @ eta.T,
-        contact_force=force.T.copy(),
-        position=g.x.T.copy(),
+        contact_force=rec_f.T.copy(),
+        position=scenario.positions(g.t),
         unsprung_displacement=y1,
         unsprung_velocity=dy1,
         unsprung_acceleration=ddy1,
-        sprung_displacement=y2.T.copy(),
-        sprung_velocity=dy2.T.copy(),
-        sprung_acceleration=ddy2.T.copy(),
+        dof_displacement=rec_z[:, 0].T.copy(),
+        dof_velocity=rec_z[:, 1].T.copy(),
+        dof_acceleration=rec_z[:, 2].T.copy(),
         modal_displacement=q,
         modal_velocity=dq,
         modal_acceleration=ddq,
         stations=tuple(scenario.stations),
+        axle_position=g.x.T.copy(),
+        axle_vehicle=g.axle_vehicle.copy(),
+        dof_names=_dof_names(scenario),
     )

@@ -1,0 +1,480 @@
+r"""The generic Newmark step for any convoy of vehicle models (derivation and batched kernel).
+
+The two_dof-only fast path (:func:`vehid.solver._kernel_impl`) stays untouched and is used when
+every vehicle is the paper's model; this module marches any mix of :mod:`vehid.vehicle` models.
+:func:`test_generic_kernel_matches_two_dof_fast_path` pins this derivation to the fast path.
+
+Derivation
+----------
+Bridge in Ritz coordinates (:mod:`vehid.solver`): :math:`\ddot\eta + \Omega^2\eta =
+-\sum_a f_a\phi_a`, :math:`\phi_a = \Psi^T\Phi(x_a)` (0 off the bridge), summed over all
+axles ``a`` of the convoy; axle ``a`` of vehicle ``s`` is at :math:`x_a = x_s - d_a` with
+:math:`d_a` its offset behind the leading axle.
+
+Vehicle. A model (:class:`vehid.vehicle.VehicleModel`) gives its matrices over (internal DOFs
+z, contact coordinates w), partitioned as :math:`M_{ii}, C_{ii}, K_{ii}` (d×d),
+:math:`C_{ic}, K_{ic}` (d×A), :math:`M_{cc}, C_{cc}, K_{cc}` (A×A), with
+:math:`C_{ci} = C_{ic}^T` and :math:`M_{ic} = 0`. Each :math:`w_a` is prescribed (the deck under
+the axle), so the vehicle's equations and the contact forces (downward on the deck, gravity
+included: the reactions that enforce w = deck) are
+
+.. math::
+
+    M_{ii}\ddot z + C_{ii}\dot z + K_{ii}z + C_{ic}\dot w + K_{ic}w = 0,\qquad
+    f = P + M_{cc}\ddot w + C_{cc}\dot w + K_{cc}w + C_{ci}\dot z + K_{ci}z ,
+
+with P the static axle loads. Deck kinematics under axle a:
+:math:`w_a = \phi_a^T\eta`, :math:`\dot w_a = \phi_a^T\dot\eta + v\phi_a'^T\eta`,
+:math:`\ddot w_a = \phi_a^T\ddot\eta + 2v\phi_a'^T\dot\eta + (v^2\phi_a'' + a\phi_a')^T\eta`.
+
+Newmark. With :math:`u = \tilde u + \beta h^2\ddot u`, :math:`\dot u = \tilde v + \gamma h\ddot u`
+for η and z at :math:`t_{k+1}`:
+
+.. math::
+
+    w_a = \tilde w_a + \beta h^2\phi_a^T\ddot\eta,\quad
+    \dot w_a = \dot{\tilde w}_a + \mathrm w_a^T\ddot\eta,\quad
+    \ddot w_a = \tilde h_a + g_a^T\ddot\eta
+
+with :math:`\tilde w = \phi^T\tilde u_\eta`, :math:`\dot{\tilde w} = \phi^T\tilde v_\eta +
+v\phi'^T\tilde u_\eta`, :math:`\tilde h = e_1^T\tilde v_\eta + e_2^T\tilde u_\eta` and
+:math:`\mathrm w = \gamma h\phi + v\beta h^2\phi'`, :math:`g = \phi + 2v\gamma h\phi' +
+\beta h^2 e_2`, :math:`e_1 = 2v\phi'`, :math:`e_2 = v^2\phi'' + a\phi'` — the
+:class:`vehid.solver.Geometry` vectors, one per axle. The vehicle rows become
+
+.. math::
+
+    D\ddot z = b - C_{ic}\omega - \beta h^2 K_{ic}\psi,\quad
+    D = M_{ii} + \gamma hC_{ii} + \beta h^2K_{ii},\quad
+    b = -C_{ii}\tilde v_z - K_{ii}\tilde u_z - C_{ic}\dot{\tilde w} - K_{ic}\tilde w,
+
+with :math:`\omega_a = \mathrm w_a^T\ddot\eta`, :math:`\psi_a = \phi_a^T\ddot\eta`. With
+:math:`S = \gamma hC_{ic} + \beta h^2K_{ic}` (d×A) and :math:`E = S^TD^{-1}` (A×d),
+:math:`C_{ci}\dot z + K_{ci}z = C_{ci}\tilde v_z + K_{ci}\tilde u_z + S^T\ddot z`, so the contact
+forces are affine in :math:`\ddot\eta`, :math:`f = \alpha + \Pi^T\ddot\eta`:
+
+.. math::
+
+    \alpha = P + M_{cc}\tilde h + \hat C\dot{\tilde w} + (K_{cc} - EK_{ic})\tilde w
+             + (C_{ci} - EC_{ii})\tilde v_z + (K_{ci} - EK_{ii})\tilde u_z ,\qquad
+    p_a = \textstyle\sum_b\big([M_{cc}]_{ab}g_b + \hat C_{ab}\mathrm w_b + \hat K_{ab}\phi_b\big),
+
+:math:`\hat C = C_{cc} - EC_{ic}`, :math:`\hat K = \beta h^2(K_{cc} - EK_{ic})`. The beam
+equations are
+
+.. math::
+
+    \Big(\mathrm{diag}(1 + \beta h^2\Omega^2) + \sum_{a\ \mathrm{on}}\phi_a p_a^T\Big)\ddot\eta
+    = -\Omega^2\tilde u_\eta - \sum_{a\ \mathrm{on}}\phi_a\alpha_a ,
+
+a diagonal plus one rank-one term per axle on the bridge, solved by the Woodbury identity over
+the on-bridge axles exactly as the fast path does per vehicle. Then
+:math:`\ddot z = D^{-1}b - (D^{-1}C_{ic})\omega - \beta h^2(D^{-1}K_{ic})\psi`. An axle off the
+bridge has :math:`\tilde w = \dot{\tilde w} = \tilde h = \omega = \psi = 0`, no beam term and a
+recorded force of 0 (the rigid road carries it). D, E, :math:`\hat C`, :math:`\hat K` do not
+depend on which axles are on, only on h: they are computed per candidate for the two step
+sizes of the grid (h = 0 at k = 0, where D = M_ii and S = E = 0, and h = dt) by
+:func:`vehicle_coefficients`, in NumPy, before the march.
+
+Reduction to two_dof (d = A = 1, :math:`M_{cc} = M_1`, :math:`C_{cc} = -C_{ic} = c`,
+:math:`K_{cc} = -K_{ic} = k`): :math:`D = M_2 + \gamma hc + \beta h^2k = D_s`,
+:math:`1 + S/D = M_2/D`, hence :math:`\alpha = (M_1+M_2)g + M_1\tilde h + (M_2/D)b_s` and
+:math:`p = M_1g + (M_2/D)(c\,\mathrm w + \beta h^2k\phi)`: the fast path's equations.
+A moving force (d = 0, zero matrices) gives :math:`\alpha = F`, p = 0; a moving mass
+:math:`\alpha = Mg + M\tilde h`, p = Mg.
+
+Coefficient layout: ``coef[b, voff[s] + σ·size_s + ...]`` holds, for vehicle s and step class
+σ (0: h = 0, 1: h = dt), the blocks in the order of :data:`_BLOCKS`, each row-major.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from .vehicle import VehicleModel
+
+__all__ = ["Coefficients", "vehicle_coefficients"]
+
+Array = NDArray[np.float64]
+
+#: Coefficient blocks of one vehicle and step class, in storage order, with their shapes in
+#: (d, A): D⁻¹, C_ii, K_ii, C_ic, K_ic, D⁻¹C_ic, βh²D⁻¹K_ic, M_cc, Ĉ, K_cc − EK_ic, K̂,
+#: C_ci − EC_ii, K_ci − EK_ii, P.
+_BLOCKS = (
+    ("dinv", "dd"), ("cii", "dd"), ("kii", "dd"), ("cic", "da"), ("kic", "da"),
+    ("xc", "da"), ("xk", "da"), ("mcc", "aa"), ("chat", "aa"), ("ka", "aa"), ("khat", "aa"),
+    ("cz", "ad"), ("kz", "ad"), ("load", "a"),
+)
+
+
+def _block_size(d: int, A: int) -> int:
+    return 3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A
+
+
+@dataclass(frozen=True, eq=False)
+class Coefficients:
+    """Per-candidate step coefficients of a convoy for :func:`_march_generic`.
+
+    Attributes
+    ----------
+    coef : ndarray, shape (B, n_coef)
+        Blocks of :data:`_BLOCKS` per vehicle and step class (module docstring).
+    voff, vdof, vnax, aoff, zoff : ndarray of int64, shape (N,)
+        Per vehicle: coefficient offset, DOFs d, axles A, first axle, first DOF.
+    weight : ndarray, shape (B,)
+        Σ static loads per candidate, N (the scale of the sanity bound).
+    """
+
+    coef: Array
+    voff: NDArray[np.int64]
+    vdof: NDArray[np.int64]
+    vnax: NDArray[np.int64]
+    aoff: NDArray[np.int64]
+    zoff: NDArray[np.int64]
+    weight: Array
+
+
+def vehicle_coefficients(
+    models: Sequence[VehicleModel],
+    theta: Array,
+    dt: float,
+    beta: float,
+    gamma: float,
+    gravity: float,
+) -> Coefficients:
+    """Coefficients of the generic step for every candidate.
+
+    Parameters
+    ----------
+    models : sequence of VehicleModel
+        The convoy, leading vehicle first (N models).
+    theta : ndarray, shape (B, P)
+        Full parameter vectors, P = Σ p_s, each vehicle's columns in its model's order.
+    dt : float
+        Time step of the grid, s (step class 1; class 0 is h = 0).
+    beta, gamma : float
+        Newmark parameters.
+    gravity : float
+        g, m/s².
+
+    Returns
+    -------
+    Coefficients
+    """
+    B = theta.shape[0]
+    vdof = np.array([m.n_dofs for m in models], dtype=np.int64)
+    vnax = np.array([m.n_axles for m in models], dtype=np.int64)
+    sizes = np.array([2 * _block_size(int(d), int(a)) for d, a in zip(vdof, vnax, strict=True)])
+    voff = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    aoff = np.concatenate([[0], np.cumsum(vnax)[:-1]]).astype(np.int64)
+    zoff = np.concatenate([[0], np.cumsum(vdof)[:-1]]).astype(np.int64)
+    coef = np.empty((B, int(sizes.sum())))
+    weight = np.zeros(B)
+    col = 0
+    for s, model in enumerate(models):
+        d, p = int(vdof[s]), model.n_params
+        th = theta[:, col : col + p]
+        col += p
+        M, C, K = model.matrices(th)
+        P = model.static_loads(th, gravity)
+        weight += P.sum(axis=1)
+        Mii, Cii, Kii = M[:, :d, :d], C[:, :d, :d], K[:, :d, :d]
+        Cic, Kic = C[:, :d, d:], K[:, :d, d:]
+        Cci, Kci = C[:, d:, :d], K[:, d:, :d]
+        Mcc, Ccc, Kcc = M[:, d:, d:], C[:, d:, d:], K[:, d:, d:]
+        pos = int(voff[s])
+        for h in (0.0, dt):
+            hb, hg = beta * h * h, gamma * h
+            D = Mii + hg * Cii + hb * Kii
+            Dinv = np.linalg.inv(D) if d else D
+            E = np.swapaxes(hg * Cic + hb * Kic, 1, 2) @ Dinv  # (B, A, d)
+            ka = Kcc - E @ Kic
+            blocks = {
+                "dinv": Dinv, "cii": Cii, "kii": Kii, "cic": Cic, "kic": Kic,
+                "xc": Dinv @ Cic, "xk": hb * (Dinv @ Kic), "mcc": Mcc, "chat": Ccc - E @ Cic,
+                "ka": ka, "khat": hb * ka, "cz": Cci - E @ Cii, "kz": Kci - E @ Kii, "load": P,
+            }
+            for name, _ in _BLOCKS:
+                flat = blocks[name].reshape(B, -1)
+                coef[:, pos : pos + flat.shape[1]] = flat
+                pos += flat.shape[1]
+    return Coefficients(coef, voff, vdof, vnax, aoff, zoff, weight)
+
+
+# ---------------------------------------------------------------------------------- kernel
+def _march_generic_impl(
+    coef, voff, vdof, vnax, aoff, zoff, weight, h, beta, gamma, omega2, dg, vec, on,
+    station_phi, bound, out, record, rec_q, rec_z, rec_f,
+):
+    """Newmark march of every candidate (rows of ``coef``) for any convoy; module docstring.
+
+    ``vec[k, a, i, :]`` packs the per-step axle vectors (i = 0..6: φ, g, e1, e2, w, vφ', φ/dg)
+    and ``on[k, a]`` the on-bridge flags. ``out[b, q, k]`` receives station accelerations.
+    With ``record`` (one candidate) ``rec_q[k] = (η, η̇, η̈)``, ``rec_z[k] = (z, ż, z̈)`` and
+    ``rec_f[k, a]`` the contact forces. Returns -1, or the first candidate whose |station
+    acceleration| exceeds ``bound × weight[b]`` or is NaN (its march stops there).
+    """
+    B = coef.shape[0]
+    K1 = h.shape[0]
+    n = omega2.shape[0]
+    NA = on.shape[1]
+    N = vdof.shape[0]
+    Q = station_phi.shape[0]
+    ND = 0
+    for s in range(N):
+        ND += vdof[s]
+    u = np.zeros(n)
+    v = np.zeros(n)
+    acc = np.zeros(n)
+    ut = np.zeros(n)
+    vt = np.zeros(n)
+    rhs = np.zeros(n)
+    z = np.zeros(ND)
+    zd = np.zeros(ND)
+    zdd = np.zeros(ND)
+    bz = np.zeros(ND)
+    wt = np.zeros(NA)
+    wdt = np.zeros(NA)
+    ht = np.zeros(NA)
+    om = np.zeros(NA)
+    ps = np.zeros(NA)
+    alpha = np.zeros(NA)
+    zz = np.zeros(NA)
+    pvec = np.zeros((NA, n))
+    cap = np.zeros((NA, NA))
+    onidx = np.zeros(NA, dtype=np.int64)
+    for b in range(B):
+        limit = bound * weight[b]
+        for j in range(n):
+            u[j] = 0.0
+            v[j] = 0.0
+            acc[j] = 0.0
+        for i in range(ND):
+            z[i] = 0.0
+            zd[i] = 0.0
+            zdd[i] = 0.0
+        for k in range(K1):
+            hk = h[k]
+            hb = beta * hk * hk
+            hg = gamma * hk
+            c1 = (0.5 - beta) * hk * hk
+            c2 = (1.0 - gamma) * hk
+            cls = 0 if hk == 0.0 else 1
+            for j in range(n):
+                ut[j] = u[j] + hk * v[j] + c1 * acc[j]
+                vt[j] = v[j] + c2 * acc[j]
+                rhs[j] = -omega2[j] * ut[j]
+            for i in range(ND):
+                z[i] = z[i] + hk * zd[i] + c1 * zdd[i]  # predictors; corrected below
+                zd[i] = zd[i] + c2 * zdd[i]
+            m_on = 0
+            for s in range(N):
+                d = vdof[s]
+                A = vnax[s]
+                a0 = aoff[s]
+                z0 = zoff[s]
+                # block offsets (order of _BLOCKS)
+                o = voff[s] + cls * (3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A)
+                o_dinv = o
+                o_cii = o_dinv + d * d
+                o_kii = o_cii + d * d
+                o_cic = o_kii + d * d
+                o_kic = o_cic + d * A
+                o_mcc = o_kic + 3 * d * A
+                o_chat = o_mcc + A * A
+                o_ka = o_chat + A * A
+                o_khat = o_ka + A * A
+                o_cz = o_khat + A * A
+                o_kz = o_cz + A * d
+                o_load = o_kz + A * d
+                for ia in range(A):
+                    a = a0 + ia
+                    if on[k, a]:
+                        w0 = 0.0
+                        w1 = 0.0
+                        w2 = 0.0
+                        for j in range(n):
+                            w0 += vec[k, a, 0, j] * ut[j]
+                            w1 += vec[k, a, 0, j] * vt[j] + vec[k, a, 5, j] * ut[j]
+                            w2 += vec[k, a, 2, j] * vt[j] + vec[k, a, 3, j] * ut[j]
+                        wt[a] = w0
+                        wdt[a] = w1
+                        ht[a] = w2
+                    else:
+                        wt[a] = 0.0
+                        wdt[a] = 0.0
+                        ht[a] = 0.0
+                # b = -C_ii ṽ_z - K_ii ũ_z - C_ic ẇ̃ - K_ic w̃
+                for i in range(d):
+                    acc_b = 0.0
+                    for jd in range(d):
+                        acc_b -= coef[b, o_cii + i * d + jd] * zd[z0 + jd]
+                        acc_b -= coef[b, o_kii + i * d + jd] * z[z0 + jd]
+                    for ia in range(A):
+                        acc_b -= coef[b, o_cic + i * A + ia] * wdt[a0 + ia]
+                        acc_b -= coef[b, o_kic + i * A + ia] * wt[a0 + ia]
+                    bz[z0 + i] = acc_b
+                for ia in range(A):
+                    a = a0 + ia
+                    if not on[k, a]:
+                        alpha[a] = 0.0
+                        continue
+                    al = coef[b, o_load + ia]
+                    for ib in range(A):
+                        al += coef[b, o_mcc + ia * A + ib] * ht[a0 + ib]
+                        al += coef[b, o_chat + ia * A + ib] * wdt[a0 + ib]
+                        al += coef[b, o_ka + ia * A + ib] * wt[a0 + ib]
+                    for jd in range(d):
+                        al += coef[b, o_cz + ia * d + jd] * zd[z0 + jd]
+                        al += coef[b, o_kz + ia * d + jd] * z[z0 + jd]
+                    alpha[a] = al
+                    for j in range(n):
+                        pvec[a, j] = 0.0
+                    for ib in range(A):
+                        if not on[k, a0 + ib]:
+                            continue
+                        cm = coef[b, o_mcc + ia * A + ib]
+                        cc = coef[b, o_chat + ia * A + ib]
+                        ck = coef[b, o_khat + ia * A + ib]
+                        if cm != 0.0:
+                            for j in range(n):
+                                pvec[a, j] += cm * vec[k, a0 + ib, 1, j]
+                        if cc != 0.0:
+                            for j in range(n):
+                                pvec[a, j] += cc * vec[k, a0 + ib, 4, j]
+                        if ck != 0.0:
+                            for j in range(n):
+                                pvec[a, j] += ck * vec[k, a0 + ib, 0, j]
+                    for j in range(n):
+                        rhs[j] -= vec[k, a, 0, j] * al
+                    onidx[m_on] = a
+                    m_on += 1
+            # Woodbury: (diag(dg) + sum_a phi_a p_a^T)^{-1} rhs
+            for j in range(n):
+                acc[j] = rhs[j] / dg[k, j]
+            if m_on == 1:
+                s0 = onidx[0]
+                num = 0.0
+                den = 1.0
+                for j in range(n):
+                    num += pvec[s0, j] * acc[j]
+                    den += pvec[s0, j] * vec[k, s0, 6, j]
+                zq = num / den
+                for j in range(n):
+                    acc[j] -= vec[k, s0, 6, j] * zq
+            elif m_on > 1:
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    zr = 0.0
+                    for j in range(n):
+                        zr += pvec[sr, j] * acc[j]
+                    zz[r_] = zr
+                    for c_ in range(m_on):
+                        sc = onidx[c_]
+                        val = 1.0 if r_ == c_ else 0.0
+                        for j in range(n):
+                            val += pvec[sr, j] * vec[k, sc, 6, j]
+                        cap[r_, c_] = val
+                # Gaussian elimination with partial pivoting (the capacitance of axles close
+                # together need not be near the identity)
+                for i in range(m_on):
+                    ip = i
+                    best = abs(cap[i, i])
+                    for r_ in range(i + 1, m_on):
+                        if abs(cap[r_, i]) > best:
+                            best = abs(cap[r_, i])
+                            ip = r_
+                    if ip != i:
+                        for c_ in range(m_on):
+                            tmp = cap[i, c_]
+                            cap[i, c_] = cap[ip, c_]
+                            cap[ip, c_] = tmp
+                        tmp = zz[i]
+                        zz[i] = zz[ip]
+                        zz[ip] = tmp
+                    piv = cap[i, i]
+                    for r_ in range(i + 1, m_on):
+                        f = cap[r_, i] / piv
+                        for c_ in range(i, m_on):
+                            cap[r_, c_] -= f * cap[i, c_]
+                        zz[r_] -= f * zz[i]
+                for i in range(m_on - 1, -1, -1):
+                    sacc = zz[i]
+                    for c_ in range(i + 1, m_on):
+                        sacc -= cap[i, c_] * zz[c_]
+                    zz[i] = sacc / cap[i, i]
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    for j in range(n):
+                        acc[j] -= vec[k, sr, 6, j] * zz[r_]
+            for j in range(n):
+                u[j] = ut[j] + hb * acc[j]
+                v[j] = vt[j] + hg * acc[j]
+            # vehicle accelerations: z̈ = D⁻¹ b - X_c ω - X_k ψ
+            for a in range(NA):
+                if on[k, a]:
+                    w1 = 0.0
+                    w0 = 0.0
+                    for j in range(n):
+                        w1 += vec[k, a, 4, j] * acc[j]
+                        w0 += vec[k, a, 0, j] * acc[j]
+                    om[a] = w1
+                    ps[a] = w0
+                else:
+                    om[a] = 0.0
+                    ps[a] = 0.0
+            for s in range(N):
+                d = vdof[s]
+                if d == 0:
+                    continue
+                A = vnax[s]
+                a0 = aoff[s]
+                z0 = zoff[s]
+                o = voff[s] + cls * (3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A)
+                o_xc = o + 3 * d * d + 2 * d * A
+                o_xk = o_xc + d * A
+                for i in range(d):
+                    a2 = 0.0
+                    for jd in range(d):
+                        a2 += coef[b, o + i * d + jd] * bz[z0 + jd]
+                    for ia in range(A):
+                        a2 -= coef[b, o_xc + i * A + ia] * om[a0 + ia]
+                        a2 -= coef[b, o_xk + i * A + ia] * ps[a0 + ia]
+                    zdd[z0 + i] = a2
+                for i in range(d):
+                    z[z0 + i] += hb * zdd[z0 + i]
+                    zd[z0 + i] += hg * zdd[z0 + i]
+            for q in range(Q):
+                sq = 0.0
+                for j in range(n):
+                    sq += station_phi[q, j] * acc[j]
+                out[b, q, k] = sq
+                mag = abs(sq)
+                if not mag <= limit or mag == np.inf:
+                    return b
+            if record:
+                for j in range(n):
+                    rec_q[k, 0, j] = u[j]
+                    rec_q[k, 1, j] = v[j]
+                    rec_q[k, 2, j] = acc[j]
+                for i in range(ND):
+                    rec_z[k, 0, i] = z[i]
+                    rec_z[k, 1, i] = zd[i]
+                    rec_z[k, 2, i] = zdd[i]
+                for a in range(NA):
+                    f = 0.0
+                    if on[k, a]:
+                        f = alpha[a]
+                        for j in range(n):
+                            f += pvec[a, j] * acc[j]
+                    rec_f[k, a] = f
+    return -1
+
+
+_march_generic: Any = numba.njit(cache=True)(_march_generic_impl)
