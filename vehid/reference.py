@@ -1,9 +1,31 @@
-"""Plain, readable reference implementation of the coupled model (for tests and benchmarks).
+r"""Plain, readable reference implementation of the coupled model (for tests and benchmarks).
 
-It assembles the full ``(n + N)``-square mass, damping and stiffness matrices of the coupled
-system written in :mod:`vehid.solver` (generalised coordinates of the modified functions, no
-modal transformation, no elimination) at every time step and solves the Newmark equations with
-:func:`numpy.linalg.solve`. It is slow on purpose: every line maps to an equation.
+It assembles the full ``(n + D)``-square mass, damping and stiffness matrices of the coupled
+system (generalised coordinates q of the modified functions and the D internal vehicle DOFs z;
+no modal transformation, no elimination) at every time step and solves the Newmark equations
+with :func:`numpy.linalg.solve`. It is slow on purpose: every line maps to an equation.
+
+The system, from the vehicle models' matrices over (z, w) (:mod:`vehid.kernel`, derivation),
+with the deck under axle a, :math:`w_a = \Phi_a^Tq`, substituted:
+
+.. math::
+
+    M = \begin{bmatrix} m + \sum_{ab}[M_{cc}]_{ab}\Phi_a\Phi_b^T & 0 \\ 0 & M_{ii}
+        \end{bmatrix},\quad
+    C = \begin{bmatrix} \sum_{ab}\Phi_a(2v[M_{cc}]_{ab}\Phi'_b + [C_{cc}]_{ab}\Phi_b)^T &
+        \sum_a\Phi_a c^{ci}_a \\ \sum_a c^{ic}_a\Phi_a^T & C_{ii}\end{bmatrix},
+
+.. math::
+
+    K = \begin{bmatrix} k + \sum_{ab}\Phi_a\big([M_{cc}]_{ab}(v^2\Phi''_b + a\Phi'_b)
+        + [C_{cc}]_{ab}v\Phi'_b + [K_{cc}]_{ab}\Phi_b\big)^T & \sum_a\Phi_a k^{ci}_a \\
+        \sum_a(c^{ic}_a v\Phi'_a + k^{ic}_a\Phi_a)^T & K_{ii}\end{bmatrix},\quad
+    F = \begin{bmatrix} -\sum_a P_a\Phi_a \\ 0\end{bmatrix}
+
+(:math:`c^{ci}_a` row a of :math:`C_{ci}`, :math:`c^{ic}_a` column a of :math:`C_{ic}`; sums
+over the axles on the bridge). For two_dof this is the system written in :mod:`vehid.solver`
+with :math:`-\Phi_s` times vehicle row s added to the beam rows: a row operation at one instant,
+which leaves the Newmark solution unchanged (up to rounding).
 """
 
 from __future__ import annotations
@@ -18,47 +40,81 @@ from .scenario import Scenario
 __all__ = ["coupled_matrices", "newmark_linear", "reference_simulate"]
 
 
+def _vehicle_blocks(scenario: Scenario, theta: NDArray[np.float64]) -> list[tuple[Any, ...]]:
+    """Per vehicle: (d, first DOF, first axle, M, C, K over (z, w), static loads P)."""
+    out, col, z0, a0 = [], 0, 0, 0
+    for model in scenario.models:
+        th = theta[None, col : col + model.n_params]
+        M, C, K = (x[0] for x in model.matrices(th))
+        P = model.static_loads(th, scenario.gravity)[0]
+        out.append((model.n_dofs, z0, a0, M, C, K, P))
+        col += model.n_params
+        z0 += model.n_dofs
+        a0 += model.n_axles
+    return out
+
+
 def coupled_matrices(
     scenario: Scenario, theta: NDArray[np.float64], t: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Mass, damping, stiffness and load of the coupled system at time t.
 
+    Parameters
+    ----------
+    scenario : Scenario
+    theta : ndarray, shape (P,)
+        Full parameter vector.
+    t : float
+        Time, s.
+
     Returns
     -------
-    M, C, K : ndarray, shape (n + N, n + N)
-    F : ndarray, shape (n + N,)
+    M, C, K : ndarray, shape (n + D, n + D)
+    F : ndarray, shape (n + D,)
     """
     basis = scenario.basis
-    n, N = scenario.n_modes, scenario.n_vehicles
-    g, a = scenario.gravity, scenario.acceleration
+    n = scenario.n_modes
+    a = scenario.acceleration
     v = float(scenario.velocities(np.array([t]))[0])
-    x = scenario.positions(np.array([t]))[:, 0]
-    M = np.zeros((n + N, n + N))
-    C = np.zeros((n + N, n + N))
-    K = np.zeros((n + N, n + N))
-    F = np.zeros(n + N)
+    x = scenario.axle_positions(np.array([t]))[:, 0]
+    blocks = _vehicle_blocks(scenario, theta)
+    D = sum(b[0] for b in blocks)
+    M = np.zeros((n + D, n + D))
+    C = np.zeros((n + D, n + D))
+    K = np.zeros((n + D, n + D))
+    F = np.zeros(n + D)
     M[:n, :n] = basis.mass
     K[:n, :n] = basis.stiffness
-    for s in range(N):
-        m1, m2, c, k = theta[4 * s : 4 * s + 4]
-        row = n + s
-        M[row, row] = m2
-        C[row, row] = c
-        K[row, row] = k
-        if not 0.0 <= x[s] <= scenario.bridge.length:
-            continue  # off the bridge: unsprung mass on the rigid road
-        p0 = basis.phi([x[s]], 0)[0]
-        p1 = basis.phi([x[s]], 1)[0]
-        p2 = basis.phi([x[s]], 2)[0]
-        # beam rows: eq. (22)-(24) plus the sprung-mass inertia of eq. (19)
-        M[:n, :n] += m1 * np.outer(p0, p0)
-        M[:n, row] += m2 * p0
-        C[:n, :n] += 2.0 * v * m1 * np.outer(p0, p1)
-        K[:n, :n] += m1 * np.outer(p0, v * v * p2 + a * p1)
-        F[:n] -= (m1 + m2) * g * p0
-        # vehicle row: eq. (6) with y_s1 and its rate from eqs. (1)-(2)
-        C[row, :n] -= c * p0
-        K[row, :n] -= k * p0 + c * v * p1
+    L = scenario.bridge.length
+    for d, z0, a0, Mv, Cv, Kv, P in blocks:
+        zs = slice(n + z0, n + z0 + d)
+        A = Mv.shape[0] - d
+        M[zs, zs] = Mv[:d, :d]
+        C[zs, zs] = Cv[:d, :d]
+        K[zs, zs] = Kv[:d, :d]
+        on = [i for i in range(A) if 0.0 <= x[a0 + i] <= L]  # off: the rigid road, w = 0
+        p0 = {i: basis.phi([x[a0 + i]], 0)[0] for i in on}
+        p1 = {i: basis.phi([x[a0 + i]], 1)[0] for i in on}
+        p2 = {i: basis.phi([x[a0 + i]], 2)[0] for i in on}
+        for i in on:
+            ci, ki = d + i, d + i
+            for j in on:
+                cj = d + j
+                M[:n, :n] += Mv[ci, cj] * np.outer(p0[i], p0[j])
+                C[:n, :n] += np.outer(p0[i], 2.0 * v * Mv[ci, cj] * p1[j] + Cv[ci, cj] * p0[j])
+                K[:n, :n] += np.outer(
+                    p0[i],
+                    Mv[ci, cj] * (v * v * p2[j] + a * p1[j])
+                    + Cv[ci, cj] * v * p1[j]
+                    + Kv[ki, cj] * p0[j],
+                )
+            # beam rows: the contact force's dependence on z
+            C[:n, zs] += np.outer(p0[i], Cv[ci, :d])
+            K[:n, zs] += np.outer(p0[i], Kv[ki, :d])
+            # vehicle rows: the deck motion under the axle drives the vehicle
+            C[zs, :n] += np.outer(Cv[:d, ci], p0[i])
+            K[zs, :n] += np.outer(Cv[:d, ci], v * p1[i]) + np.outer(Kv[:d, ki], p0[i])
+            F[:n] -= P[i] * p0[i]
     return M, C, K, F
 
 
@@ -109,46 +165,66 @@ def newmark_linear(
 
 
 def reference_simulate(scenario: Scenario, theta: Any) -> dict[str, NDArray[np.float64]]:
-    """Integrate the coupled system literally; returns station accelerations and more.
+    r"""Integrate the coupled system literally; returns station accelerations and more.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    theta : array_like, shape (P,)
+        Full parameter vector.
 
     Returns
     -------
     dict
-        ``acceleration`` (Q, K+1), ``displacement`` (Q, K+1), ``contact_force`` (N, K+1),
-        ``q`` / ``dq`` / ``ddq`` (n, K+1) and ``y2`` / ``dy2`` / ``ddy2`` (N, K+1).
+        ``acceleration`` (Q, K+1), ``displacement`` (Q, K+1), ``contact_force`` (A, K+1) from
+        its definition :math:`f = P + M_{cc}\ddot w + C_{cc}\dot w + K_{cc}w + C_{ci}\dot z +
+        K_{ci}z` (0 off the bridge), ``q`` / ``dq`` / ``ddq`` (n, K+1) and ``z`` / ``dz`` /
+        ``ddz`` (D, K+1); for two_dof convoys also ``y2`` / ``dy2`` / ``ddy2`` (= z...).
     """
     theta = np.asarray(theta, dtype=np.float64).ravel()
     t = scenario.time
-    n, N = scenario.n_modes, scenario.n_vehicles
+    n = scenario.n_modes
     u, v, a = newmark_linear(
         lambda tt: coupled_matrices(scenario, theta, tt), t, scenario.beta, scenario.gamma
     )
     basis = scenario.basis
     ps = basis.phi(np.asarray(scenario.stations), 0)
     q, dq, ddq = u[:, :n].T, v[:, :n].T, a[:, :n].T
-    force = np.zeros((N, t.size))
-    x = scenario.positions(t)
+    force = np.zeros((scenario.n_axles, t.size))
+    x = scenario.axle_positions(t)
     vel = scenario.velocities(t)
-    for s in range(N):
-        m1, m2 = theta[4 * s], theta[4 * s + 1]
+    acc = scenario.acceleration
+    for d, z0, a0, Mv, Cv, Kv, P in _vehicle_blocks(scenario, theta):
+        A = Mv.shape[0] - d
+        zs = slice(n + z0, n + z0 + d)
         for i in range(t.size):
-            if not 0.0 <= x[s, i] <= scenario.bridge.length:
-                continue
-            p0 = basis.phi([x[s, i]], 0)[0]
-            p1 = basis.phi([x[s, i]], 1)[0]
-            p2 = basis.phi([x[s, i]], 2)[0]
-            ddy1 = p0 @ ddq[:, i] + 2 * vel[i] * p1 @ dq[:, i] + (
-                vel[i] ** 2 * p2 + scenario.acceleration * p1
-            ) @ q[:, i]
-            force[s, i] = (m1 + m2) * scenario.gravity + m1 * ddy1 + m2 * a[i, n + s]
-    return {
+            on = [j for j in range(A) if 0.0 <= x[a0 + j, i] <= scenario.bridge.length]
+            w = np.zeros(A)
+            dw = np.zeros(A)
+            ddw = np.zeros(A)
+            for j in on:
+                p0 = basis.phi([x[a0 + j, i]], 0)[0]
+                p1 = basis.phi([x[a0 + j, i]], 1)[0]
+                p2 = basis.phi([x[a0 + j, i]], 2)[0]
+                w[j] = p0 @ q[:, i]
+                dw[j] = p0 @ dq[:, i] + vel[i] * p1 @ q[:, i]
+                ddw[j] = p0 @ ddq[:, i] + 2 * vel[i] * p1 @ dq[:, i] + (
+                    vel[i] ** 2 * p2 + acc * p1
+                ) @ q[:, i]
+            f = (P + Mv[d:, d:] @ ddw + Cv[d:, d:] @ dw + Kv[d:, d:] @ w
+                 + Cv[d:, :d] @ v[i, zs] + Kv[d:, :d] @ u[i, zs])
+            for j in on:
+                force[a0 + j, i] = f[j]
+    out = {
         "acceleration": ps @ ddq,
         "displacement": ps @ q,
         "contact_force": force,
         "q": q,
         "dq": dq,
         "ddq": ddq,
-        "y2": u[:, n:].T,
-        "dy2": v[:, n:].T,
-        "ddy2": a[:, n:].T,
+        "z": u[:, n:].T,
+        "dz": v[:, n:].T,
+        "ddz": a[:, n:].T,
     }
+    out["y2"], out["dy2"], out["ddy2"] = out["z"], out["dz"], out["ddz"]
+    return out
