@@ -142,7 +142,7 @@ def condition_crlb(cond: Condition) -> np.ndarray:
     noise-free)."""
     scenario = vehid.paper_case(cond.case).scenario.replace(stations=cond.stations)
     if cond.noise <= 0.0:
-        return np.full(4 * scenario.n_vehicles, np.nan)
+        return np.full(scenario.n_params, np.nan)
     return np.asarray(vehid.crlb(scenario, noise_level=cond.noise).relative_std) * 100.0
 
 

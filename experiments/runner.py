@@ -65,6 +65,7 @@ import numpy as np
 
 import vehid
 from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance
+from vehid.parameters import ConvoyLayout
 from vehid.record_model import RecordModel
 from vehid.result import IdentificationResult
 
@@ -232,7 +233,7 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
                 "seed_index": seed_index,
                 "noise_seed": noise_seed,
                 "strategy_seed": strategy_seed,
-                "names_json": json.dumps(ParameterSpace.names_for(4 * scenario.n_vehicles)),
+                "names_json": json.dumps(ConvoyLayout.all_names_of(scenario.models)),
                 "truth_json": json.dumps([float(v) for v in scenario.theta()]),
                 "strategy_target": strat.target,
                 "trace_points": spec.trace_points,

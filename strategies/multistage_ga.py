@@ -343,9 +343,11 @@ class MultiStageGA(Strategy):
         one vehicle)."""
         return SHARING_RADIUS / n_params if self.sigma_share is None else float(self.sigma_share)
 
-    def _lengths(self, n_params: int) -> tuple[int, ...]:
+    def _lengths(self, n_params: int, space: ParameterSpace | None = None) -> tuple[int, ...]:
         if self.string_lengths is None:
-            return tuple(STRING_LENGTHS) * (n_params // 4)
+            if space is not None:
+                return space.bits  # each identified parameter's ParameterSpec.bits
+            return tuple(STRING_LENGTHS) * (n_params // len(STRING_LENGTHS))
         lengths = tuple(self.string_lengths)
         if len(lengths) != n_params:
             raise ValueError(
@@ -368,7 +370,7 @@ class MultiStageGA(Strategy):
                 f"initial_bounds must lie inside the objective's bounds {outer.bounds}, "
                 f"got {space.bounds}"
             )
-        return space
+        return ParameterSpace(space.lower, space.upper, outer.layout)
 
     @staticmethod
     def _refine(
@@ -384,7 +386,7 @@ class MultiStageGA(Strategy):
         step = domain.width / ((2.0 ** np.asarray(lengths)) - 1.0)
         lo = np.maximum(np.minimum(ref.lower, center - step), outer.lower)
         hi = np.minimum(np.maximum(ref.upper, center + step), outer.upper)
-        return ParameterSpace(lo, hi)
+        return ParameterSpace(lo, hi, outer.layout)
 
     @staticmethod
     def _grow(
@@ -402,7 +404,7 @@ class MultiStageGA(Strategy):
                       new.lower)
         hi = np.where(sliding, np.minimum(np.maximum(new.upper, center + half), outer.upper),
                       new.upper)
-        return ParameterSpace(lo, hi)
+        return ParameterSpace(lo, hi, outer.layout)
 
     def _sliding(self, run: _Stage) -> NDArray[np.bool_]:
         """(n_params,) True where the stage's best lies within ``slide_fraction`` of an end of
@@ -520,7 +522,7 @@ class MultiStageGA(Strategy):
     # ------------------------------------------------------------------ the whole run
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
         outer = objective.space
-        lengths = self._lengths(outer.n_params)
+        lengths = self._lengths(outer.n_params, outer)
         domain = self._initial_domain(outer)
         nfev0 = objective.nfev
         history: list[dict[str, Any]] = []

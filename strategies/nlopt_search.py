@@ -95,7 +95,8 @@ _LOCAL_OPTIMIZER = "LN_BOBYQA"
 #: Largest population accepted (NLopt allocates (n + 1)(population + 1) doubles or more).
 MAX_POPULATION = 1_000_000
 
-#: Parameters per vehicle (M1, M2, c, k): the fewest any search space has.
+#: Parameters of one paper (two_dof) vehicle: the floor of the static population check (a
+#: space with fewer identified parameters is checked again at run time, on its own size).
 _PARAMS_PER_VEHICLE = 4
 
 
@@ -268,7 +269,7 @@ class NloptSearch(Strategy):
         if self.population is not None and self.population < min_population(self.name, p):
             raise ValueError(
                 f"population must be >= {min_population(self.name, p)} (n_params + 1, a "
-                f"simplex) for {self.name} on {p} parameters ({p // _PARAMS_PER_VEHICLE} "
+                f"simplex) for {self.name} on {p} parameters ({space.n_vehicles} "
                 f"vehicle(s)), got {self.population!r}"
             )
         opt = self._build(nlopt, p)

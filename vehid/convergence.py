@@ -160,7 +160,7 @@ def _theta_for(model: RecordModel, theta: Any) -> Array:
             )
         theta = model.simulation.theta()
     return _check_theta(np.asarray(theta, dtype=np.float64).reshape(1, -1),
-                        model.simulation.n_vehicles)[0]
+                        model.simulation.models)[0]
 
 
 class _Predictions:

@@ -46,11 +46,16 @@ from numpy.typing import NDArray
 
 from ._validation import as_finite_array, check_number, show
 from .noise import check_noise_level, noise_sigma
-from .parameters import UNITS, ParameterSpace
+from .parameters import ConvoyLayout, ParameterSpace
 from .record_model import RecordModel
 from .scenario import Scenario
 from .solver import simulate_batch
-from .vehicle import PARAMETER_NAMES
+from .vehicle import VEHICLE_MODELS
+
+#: Unit of every shipped model's parameter by short name (names do not clash across models).
+_UNIT_OF: dict[str, str] = {
+    p.name: p.unit for cls in VEHICLE_MODELS.values() for p in cls.parameters
+}
 
 __all__ = [
     "DEFAULT_STEP",
@@ -98,14 +103,18 @@ def _scenario_of(model: Scenario | RecordModel) -> Scenario:
 
 
 def _resolve_theta(model: Scenario | RecordModel, theta: Any) -> Array:
-    """Theta as a positive vector of shape (4 N,); the scenario's truth when None."""
+    """Full theta as a positive vector of shape (P,); the scenario's truth when None."""
     scenario = _scenario_of(model)
-    p = 4 * scenario.n_vehicles
+    p = scenario.n_params
+    what = (
+        "M1, M2, c, k per vehicle" if scenario.all_two_dof
+        else ", ".join(m.describe() for m in scenario.models) + " parameters"
+    )
     if theta is None:
         if not scenario.has_vehicles:
             raise ValueError(
                 "theta is None and scenario.vehicles is only a count; pass theta= (shape "
-                f"({p},), M1, M2, c, k per vehicle) or build the scenario with vehid.Vehicle "
+                f"({p},), {what}) or build the scenario with vehid.Vehicle "
                 "objects"
             )
         arr = scenario.theta()
@@ -113,14 +122,14 @@ def _resolve_theta(model: Scenario | RecordModel, theta: Any) -> Array:
         arr = as_finite_array("theta", theta)
         if arr.shape != (p,):
             raise ValueError(
-                f"theta must have shape ({p},) (M1, M2, c, k per vehicle for "
+                f"theta must have shape ({p},) ({what} for "
                 f"{scenario.n_vehicles} vehicle(s)), got {arr.shape}"
             )
     if np.any(arr <= 0.0):
         i = int(np.flatnonzero(arr <= 0.0)[0])
         raise ValueError(
-            f"theta[{i}] ({ParameterSpace.names_for(p)[i]}) must be > 0 for log-parameter "
-            f"sensitivities, got {float(arr[i])!r}"
+            f"theta[{i}] ({ConvoyLayout.all_names_of(scenario.models)[i]}) must be > 0 for "
+            f"log-parameter sensitivities (make a zero parameter known), got {float(arr[i])!r}"
         )
     return np.array(arr, dtype=np.float64)
 
@@ -450,12 +459,12 @@ def crlb_from_fisher(
         if p % 4:
             raise ValueError(f"names are required when p = {p} is not a multiple of 4")
         names_t = tuple(ParameterSpace.names_for(p))
-        units_t = tuple(UNITS[PARAMETER_NAMES[i % 4]] for i in range(p))
+        units_t = tuple(_UNIT_OF[n.rsplit("_", 1)[0]] for n in names_t)
     else:
         names_t = tuple(str(n) for n in names)
         if len(names_t) != p:
             raise ValueError(f"names must have {p} entries, got {len(names_t)}")
-        units_t = tuple(UNITS.get(n.split("_")[0], "") for n in names_t)
+        units_t = tuple(_UNIT_OF.get(n.rsplit("_", 1)[0], "") for n in names_t)
     lam, vec = np.linalg.eigh(f)
     lam_max = float(lam[-1])
     if lam_max <= 0.0:
@@ -539,13 +548,15 @@ def crlb(
     record, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
     s = _sigma_of(record, level, sig)
     flat = sens.reshape(-1, th.size)
+    sc = _scenario_of(scenario)
     return crlb_from_fisher(
         _fisher(flat, s),
         th,
         s,
         noise_level=level,
-        stations=_scenario_of(scenario).stations,
+        stations=sc.stations,
         n_data=flat.shape[0],
+        names=None if sc.all_two_dof else ConvoyLayout.all_names_of(sc.models),
     )
 
 

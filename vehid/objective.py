@@ -74,7 +74,9 @@ class Objective:
             shape = model.shape
         elif isinstance(scenario, Scenario):
             model = None
-            self.scenario = scenario.with_vehicles(scenario.n_vehicles)
+            self.scenario = scenario.with_vehicles(
+                scenario.n_vehicles if scenario.all_two_dof else scenario.models
+            )
             shape = (scenario.n_stations, scenario.n_steps + 1)
         else:
             raise ValueError(
@@ -97,13 +99,23 @@ class Objective:
         meas.setflags(write=False)
         self.measured = meas
         if space is None:
-            space = ParameterSpace.paper_initial(self.scenario.n_vehicles)
+            space = ParameterSpace.paper_initial(
+                self.scenario.n_vehicles if self.scenario.all_two_dof else self.scenario.models
+            )
         if not isinstance(space, ParameterSpace):
             raise ValueError(f"space must be a ParameterSpace, got {type(space).__name__}")
         if space.n_vehicles != self.scenario.n_vehicles:
             raise ValueError(
                 f"space has {space.n_vehicles} vehicle(s) but the scenario has "
                 f"{self.scenario.n_vehicles}"
+            )
+        if space.models != self.scenario.models:
+            raise ValueError(
+                "space's vehicle models ("
+                + ", ".join(m.describe() for m in space.models)
+                + ") differ from the scenario's ("
+                + ", ".join(m.describe() for m in self.scenario.models)
+                + ")"
             )
         self.space = space
         if cost_form not in COST_FORMS:
@@ -165,6 +177,8 @@ class Objective:
         """
         arr = self._batch(thetas)
         phys = self.space._physical(arr)
+        if not self.space.layout.all_free:
+            phys = self.space.layout.expand(phys)
         t0 = time.perf_counter()
         if self.record_model is None:
             out = _run_batch(self.scenario, phys)

@@ -63,7 +63,7 @@ from .fisher import (
     _resolve_theta,
     _station_records,
 )
-from .parameters import ParameterSpace
+from .parameters import ConvoyLayout
 from .scenario import Scenario
 
 __all__ = [
@@ -460,7 +460,7 @@ def optimal_stations(
         stations=best.layout,
         logdet=best.logdet,
         relative_std=best.relative_std,
-        names=tuple(ParameterSpace.names_for(th.size)),
+        names=tuple(ConvoyLayout.all_names_of(scenario.models)),
         greedy_stations=_layout(design, start),
         greedy_logdet=float(design.logdet(np.array(start, dtype=np.intp))),
         history=tuple(history),

@@ -301,7 +301,7 @@ class RecordModel:
         """
         from .solver import _check_theta
 
-        return self._predict_checked(_check_theta(theta, self.simulation.n_vehicles))
+        return self._predict_checked(_check_theta(theta, self.simulation.models))
 
     def _predict_checked(self, theta: Array) -> Array:
         """:meth:`predict_batch` for validated, C-contiguous physical parameters."""
