@@ -1,8 +1,8 @@
 r"""The discretised coupled vehicle–bridge model as a state-space system for the Kalman filters.
 
 The filters need the model one time step at a time, with the vehicle parameters as part of the
-state. This module rewrites the Newmark march of :mod:`vehid.solver` (see its docstring for the
-derivation and the symbols) as
+state. This module writes the Newmark march of :mod:`vehid.kernel` (see its docstring for the
+derivation and the symbols; any convoy of vehicle models) as
 
 .. math::
 
@@ -12,10 +12,11 @@ for the augmented state
 
 .. math::
 
-    s = (\eta,\ \dot\eta,\ \ddot\eta,\ y_2,\ \dot y_2,\ \ddot y_2,\ \log\theta)
+    s = (\eta,\ \dot\eta,\ \ddot\eta,\ z,\ \dot z,\ \ddot z,\ \log\theta)
 
-of length ``3 n + 3 N + 4 N`` (``n`` Ritz modal coordinates of the bare beam, ``N`` sprung
-masses, ``theta = (M1, M2, c, k)`` per vehicle). Step ``k`` advances the Newmark state from
+of length ``3 n + 3 D + P`` (``n`` Ritz modal coordinates of the bare beam, ``D`` internal
+vehicle DOFs — the sprung masses y2 for two_dof —, ``P`` parameters of the convoy, for two_dof
+``theta = (M1, M2, c, k)`` per vehicle). Step ``k`` advances the Newmark state from
 :math:`t_{k-1}` to :math:`t_k` with step :math:`h_k` and the matrices of :math:`t_k`; the
 vehicle parameters are read from the state and carried over unchanged (the filters add their
 random walk). Step 0 has :math:`h_0 = 0`: from the rest state (all zeros, vehicles before the
@@ -27,25 +28,27 @@ For fixed parameters the transition is affine in the dynamic part of the state (
 linear scheme; gravity gives the constant term); it is nonlinear only through
 :math:`\theta = \exp(\log\theta)`.
 
-Implementation: plain NumPy, vectorised over a batch of states (sigma points, finite-difference
-perturbations). Where the kernel uses the Woodbury identity, this module assembles the
-``n x n`` matrix :math:`\mathrm{diag}(1+\beta h^2\Omega^2) + \sum_s\phi_s p_s^T` and solves it
-with :func:`numpy.linalg.solve`: the same discrete equations, so the station accelerations agree
-with :func:`vehid.simulate_batch` to rounding. Vehicles off the bridge enter through the
-geometry vectors masked to zero, which reproduces the kernel's off-bridge branch.
+Implementation: the step *is* the generic kernel's step (:func:`vehid.kernel._step_states`,
+numba), applied to a batch of states (sigma points, finite-difference perturbations) with the
+per-state coefficients of :func:`vehid.kernel.vehicle_coefficients` at the states' parameters:
+there is no third copy of the equations, and the station accelerations agree with
+:func:`vehid.simulate_batch` to rounding.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int
+from vehid.kernel import _step_states, vehicle_coefficients
 from vehid.scenario import Scenario
 from vehid.solver import Geometry
+from vehid.vehicle import TWO_DOF, VehicleModel
 
 __all__ = ["CoupledStateSpace"]
 
@@ -61,16 +64,21 @@ class CoupledStateSpace:
     geometry : vehid.solver.Geometry
         Theta-independent arrays of the scenario (``scenario.geometry``).
     n_vehicles : int
-        Number of vehicles N (must match the geometry).
+        Number of vehicles N (must match the geometry's axles when ``models`` is not given:
+        N two_dof vehicles).
+    models : tuple of VehicleModel, optional
+        The convoy's models (default N two_dof).
+    dt : float, optional
+        Time step of the grid, s (default from the geometry).
 
     Attributes
     ----------
     n_modes, n_vehicles, n_stations : int
         n, N and the number of stations Q.
     n_dynamic : int
-        Length of the Newmark part of the state, ``3 n + 3 N``.
+        Length of the Newmark part of the state, ``3 n + 3 D``.
     n_params : int
-        ``4 N`` log vehicle parameters.
+        ``P`` log vehicle parameters (``4 N`` for two_dof).
     n_state : int
         ``n_dynamic + n_params``.
     n_times : int
@@ -81,8 +89,8 @@ class CoupledStateSpace:
 
     geometry: Geometry
     n_vehicles: int
+    models: tuple[VehicleModel, ...] | None = None
     H: Array = field(init=False, repr=False)
-    _m: dict[str, Array] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.geometry, Geometry):
@@ -90,17 +98,17 @@ class CoupledStateSpace:
                 f"geometry must be a vehid.solver.Geometry, got {type(self.geometry).__name__}"
             )
         N = check_int("n_vehicles", self.n_vehicles, minimum=1)
-        if self.geometry.on.shape[1] != N:
+        models = (TWO_DOF,) * N if self.models is None else tuple(self.models)
+        if len(models) != N:
+            raise ValueError(f"models must have n_vehicles = {N} entries, got {len(models)}")
+        n_axles = sum(m.n_axles for m in models)
+        if self.geometry.on.shape[1] != n_axles:
+            what = "n_vehicles" if self.models is None else "the models' axles"
             raise ValueError(
-                f"n_vehicles must match the geometry ({self.geometry.on.shape[1]}), got {N}"
+                f"{what} must match the geometry ({self.geometry.on.shape[1]}), got {n_axles}"
             )
+        object.__setattr__(self, "models", models)
         g = self.geometry
-        mask = g.on[:, :, None].astype(np.float64)
-        masked = {
-            name: np.ascontiguousarray(getattr(g, name) * mask)
-            for name in ("phi", "vphi1", "e1", "e2", "wvec", "gvec")
-        }
-        object.__setattr__(self, "_m", masked)
         H = np.zeros((g.station_phi.shape[0], self.n_state))
         H[:, self._slice("ddeta")] = g.station_phi
         H.setflags(write=False)
@@ -112,7 +120,7 @@ class CoupledStateSpace:
         """Build from ``scenario.geometry``."""
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
-        return cls(scenario.geometry, scenario.n_vehicles)
+        return cls(scenario.geometry, scenario.n_vehicles, scenario.models)
 
     # ------------------------------------------------------------------ sizes and layout
     @property
@@ -123,13 +131,23 @@ class CoupledStateSpace:
     def n_stations(self) -> int:
         return int(self.geometry.station_phi.shape[0])
 
-    @property
-    def n_dynamic(self) -> int:
-        return 3 * self.n_modes + 3 * self.n_vehicles
+    @cached_property
+    def n_dofs(self) -> int:
+        """D, the internal vehicle DOFs of the convoy."""
+        return sum(m.n_dofs for m in self._models)
 
     @property
+    def _models(self) -> tuple[VehicleModel, ...]:
+        assert self.models is not None
+        return self.models
+
+    @cached_property
+    def n_dynamic(self) -> int:
+        return 3 * self.n_modes + 3 * self.n_dofs
+
+    @cached_property
     def n_params(self) -> int:
-        return 4 * self.n_vehicles
+        return sum(m.n_params for m in self._models)
 
     @property
     def n_state(self) -> int:
@@ -140,23 +158,26 @@ class CoupledStateSpace:
         return int(self.geometry.t.size)
 
     def _slice(self, block: str) -> slice:
-        n, N = self.n_modes, self.n_vehicles
+        n, D = self.n_modes, self.n_dofs
         starts = {
             "eta": (0, n),
             "deta": (n, 2 * n),
             "ddeta": (2 * n, 3 * n),
-            "y2": (3 * n, 3 * n + N),
-            "dy2": (3 * n + N, 3 * n + 2 * N),
-            "ddy2": (3 * n + 2 * N, 3 * n + 3 * N),
+            "z": (3 * n, 3 * n + D),
+            "dz": (3 * n + D, 3 * n + 2 * D),
+            "ddz": (3 * n + 2 * D, 3 * n + 3 * D),
             "log_theta": (self.n_dynamic, self.n_state),
         }
+        # two_dof names of the DOF blocks (y2 is z for the paper's model)
+        starts |= {"y2": starts["z"], "dy2": starts["dz"], "ddy2": starts["ddz"]}
         if block not in starts:
             raise ValueError(f"block must be one of {sorted(starts)}, got {block!r}")
         a, b = starts[block]
         return slice(a, b)
 
     def block(self, states: Any, name: str) -> Array:
-        """One block of the state, e.g. ``"eta"`` or ``"log_theta"``, shape (..., size)."""
+        """One block of the state, e.g. ``"eta"``, ``"z"`` (``"y2"``) or ``"log_theta"``, shape
+        (..., size)."""
         arr = np.asarray(states, dtype=np.float64)
         return arr[..., self._slice(name)]
 
@@ -165,7 +186,7 @@ class CoupledStateSpace:
         """Slice of the Newmark part of the state."""
         return slice(0, self.n_dynamic)
 
-    @property
+    @cached_property
     def params(self) -> slice:
         """Slice of the log parameters in the state."""
         return self._slice("log_theta")
@@ -175,8 +196,8 @@ class CoupledStateSpace:
 
         Parameters
         ----------
-        theta : array_like, shape (4 N,)
-            Physical parameters (M1 kg, M2 kg, c N·s/m, k N/m per vehicle), all > 0.
+        theta : array_like, shape (P,)
+            Physical parameters (two_dof: M1 kg, M2 kg, c N·s/m, k N/m per vehicle), all > 0.
 
         Returns
         -------
@@ -228,49 +249,23 @@ class CoupledStateSpace:
         return out[0] if single else out
 
     def _step(self, s: Array, k: int) -> Array:
-        g, m = self.geometry, self._m
-        n, N = self.n_modes, self.n_vehicles
-        B = s.shape[0]
-        with np.errstate(over="ignore", invalid="ignore"):
-            theta = np.exp(s[:, self.params]).reshape(B, N, 4)
-        m1, m2, cc, kk = (theta[:, :, i] for i in range(4))
-        u, v, a = s[:, :n], s[:, n : 2 * n], s[:, 2 * n : 3 * n]
-        y, yd, ydd = (s[:, 3 * n + i * N : 3 * n + (i + 1) * N] for i in range(3))
-        hk = float(g.h[k])
-        hb, hg = g.beta * hk * hk, g.gamma * hk
-        c1, c2 = (0.5 - g.beta) * hk * hk, (1.0 - g.gamma) * hk
-        # Newmark predictors
-        ut = u + hk * v + c1 * a
-        vt = v + c2 * a
-        yts = y + hk * yd + c1 * ydd
-        ydts = yd + c2 * ydd
-        P, VP, E1, E2 = m["phi"][k], m["vphi1"][k], m["e1"][k], m["e2"][k]
-        W, G = m["wvec"][k], m["gvec"][k]
-        on = g.on[k].astype(np.float64)
+        g = self.geometry
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            ds = m2 + cc * hg + kk * hb  # (B, N)
-            y1p = ut @ P.T
-            y1dp = vt @ P.T + ut @ VP.T
-            hh = vt @ E1.T + ut @ E2.T
-            bs = cc * (y1dp - ydts) + kk * (y1p - yts)
-            r = m2 / ds
-            alpha = ((m1 + m2) * g.gravity + m1 * hh + r * bs) * on
-            dvec = cc[:, :, None] * W[None] + (kk * hb)[:, :, None] * P[None]  # (B, N, n)
-            pvec = m1[:, :, None] * G[None] + r[:, :, None] * dvec
-            rhs = -g.omega2 * ut - alpha @ P
-            A = np.einsum("si,bsj->bij", P, pvec)
-            A[:, np.arange(n), np.arange(n)] += g.dg[k]
-            acc = _solve_batch(A, rhs)
-            a2 = (bs + np.einsum("bsj,bj->bs", dvec, acc)) / ds
+            theta = np.exp(s[:, self.params])
+            coef = _coefficients(self._models, theta, self._dt, g, 0 if g.h[k] == 0.0 else 1)
         out = np.empty_like(s)
-        out[:, :n] = ut + hb * acc
-        out[:, n : 2 * n] = vt + hg * acc
-        out[:, 2 * n : 3 * n] = acc
-        out[:, 3 * n : 3 * n + N] = yts + hb * a2
-        out[:, 3 * n + N : 3 * n + 2 * N] = ydts + hg * a2
-        out[:, 3 * n + 2 * N : 3 * n + 3 * N] = a2
+        _step_states(
+            np.ascontiguousarray(s[:, : self.n_dynamic]), k, coef.coef, coef.voff, coef.vdof,
+            coef.vnax, coef.aoff, coef.zoff, g.h, g.beta, g.gamma, g.omega2, g.dg, g.packed,
+            g.on, out[:, : self.n_dynamic],
+        )
         out[:, self.params] = s[:, self.params]
         return out
+
+    @property
+    def _dt(self) -> float:
+        h = self.geometry.h
+        return float(h[1]) if h.size > 1 else 0.0
 
     def measure(self, states: Any, k: int | None = None) -> Array:
         """Station accelerations of a batch of states at :math:`t_k`, m/s².
@@ -321,17 +316,28 @@ class CoupledStateSpace:
         return out[0] if single else out
 
 
-def _solve_batch(A: Array, b: Array) -> Array:
-    """Solve ``A[i] x[i] = b[i]`` for a batch; non-finite rows give NaN instead of raising."""
-    good = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(b), axis=1)
-    out = np.full(b.shape, np.nan)
-    if np.any(good):
-        try:
-            out[good] = np.linalg.solve(A[good], b[good][:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            for i in np.flatnonzero(good):
-                try:
-                    out[i] = np.linalg.solve(A[i], b[i])
-                except np.linalg.LinAlgError:
-                    out[i] = np.nan
-    return out
+def _coefficients(
+    models: tuple[VehicleModel, ...], theta: Array, dt: float, g: Geometry, cls: int
+) -> Any:
+    """Per-state step coefficients; a state whose matrices cannot be inverted (non-finite or
+    singular parameters) gets NaN coefficients, so its step gives NaN instead of raising."""
+    try:
+        return vehicle_coefficients(models, theta, dt, g.beta, g.gamma, g.gravity, cls)
+    except np.linalg.LinAlgError:
+        rows = []
+        for i in range(theta.shape[0]):
+            try:
+                rows.append(vehicle_coefficients(models, theta[i : i + 1], dt, g.beta, g.gamma,
+                                                 g.gravity, cls))
+            except np.linalg.LinAlgError:
+                rows.append(None)
+        good = next(r for r in rows if r is not None) if any(r is not None for r in rows) else None
+        if good is None:
+            bad = vehicle_coefficients(models, np.ones((1, theta.shape[1])), dt, g.beta, g.gamma,
+                                       g.gravity)
+            bad.coef[:] = np.nan
+            good = bad
+        coef = np.vstack([r.coef if r is not None else np.full_like(good.coef, np.nan)
+                          for r in rows])
+        return type(good)(coef, good.voff, good.vdof, good.vnax, good.aoff, good.zoff,
+                          np.zeros(theta.shape[0]))

@@ -228,4 +228,7 @@ def test_three_vehicles_noise_free_both_filters(layout):
     ekf = vehid.get_strategy("ekf", noise_level=0.01, x0=x0).identify(
         vehid.Objective(sc, clean, space), rng=0
     )
-    assert not ekf.success and ekf.errors(truth).max() > 10.0
+    # the diverging EKF's end point is chaotic, only its failure report is a property: on the
+    # 6-station layout a relative change of 1e-12 in x0 moved the final error from 72 % to
+    # 3.5 % (and -1e-12 to 43 %), always with success False
+    assert not ekf.success and ekf.message.startswith("EKF: ")

@@ -134,3 +134,26 @@ def test_generic_kernel_matches_two_dof_fast_path(case):
     for name in ("contact_force", "dof_displacement", "dof_acceleration", "modal_displacement",
                  "unsprung_acceleration"):
         assert _rel(getattr(r_gen, name), getattr(r_fast, name)) < 1e-13, name
+
+
+def test_state_space_reproduces_the_generic_kernel_for_a_mixed_convoy():
+    import warnings
+
+    from vehid.vehicle import HalfCar, MovingForce, QuarterCar, Vehicle
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", vehid.PlausibilityWarning)
+        sc = vehid.Scenario(
+            vehid.paper_bridge(),
+            [Vehicle(QuarterCar(), 4800, 27000, 86000, 9.12e6, 3.5e6, 2000.0),
+             Vehicle(HalfCar(4.5, 2.0), 20000, 6e4, 1500, 1800, 9e4, 8e4, 8e6, 7e6, 4e6,
+                     4.5e6, 3000, 2500),
+             Vehicle(MovingForce(), 3e5)],
+            speed=17.0, spacing=15.0, stations=(18.0, 60.0, 102.0), n_modes=4, n_steps=300,
+            acceleration=0.3,
+        )
+    ss = CoupledStateSpace.from_scenario(sc)
+    assert ss.n_dynamic == 3 * 4 + 3 * (2 + 4) and ss.n_params == 6 + 12 + 1
+    rng = np.random.default_rng(5)
+    thetas = sc.theta() * rng.uniform(0.8, 1.2, size=(3, sc.n_params))
+    assert _rel(ss.simulate(thetas), vehid.simulate_batch(sc, thetas)) < 1e-12

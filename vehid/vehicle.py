@@ -29,6 +29,7 @@ moving_force  F                                           –; 1 (a load only)
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
@@ -178,8 +179,7 @@ class VehicleModel(ABC):
             kg, N·s/m, N/m (rotational DOFs in kg·m², N·m·s, N·m).
         """
         th = np.atleast_2d(np.asarray(theta, dtype=np.float64))
-        pat = self.patterns()
-        out = np.einsum("bp,xpij->xbij", th, pat)
+        out = np.einsum("bp,xpij->xbij", th, _patterns_of(self))
         return out[0], out[1], out[2]
 
     def static_loads(self, theta: Any, gravity: float) -> Array:
@@ -202,6 +202,14 @@ class VehicleModel(ABC):
         if not s:
             return self.name
         return f"{self.name}({', '.join(f'{k}={v:g}' for k, v in s.items())})"
+
+
+@functools.lru_cache(maxsize=256)
+def _patterns_of(model: VehicleModel) -> Array:
+    """``model.patterns()``, computed once per (hashable, frozen) model; read-only."""
+    pat = np.ascontiguousarray(model.patterns(), dtype=np.float64)
+    pat.setflags(write=False)
+    return pat
 
 
 def _assemble(
