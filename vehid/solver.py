@@ -570,6 +570,12 @@ def _refuse(scenario: Scenario, theta: NDArray[np.float64], out: Any, b: int) ->
 
 
 @functools.lru_cache(maxsize=64)
+def _convoy_kind(models: tuple[VehicleModel, ...]) -> tuple[bool, int]:
+    """(every vehicle two_dof, P) of a convoy."""
+    return all(m == TWO_DOF for m in models), sum(m.n_params for m in models)
+
+
+@functools.lru_cache(maxsize=64)
 def _theta_columns(
     models: tuple[VehicleModel, ...],
 ) -> tuple[NDArray[np.bool_], tuple[str, ...]]:
@@ -585,14 +591,14 @@ def _check_theta(
 ) -> NDArray[np.float64]:
     """Validate a batch of full parameter vectors, shape (B, P); ``models`` or a two_dof count."""
     arr = as_finite_array("theta", theta)
-    if isinstance(models, (int, np.integer)):
+    if isinstance(models, (int, np.integer)):  # N two_dof vehicles: the fast path, no lookups
         n_vehicles = int(models)
-        mods: tuple[VehicleModel, ...] = (TWO_DOF,) * n_vehicles
+        mods: tuple[VehicleModel, ...] = ()
+        two_dof, P = True, 4 * n_vehicles
     else:
         mods = tuple(models)
         n_vehicles = len(mods)
-    two_dof = all(m == TWO_DOF for m in mods)
-    P = sum(m.n_params for m in mods)
+        two_dof, P = _convoy_kind(mods)
     if arr.ndim != 2 or arr.shape[1] != P:
         what = (
             "M1, M2, c, k per vehicle" if two_dof
