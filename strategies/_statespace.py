@@ -28,7 +28,7 @@ For fixed parameters the transition is affine in the dynamic part of the state (
 linear scheme; gravity gives the constant term); it is nonlinear only through
 :math:`\theta = \exp(\log\theta)`.
 
-Implementation: the step *is* the generic kernel's step (:func:`vehid.kernel._step_states`,
+Implementation: the step *is* the generic kernel's step (:func:`vehid.kernel.step_states`,
 numba), applied to a batch of states (sigma points, finite-difference perturbations) with the
 per-state coefficients of :func:`vehid.kernel.vehicle_coefficients` at the states' parameters:
 there is no third copy of the equations, and the station accelerations agree with
@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int
-from vehid.kernel import _step_states, vehicle_coefficients
+from vehid.kernel import step_states, vehicle_coefficients
 from vehid.scenario import Scenario
 from vehid.solver import Geometry
 from vehid.vehicle import TWO_DOF, VehicleModel
@@ -254,11 +254,7 @@ class CoupledStateSpace:
             theta = np.exp(s[:, self.params])
             coef = _coefficients(self._models, theta, self._dt, g, 0 if g.h[k] == 0.0 else 1)
         out = np.empty_like(s)
-        _step_states(
-            np.ascontiguousarray(s[:, : self.n_dynamic]), k, coef.coef, coef.voff, coef.vdof,
-            coef.vnax, coef.aoff, coef.zoff, g.h, g.beta, g.gamma, g.omega2, g.dg, g.packed,
-            g.on, out[:, : self.n_dynamic],
-        )
+        out[:, : self.n_dynamic] = step_states(s[:, : self.n_dynamic], k, coef, g)
         out[:, self.params] = s[:, self.params]
         return out
 

@@ -83,9 +83,9 @@ Reduction to two_dof (d = A = 1, :math:`M_{cc} = M_1`, :math:`C_{cc} = -C_{ic} =
 A moving force (d = 0, zero matrices) gives :math:`\alpha = F`, p = 0; a moving mass
 :math:`\alpha = Mg + M\tilde h`, p = Mg.
 
-One step (:func:`_step_generic`), two drivers: :func:`_march_generic` marches candidates over
-the whole grid (station accelerations, optional records); :func:`_step_states` advances a batch
-of arbitrary states by one step (the Kalman filters' state space,
+One march (:func:`_march_generic`) over a range of steps from given states: the whole grid
+from rest for simulations (station accelerations, optional records), or one step of a batch
+of arbitrary states (:func:`step_states`, the Kalman filters' state space,
 :mod:`vehid.strategies._statespace`), so the equations exist once.
 
 Coefficient layout: ``coef[b, voff[s] + σ·size_s + ...]`` holds, for vehicle s and step class
@@ -104,7 +104,7 @@ from numpy.typing import NDArray
 
 from .vehicle import VehicleModel
 
-__all__ = ["Coefficients", "vehicle_coefficients"]
+__all__ = ["Coefficients", "step_states", "vehicle_coefficients"]
 
 Array = NDArray[np.float64]
 
@@ -228,231 +228,23 @@ def vehicle_coefficients(
 
 
 # ---------------------------------------------------------------------------------- kernel
-def _step_generic_impl(
-    b, k, coef, voff, vdof, vnax, aoff, zoff, h, beta, gamma, omega2, dg, vec, on,
-    u, v, acc, z, zd, zdd, ut, vt, rhs, bz, wt, wdt, ht, om, ps, alpha, zz, pvec, cap, onidx,
-):
-    """One Newmark step (module docstring) of candidate ``b`` from t_{k-1} to t_k, in place.
-
-    ``u, v, acc`` (n) are η, η̇, η̈ and ``z, zd, zdd`` (D) the vehicle DOFs; on return they
-    hold the values at t_k, ``alpha`` and ``pvec`` the contact-force terms
-    f_a = α_a + p_a·η̈ (on-bridge axles). The other arrays are work space: ``ut, vt, rhs``
-    (n), ``bz`` (D), ``wt, wdt, ht, om, ps, alpha, zz`` (A), ``pvec`` (A, n), ``cap`` (A, A),
-    ``onidx`` (A,) int.
-    """
-    n = omega2.shape[0]
-    NA = on.shape[1]
-    N = vdof.shape[0]
-    ND = z.shape[0]
-    hk = h[k]
-    hb = beta * hk * hk
-    hg = gamma * hk
-    c1 = (0.5 - beta) * hk * hk
-    c2 = (1.0 - gamma) * hk
-    cls = 0 if hk == 0.0 else 1
-    for j in range(n):
-        ut[j] = u[j] + hk * v[j] + c1 * acc[j]
-        vt[j] = v[j] + c2 * acc[j]
-        rhs[j] = -omega2[j] * ut[j]
-    for i in range(ND):
-        z[i] = z[i] + hk * zd[i] + c1 * zdd[i]  # predictors; corrected below
-        zd[i] = zd[i] + c2 * zdd[i]
-    m_on = 0
-    for s in range(N):
-        d = vdof[s]
-        A = vnax[s]
-        a0 = aoff[s]
-        z0 = zoff[s]
-        # block offsets (order of _BLOCKS)
-        o = voff[s] + cls * (3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A)
-        o_dinv = o
-        o_cii = o_dinv + d * d
-        o_kii = o_cii + d * d
-        o_cic = o_kii + d * d
-        o_kic = o_cic + d * A
-        o_mcc = o_kic + 3 * d * A
-        o_chat = o_mcc + A * A
-        o_ka = o_chat + A * A
-        o_khat = o_ka + A * A
-        o_cz = o_khat + A * A
-        o_kz = o_cz + A * d
-        o_load = o_kz + A * d
-        for ia in range(A):
-            a = a0 + ia
-            if on[k, a]:
-                w0 = 0.0
-                w1 = 0.0
-                w2 = 0.0
-                for j in range(n):
-                    w0 += vec[k, a, 0, j] * ut[j]
-                    w1 += vec[k, a, 0, j] * vt[j] + vec[k, a, 5, j] * ut[j]
-                    w2 += vec[k, a, 2, j] * vt[j] + vec[k, a, 3, j] * ut[j]
-                wt[a] = w0
-                wdt[a] = w1
-                ht[a] = w2
-            else:
-                wt[a] = 0.0
-                wdt[a] = 0.0
-                ht[a] = 0.0
-        # b = -C_ii ṽ_z - K_ii ũ_z - C_ic ẇ̃ - K_ic w̃
-        for i in range(d):
-            acc_b = 0.0
-            for jd in range(d):
-                acc_b -= coef[b, o_cii + i * d + jd] * zd[z0 + jd]
-                acc_b -= coef[b, o_kii + i * d + jd] * z[z0 + jd]
-            for ia in range(A):
-                acc_b -= coef[b, o_cic + i * A + ia] * wdt[a0 + ia]
-                acc_b -= coef[b, o_kic + i * A + ia] * wt[a0 + ia]
-            bz[z0 + i] = acc_b
-        for ia in range(A):
-            a = a0 + ia
-            if not on[k, a]:
-                alpha[a] = 0.0
-                continue
-            al = coef[b, o_load + ia]
-            for ib in range(A):
-                al += coef[b, o_mcc + ia * A + ib] * ht[a0 + ib]
-                al += coef[b, o_chat + ia * A + ib] * wdt[a0 + ib]
-                al += coef[b, o_ka + ia * A + ib] * wt[a0 + ib]
-            for jd in range(d):
-                al += coef[b, o_cz + ia * d + jd] * zd[z0 + jd]
-                al += coef[b, o_kz + ia * d + jd] * z[z0 + jd]
-            alpha[a] = al
-            for j in range(n):
-                pvec[a, j] = 0.0
-            for ib in range(A):
-                if not on[k, a0 + ib]:
-                    continue
-                cm = coef[b, o_mcc + ia * A + ib]
-                cc = coef[b, o_chat + ia * A + ib]
-                ck = coef[b, o_khat + ia * A + ib]
-                if cm != 0.0:
-                    for j in range(n):
-                        pvec[a, j] += cm * vec[k, a0 + ib, 1, j]
-                if cc != 0.0:
-                    for j in range(n):
-                        pvec[a, j] += cc * vec[k, a0 + ib, 4, j]
-                if ck != 0.0:
-                    for j in range(n):
-                        pvec[a, j] += ck * vec[k, a0 + ib, 0, j]
-            for j in range(n):
-                rhs[j] -= vec[k, a, 0, j] * al
-            onidx[m_on] = a
-            m_on += 1
-    # Woodbury: (diag(dg) + sum_a phi_a p_a^T)^{-1} rhs
-    for j in range(n):
-        acc[j] = rhs[j] / dg[k, j]
-    if m_on == 1:
-        s0 = onidx[0]
-        num = 0.0
-        den = 1.0
-        for j in range(n):
-            num += pvec[s0, j] * acc[j]
-            den += pvec[s0, j] * vec[k, s0, 6, j]
-        zq = num / den
-        for j in range(n):
-            acc[j] -= vec[k, s0, 6, j] * zq
-    elif m_on > 1:
-        for r_ in range(m_on):
-            sr = onidx[r_]
-            zr = 0.0
-            for j in range(n):
-                zr += pvec[sr, j] * acc[j]
-            zz[r_] = zr
-            for c_ in range(m_on):
-                sc = onidx[c_]
-                val = 1.0 if r_ == c_ else 0.0
-                for j in range(n):
-                    val += pvec[sr, j] * vec[k, sc, 6, j]
-                cap[r_, c_] = val
-        # Gaussian elimination with partial pivoting (the capacitance of axles close
-        # together need not be near the identity)
-        for i in range(m_on):
-            ip = i
-            best = abs(cap[i, i])
-            for r_ in range(i + 1, m_on):
-                if abs(cap[r_, i]) > best:
-                    best = abs(cap[r_, i])
-                    ip = r_
-            if ip != i:
-                for c_ in range(m_on):
-                    tmp = cap[i, c_]
-                    cap[i, c_] = cap[ip, c_]
-                    cap[ip, c_] = tmp
-                tmp = zz[i]
-                zz[i] = zz[ip]
-                zz[ip] = tmp
-            piv = cap[i, i]
-            for r_ in range(i + 1, m_on):
-                f = cap[r_, i] / piv
-                for c_ in range(i, m_on):
-                    cap[r_, c_] -= f * cap[i, c_]
-                zz[r_] -= f * zz[i]
-        for i in range(m_on - 1, -1, -1):
-            sacc = zz[i]
-            for c_ in range(i + 1, m_on):
-                sacc -= cap[i, c_] * zz[c_]
-            zz[i] = sacc / cap[i, i]
-        for r_ in range(m_on):
-            sr = onidx[r_]
-            for j in range(n):
-                acc[j] -= vec[k, sr, 6, j] * zz[r_]
-    for j in range(n):
-        u[j] = ut[j] + hb * acc[j]
-        v[j] = vt[j] + hg * acc[j]
-    # vehicle accelerations: z̈ = D⁻¹ b - X_c ω - X_k ψ
-    for a in range(NA):
-        if on[k, a]:
-            w1 = 0.0
-            w0 = 0.0
-            for j in range(n):
-                w1 += vec[k, a, 4, j] * acc[j]
-                w0 += vec[k, a, 0, j] * acc[j]
-            om[a] = w1
-            ps[a] = w0
-        else:
-            om[a] = 0.0
-            ps[a] = 0.0
-    for s in range(N):
-        d = vdof[s]
-        if d == 0:
-            continue
-        A = vnax[s]
-        a0 = aoff[s]
-        z0 = zoff[s]
-        o = voff[s] + cls * (3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A)
-        o_xc = o + 3 * d * d + 2 * d * A
-        o_xk = o_xc + d * A
-        for i in range(d):
-            a2 = 0.0
-            for jd in range(d):
-                a2 += coef[b, o + i * d + jd] * bz[z0 + jd]
-            for ia in range(A):
-                a2 -= coef[b, o_xc + i * A + ia] * om[a0 + ia]
-                a2 -= coef[b, o_xk + i * A + ia] * ps[a0 + ia]
-            zdd[z0 + i] = a2
-        for i in range(d):
-            z[z0 + i] += hb * zdd[z0 + i]
-            zd[z0 + i] += hg * zdd[z0 + i]
-
-
-_step_generic: Any = numba.njit(cache=True)(_step_generic_impl)
-
-
 def _march_generic_impl(
     coef, voff, vdof, vnax, aoff, zoff, weight, h, beta, gamma, omega2, dg, vec, on,
-    station_phi, bound, out, record, rec_q, rec_z, rec_f,
+    station_phi, bound, out, record, rec_q, rec_z, rec_f, k0, k1, s_in, s_out,
 ):
     """Newmark march of every candidate (rows of ``coef``) for any convoy; module docstring.
 
-    ``vec[k, a, i, :]`` packs the per-step axle vectors (i = 0..6: φ, g, e1, e2, w, vφ', φ/dg)
-    and ``on[k, a]`` the on-bridge flags. ``out[b, q, k]`` receives station accelerations.
-    With ``record`` (one candidate) ``rec_q[k] = (η, η̇, η̈)``, ``rec_z[k] = (z, ż, z̈)`` and
-    ``rec_f[k, a]`` the contact forces. Returns -1, or the first candidate whose |station
-    acceleration| exceeds ``bound × weight[b]`` or is NaN (its march stops there).
+    Steps k = k0 .. k1 - 1 (each from t_{k-1} to t_k; k = 0 solves for the initial
+    accelerations). ``vec[k, a, i, :]`` packs the per-step axle vectors (i = 0..6: φ, g, e1,
+    e2, w, vφ', φ/dg) and ``on[k, a]`` the on-bridge flags. The march starts from ``s_in[b]``
+    (shape (B, 3n + 3D): η, η̇, η̈, z, ż, z̈), or from rest when ``s_in`` has no rows, and
+    writes the last state to ``s_out[b]`` when ``s_out`` has rows. ``out[b, q, k]`` receives
+    station accelerations when ``out`` has a time axis (then a candidate whose |station
+    acceleration| exceeds ``bound × weight[b]`` or is NaN stops the march: its index is
+    returned; otherwise -1, and NaN propagates). With ``record`` (one candidate)
+    ``rec_q[k] = (η, η̇, η̈)``, ``rec_z[k] = (z, ż, z̈)`` and ``rec_f[k, a]`` the forces.
     """
     B = coef.shape[0]
-    K1 = h.shape[0]
     n = omega2.shape[0]
     NA = on.shape[1]
     N = vdof.shape[0]
@@ -460,6 +252,7 @@ def _march_generic_impl(
     ND = 0
     for s in range(N):
         ND += vdof[s]
+    want_out = out.shape[2] > 0
     u = np.zeros(n)
     v = np.zeros(n)
     acc = np.zeros(n)
@@ -482,28 +275,224 @@ def _march_generic_impl(
     onidx = np.zeros(NA, dtype=np.int64)
     for b in range(B):
         limit = bound * weight[b]
-        for j in range(n):
-            u[j] = 0.0
-            v[j] = 0.0
-            acc[j] = 0.0
-        for i in range(ND):
-            z[i] = 0.0
-            zd[i] = 0.0
-            zdd[i] = 0.0
-        for k in range(K1):
-            _step_generic(
-                b, k, coef, voff, vdof, vnax, aoff, zoff, h, beta, gamma, omega2, dg, vec, on,
-                u, v, acc, z, zd, zdd, ut, vt, rhs, bz, wt, wdt, ht, om, ps, alpha, zz, pvec,
-                cap, onidx,
-            )
-            for q in range(Q):
-                sq = 0.0
+        if s_in.shape[0] > 0:
+            for j in range(n):
+                u[j] = s_in[b, j]
+                v[j] = s_in[b, n + j]
+                acc[j] = s_in[b, 2 * n + j]
+            for i in range(ND):
+                z[i] = s_in[b, 3 * n + i]
+                zd[i] = s_in[b, 3 * n + ND + i]
+                zdd[i] = s_in[b, 3 * n + 2 * ND + i]
+        else:
+            for j in range(n):
+                u[j] = 0.0
+                v[j] = 0.0
+                acc[j] = 0.0
+            for i in range(ND):
+                z[i] = 0.0
+                zd[i] = 0.0
+                zdd[i] = 0.0
+        for k in range(k0, k1):
+            hk = h[k]
+            hb = beta * hk * hk
+            hg = gamma * hk
+            c1 = (0.5 - beta) * hk * hk
+            c2 = (1.0 - gamma) * hk
+            cls = 0 if hk == 0.0 else 1
+            for j in range(n):
+                ut[j] = u[j] + hk * v[j] + c1 * acc[j]
+                vt[j] = v[j] + c2 * acc[j]
+                rhs[j] = -omega2[j] * ut[j]
+            for i in range(ND):
+                z[i] = z[i] + hk * zd[i] + c1 * zdd[i]  # predictors; corrected below
+                zd[i] = zd[i] + c2 * zdd[i]
+            m_on = 0
+            for s in range(N):
+                d = vdof[s]
+                A = vnax[s]
+                a0 = aoff[s]
+                z0 = zoff[s]
+                # block offsets (order of _BLOCKS)
+                o = voff[s] + cls * (3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A)
+                o_dinv = o
+                o_cii = o_dinv + d * d
+                o_kii = o_cii + d * d
+                o_cic = o_kii + d * d
+                o_kic = o_cic + d * A
+                o_mcc = o_kic + 3 * d * A
+                o_chat = o_mcc + A * A
+                o_ka = o_chat + A * A
+                o_khat = o_ka + A * A
+                o_cz = o_khat + A * A
+                o_kz = o_cz + A * d
+                o_load = o_kz + A * d
+                for ia in range(A):
+                    a = a0 + ia
+                    if on[k, a]:
+                        w0 = 0.0
+                        w1 = 0.0
+                        w2 = 0.0
+                        for j in range(n):
+                            w0 += vec[k, a, 0, j] * ut[j]
+                            w1 += vec[k, a, 0, j] * vt[j] + vec[k, a, 5, j] * ut[j]
+                            w2 += vec[k, a, 2, j] * vt[j] + vec[k, a, 3, j] * ut[j]
+                        wt[a] = w0
+                        wdt[a] = w1
+                        ht[a] = w2
+                    else:
+                        wt[a] = 0.0
+                        wdt[a] = 0.0
+                        ht[a] = 0.0
+                # b = -C_ii ṽ_z - K_ii ũ_z - C_ic ẇ̃ - K_ic w̃
+                for i in range(d):
+                    acc_b = 0.0
+                    for jd in range(d):
+                        acc_b -= coef[b, o_cii + i * d + jd] * zd[z0 + jd]
+                        acc_b -= coef[b, o_kii + i * d + jd] * z[z0 + jd]
+                    for ia in range(A):
+                        acc_b -= coef[b, o_cic + i * A + ia] * wdt[a0 + ia]
+                        acc_b -= coef[b, o_kic + i * A + ia] * wt[a0 + ia]
+                    bz[z0 + i] = acc_b
+                for ia in range(A):
+                    a = a0 + ia
+                    if not on[k, a]:
+                        alpha[a] = 0.0
+                        continue
+                    al = coef[b, o_load + ia]
+                    for ib in range(A):
+                        al += coef[b, o_mcc + ia * A + ib] * ht[a0 + ib]
+                        al += coef[b, o_chat + ia * A + ib] * wdt[a0 + ib]
+                        al += coef[b, o_ka + ia * A + ib] * wt[a0 + ib]
+                    for jd in range(d):
+                        al += coef[b, o_cz + ia * d + jd] * zd[z0 + jd]
+                        al += coef[b, o_kz + ia * d + jd] * z[z0 + jd]
+                    alpha[a] = al
+                    for j in range(n):
+                        pvec[a, j] = 0.0
+                    for ib in range(A):
+                        if not on[k, a0 + ib]:
+                            continue
+                        cm = coef[b, o_mcc + ia * A + ib]
+                        cc = coef[b, o_chat + ia * A + ib]
+                        ck = coef[b, o_khat + ia * A + ib]
+                        if cm != 0.0:
+                            for j in range(n):
+                                pvec[a, j] += cm * vec[k, a0 + ib, 1, j]
+                        if cc != 0.0:
+                            for j in range(n):
+                                pvec[a, j] += cc * vec[k, a0 + ib, 4, j]
+                        if ck != 0.0:
+                            for j in range(n):
+                                pvec[a, j] += ck * vec[k, a0 + ib, 0, j]
+                    for j in range(n):
+                        rhs[j] -= vec[k, a, 0, j] * al
+                    onidx[m_on] = a
+                    m_on += 1
+            # Woodbury: (diag(dg) + sum_a phi_a p_a^T)^{-1} rhs
+            for j in range(n):
+                acc[j] = rhs[j] / dg[k, j]
+            if m_on == 1:
+                s0 = onidx[0]
+                num = 0.0
+                den = 1.0
                 for j in range(n):
-                    sq += station_phi[q, j] * acc[j]
-                out[b, q, k] = sq
-                mag = abs(sq)
-                if not mag <= limit or mag == np.inf:
-                    return b
+                    num += pvec[s0, j] * acc[j]
+                    den += pvec[s0, j] * vec[k, s0, 6, j]
+                zq = num / den
+                for j in range(n):
+                    acc[j] -= vec[k, s0, 6, j] * zq
+            elif m_on > 1:
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    zr = 0.0
+                    for j in range(n):
+                        zr += pvec[sr, j] * acc[j]
+                    zz[r_] = zr
+                    for c_ in range(m_on):
+                        sc = onidx[c_]
+                        val = 1.0 if r_ == c_ else 0.0
+                        for j in range(n):
+                            val += pvec[sr, j] * vec[k, sc, 6, j]
+                        cap[r_, c_] = val
+                # Gaussian elimination with partial pivoting (the capacitance of axles close
+                # together need not be near the identity)
+                for i in range(m_on):
+                    ip = i
+                    best = abs(cap[i, i])
+                    for r_ in range(i + 1, m_on):
+                        if abs(cap[r_, i]) > best:
+                            best = abs(cap[r_, i])
+                            ip = r_
+                    if ip != i:
+                        for c_ in range(m_on):
+                            tmp = cap[i, c_]
+                            cap[i, c_] = cap[ip, c_]
+                            cap[ip, c_] = tmp
+                        tmp = zz[i]
+                        zz[i] = zz[ip]
+                        zz[ip] = tmp
+                    piv = cap[i, i]
+                    for r_ in range(i + 1, m_on):
+                        f = cap[r_, i] / piv
+                        for c_ in range(i, m_on):
+                            cap[r_, c_] -= f * cap[i, c_]
+                        zz[r_] -= f * zz[i]
+                for i in range(m_on - 1, -1, -1):
+                    sacc = zz[i]
+                    for c_ in range(i + 1, m_on):
+                        sacc -= cap[i, c_] * zz[c_]
+                    zz[i] = sacc / cap[i, i]
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    for j in range(n):
+                        acc[j] -= vec[k, sr, 6, j] * zz[r_]
+            for j in range(n):
+                u[j] = ut[j] + hb * acc[j]
+                v[j] = vt[j] + hg * acc[j]
+            # vehicle accelerations: z̈ = D⁻¹ b - X_c ω - X_k ψ
+            for a in range(NA):
+                if on[k, a]:
+                    w1 = 0.0
+                    w0 = 0.0
+                    for j in range(n):
+                        w1 += vec[k, a, 4, j] * acc[j]
+                        w0 += vec[k, a, 0, j] * acc[j]
+                    om[a] = w1
+                    ps[a] = w0
+                else:
+                    om[a] = 0.0
+                    ps[a] = 0.0
+            for s in range(N):
+                d = vdof[s]
+                if d == 0:
+                    continue
+                A = vnax[s]
+                a0 = aoff[s]
+                z0 = zoff[s]
+                o = voff[s] + cls * (3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A)
+                o_xc = o + 3 * d * d + 2 * d * A
+                o_xk = o_xc + d * A
+                for i in range(d):
+                    a2 = 0.0
+                    for jd in range(d):
+                        a2 += coef[b, o + i * d + jd] * bz[z0 + jd]
+                    for ia in range(A):
+                        a2 -= coef[b, o_xc + i * A + ia] * om[a0 + ia]
+                        a2 -= coef[b, o_xk + i * A + ia] * ps[a0 + ia]
+                    zdd[z0 + i] = a2
+                for i in range(d):
+                    z[z0 + i] += hb * zdd[z0 + i]
+                    zd[z0 + i] += hg * zdd[z0 + i]
+            if want_out:
+                for q in range(Q):
+                    sq = 0.0
+                    for j in range(n):
+                        sq += station_phi[q, j] * acc[j]
+                    out[b, q, k] = sq
+                    mag = abs(sq)
+                    if not mag <= limit or mag == np.inf:
+                        return b
             if record:
                 for j in range(n):
                     rec_q[k, 0, j] = u[j]
@@ -520,63 +509,48 @@ def _march_generic_impl(
                         for j in range(n):
                             f += pvec[a, j] * acc[j]
                     rec_f[k, a] = f
+        if s_out.shape[0] > 0:
+            for j in range(n):
+                s_out[b, j] = u[j]
+                s_out[b, n + j] = v[j]
+                s_out[b, 2 * n + j] = acc[j]
+            for i in range(ND):
+                s_out[b, 3 * n + i] = z[i]
+                s_out[b, 3 * n + ND + i] = zd[i]
+                s_out[b, 3 * n + 2 * ND + i] = zdd[i]
     return -1
 
 
 _march_generic: Any = numba.njit(cache=True)(_march_generic_impl)
+_NO_STATES = np.zeros((0, 0))
+_NO_OUT = np.zeros((0, 0, 0))
 
 
-def _step_states_impl(
-    states, k, coef, voff, vdof, vnax, aoff, zoff, h, beta, gamma, omega2, dg, vec, on, out,
-):
+def step_states(states: Array, k: int, c: Coefficients, geometry: Any) -> Array:
     """Advance every row of ``states`` (B, 3n + 3D: η, η̇, η̈, z, ż, z̈) from t_{k-1} to t_k
-    with its own coefficients ``coef[b]``; writes ``out`` (same shape). NaN propagates."""
-    B = states.shape[0]
-    n = omega2.shape[0]
-    NA = on.shape[1]
-    ND = (states.shape[1] - 3 * n) // 3
-    u = np.zeros(n)
-    v = np.zeros(n)
-    acc = np.zeros(n)
-    ut = np.zeros(n)
-    vt = np.zeros(n)
-    rhs = np.zeros(n)
-    z = np.zeros(ND)
-    zd = np.zeros(ND)
-    zdd = np.zeros(ND)
-    bz = np.zeros(ND)
-    wt = np.zeros(NA)
-    wdt = np.zeros(NA)
-    ht = np.zeros(NA)
-    om = np.zeros(NA)
-    ps = np.zeros(NA)
-    alpha = np.zeros(NA)
-    zz = np.zeros(NA)
-    pvec = np.zeros((NA, n))
-    cap = np.zeros((NA, NA))
-    onidx = np.zeros(NA, dtype=np.int64)
-    for b in range(B):
-        for j in range(n):
-            u[j] = states[b, j]
-            v[j] = states[b, n + j]
-            acc[j] = states[b, 2 * n + j]
-        for i in range(ND):
-            z[i] = states[b, 3 * n + i]
-            zd[i] = states[b, 3 * n + ND + i]
-            zdd[i] = states[b, 3 * n + 2 * ND + i]
-        _step_generic(
-            b, k, coef, voff, vdof, vnax, aoff, zoff, h, beta, gamma, omega2, dg, vec, on,
-            u, v, acc, z, zd, zdd, ut, vt, rhs, bz, wt, wdt, ht, om, ps, alpha, zz, pvec,
-            cap, onidx,
-        )
-        for j in range(n):
-            out[b, j] = u[j]
-            out[b, n + j] = v[j]
-            out[b, 2 * n + j] = acc[j]
-        for i in range(ND):
-            out[b, 3 * n + i] = z[i]
-            out[b, 3 * n + ND + i] = zd[i]
-            out[b, 3 * n + 2 * ND + i] = zdd[i]
+    with its own coefficients ``c.coef[b]`` (the one step of :func:`_march_generic`).
 
+    Parameters
+    ----------
+    states : ndarray, shape (B, 3 n + 3 D)
+    k : int
+        Target time index.
+    c : Coefficients
+        From :func:`vehicle_coefficients` for the rows' parameters (at least step class
+        ``0 if k == 0 else 1``).
+    geometry : vehid.solver.Geometry
 
-_step_states: Any = numba.njit(cache=True)(_step_states_impl)
+    Returns
+    -------
+    ndarray, shape (B, 3 n + 3 D)
+        NaN propagates (no sanity bound).
+    """
+    g = geometry
+    s_in = np.ascontiguousarray(states, dtype=np.float64)
+    s_out = np.empty_like(s_in)
+    _march_generic(
+        c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, g.h, g.beta, g.gamma,
+        g.omega2, g.dg, g.packed, g.on, g.station_phi, np.inf, _NO_OUT, False, _NO_OUT,
+        _NO_OUT, _NO_STATES, int(k), int(k) + 1, s_in, s_out,
+    )
+    return s_out

@@ -686,7 +686,7 @@ def _run_batch(
         bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
     else:
         bad = _march_generic(*_generic_args(scenario, theta), out, False, _EMPTY3, _EMPTY3,
-                             _EMPTY2)
+                             _EMPTY2, 0, g.t.size, _EMPTY2, _EMPTY2)
     if bad >= 0:
         _refuse(scenario, theta, out, bad)
     return out
@@ -757,7 +757,7 @@ def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -
         rec_z = np.empty((K1, 3, D))
         rec_f = np.empty((K1, N))
         bad = _march_generic(*_generic_args(scenario, theta[None, :]), acc_st, True, rec_q,
-                             rec_z, rec_f)
+                             rec_z, rec_f, 0, K1, _EMPTY2, _EMPTY2)
     if bad >= 0 or not (
         np.isfinite(rec_q).all() and np.isfinite(rec_z).all() and np.isfinite(rec_f).all()
     ):
