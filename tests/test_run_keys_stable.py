@@ -21,7 +21,7 @@ PINNED = {
         ),
     ),
     "inverse_crime": (
-        "f647680cc036eff9",
+        "d049900f6a96239d",  # the 25 Hz model of 2026-12-15 (converge fix)
         130,
         (
             "dcce6fa1dcc222fc1302c06820667894",
