@@ -1,13 +1,15 @@
 """Forward-model speed: microseconds per evaluation of the batched kernel vs the plain reference.
 
-Run: python benchmarks/bench_forward.py [--repeat R] [--no-records]
+Run: python benchmarks/bench_forward.py [--repeat R] [--no-records] [--no-models]
 
 Absolute times drift on shared machines, so every figure is also given as the ratio to the
 plain per-time-step NumPy reference (vehid.reference), which solves the same equations. The
 one-off numba compile cost is measured in a fresh process with an empty cache directory, and
 the warm start (cache hit) in a second fresh process.
 
-The second table prices records: the model at the settings ``vehid converge`` recommends for a
+The second table prices the vehicle models of the generic kernel (quarter car, half car, and
+the paper's model forced onto the generic path) against the paper's two_dof fast path.
+The third table prices records: the model at the settings ``vehid converge`` recommends for a
 200 Hz record (0.5 s lead and tail, 4th-order zero-phase Butterworth low-pass) at the noise of
 the case, as a ratio to the paper's settings (3 modes, 200 steps) measured in the same run,
 with the share of the time spent in the measurement chain (padding, filter, sampling).
@@ -124,11 +126,51 @@ def records_table(repeat: int) -> None:
             print(f"{label:<46}{batch:>6}{us:>11.0f}{us / base:>8.0f}x{100 * share:>6.0f}%")
 
 
+def _model_scenarios() -> list[tuple[str, vehid.Scenario]]:
+    """Case 1's bridge, station and grid carrying one vehicle of each generic-path model."""
+    from vehid.vehicle import HalfCar, QuarterCar
+
+    base = vehid.paper_case(1).scenario
+    car = vehid.Vehicle(QuarterCar(), M1=4800, M2=27000, c=86000, k=9.12e6, kt=3e7, ct=1e3)
+    truck = vehid.Vehicle(HalfCar(4.5, 2.0), Mb=27000, Jb=1.2e5, Mf=2400, Mr=2400, cf=43e3,
+                          cr=43e3, kf=4.56e6, kr=4.56e6, ktf=1.5e7, ktr=1.5e7, ctf=1e3,
+                          ctr=1e3)
+    return [
+        ("two_dof, generic path", base),
+        ("quarter_car", base.replace(vehicles=(car,))),
+        ("half_car", base.replace(vehicles=(truck,))),
+    ]
+
+
+def models_table(repeat: int) -> None:
+    """Print the generic kernel's cost per model as a ratio to the two_dof fast path."""
+    from vehid.solver import _run_batch
+
+    print()
+    print(f"{'vehicle model (Case 1 grid)':<34}{'batch':>7}{'us/eval':>12}{'x two_dof fast':>16}")
+    fast_sc = vehid.paper_case(1).scenario
+    for label, sc in _model_scenarios():
+        for batch in (30, 1000):
+            theta = np.ascontiguousarray(np.repeat(sc.theta()[None], batch, axis=0))
+            _run_batch(sc, theta, path="generic")
+            n_calls = max(1, int(3000 / batch))
+            best = np.inf
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                for _ in range(n_calls):
+                    _run_batch(sc, theta, path="generic")
+                best = min(best, (time.perf_counter() - t0) / (n_calls * batch))
+            fast = _per_eval_us(fast_sc, batch, repeat)
+            print(f"{label:<34}{batch:>7}{best * 1e6:>12.2f}{best * 1e6 / fast:>15.2f}x")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--no-records", action="store_true",
                         help="skip the table of record models at recommended settings")
+    parser.add_argument("--no-models", action="store_true",
+                        help="skip the table of vehicle models on the generic kernel")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
@@ -147,6 +189,8 @@ def main() -> None:
         for batch in (1, 30, 1000):
             us = _per_eval_us(sc, batch, args.repeat)
             print(f"{label:<34}{batch:>7}{us:>12.2f}{ref:>15.0f}{ref / us:>10.0f}x")
+    if not args.no_models:
+        models_table(args.repeat)
     if not args.no_records:
         records_table(args.repeat)
 

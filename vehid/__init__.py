@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from .measurement import Butterworth, MeasurementChain, Sampling
     from .noise import add_noise, noise_sigma
     from .objective import Objective
-    from .parameters import ParameterSpace
+    from .parameters import ConvoyLayout, ParameterSpace
     from .placement import LayoutScore, PlacementResult, compare_layouts, optimal_stations
     from .plausibility import PlausibilityWarning
     from .record_model import ModelSettings, RecordModel
@@ -21,7 +21,16 @@ if TYPE_CHECKING:
     from .scenario import Scenario
     from .solver import NonFiniteResponse, Response, simulate, simulate_batch
     from .strategy import Strategy, available_strategies, get_strategy, identify, register_strategy
-    from .vehicle import Vehicle
+    from .vehicle import (
+        HalfCar,
+        MovingForce,
+        MovingMass,
+        QuarterCar,
+        TwoDof,
+        Vehicle,
+        VehicleModel,
+        register_vehicle_model,
+    )
 
 #: Public name -> submodule that defines it; imported on first use (PEP 562), so that
 #: ``import vehid`` (and the command line's start-up) does not load numba or scipy.
@@ -65,6 +74,14 @@ _EXPORTS: dict[str, str] = {
     "identify": "strategy",
     "register_strategy": "strategy",
     "Vehicle": "vehicle",
+    "VehicleModel": "vehicle",
+    "TwoDof": "vehicle",
+    "QuarterCar": "vehicle",
+    "HalfCar": "vehicle",
+    "MovingMass": "vehicle",
+    "MovingForce": "vehicle",
+    "register_vehicle_model": "vehicle",
+    "ConvoyLayout": "parameters",
 }
 
 __version__ = "0.1.0"
@@ -73,11 +90,15 @@ __all__ = [
     "Bridge",
     "Butterworth",
     "CRLBResult",
+    "ConvoyLayout",
+    "HalfCar",
     "IdentificationResult",
     "LayoutScore",
     "MeasurementChain",
     "ModalBasis",
     "ModelSettings",
+    "MovingForce",
+    "MovingMass",
     "NonFiniteResponse",
     "Objective",
     "OptimumDistance",
@@ -85,12 +106,15 @@ __all__ = [
     "ParameterSpace",
     "PlacementResult",
     "PlausibilityWarning",
+    "QuarterCar",
     "RecordModel",
     "Response",
     "Sampling",
     "Scenario",
     "Strategy",
+    "TwoDof",
     "Vehicle",
+    "VehicleModel",
     "__version__",
     "add_noise",
     "available_strategies",
@@ -107,6 +131,7 @@ __all__ = [
     "paper_bridge",
     "paper_case",
     "register_strategy",
+    "register_vehicle_model",
     "sensitivities",
     "simulate",
     "simulate_batch",
