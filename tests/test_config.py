@@ -273,12 +273,114 @@ def test_vehicles_must_be_array_of_tables(tmp_path: Path) -> None:
     assert "[[vehicles]]: must be an array of tables" in str(config_error(write(tmp_path, doc)))
 
 
-def test_mixed_numbers_and_bounds(tmp_path: Path) -> None:
+def test_numbers_among_bounds_are_known_values(tmp_path: Path) -> None:
     doc = identify_doc(2)
     doc["vehicles"][1]["stiffness"] = 8.68e6
+    doc["vehicles"][0]["unsprung_mass"] = 4800.0
+    cfg = load_config(write(tmp_path, doc))
+    space = cfg.space
+    assert space is not None and cfg.scenario.vehicles == 2
+    assert space.names == ["M2_1", "c_1", "k_1", "M1_2", "M2_2", "c_2"]
+    assert space.bounds[0] == (0.0, 54000.0)
+    full = space.expand(np.zeros(6))
+    assert full[0] == 4800.0 and full[7] == 8.68e6 and full.shape == (8,)
+    # a known value must be a valid parameter value, named by its key
+    doc["vehicles"][0]["unsprung_mass"] = 0.0
     err = config_error(write(tmp_path, doc))
-    assert err.location == "[[vehicles]]"
-    assert "mixes numbers ([[vehicles]] #2 stiffness) and [low, high] bounds" in err.problem
+    assert err.location == "[[vehicles]] #1 unsprung_mass" and "must be > 0" in err.problem
+    doc["vehicles"][0]["unsprung_mass"] = 4800.0
+    doc["vehicles"][1]["stiffness"] = -1.0
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[[vehicles]] #2 stiffness" and "must be >= 0" in err.problem
+    assert "got -1" in err.problem
+
+
+HALF_CAR_TRUCK = {
+    "model": "half_car", "axle_spacing": 4.5, "cg_from_front": 2.0,
+    "body_mass": 12000.0, "pitch_inertia": 4.0e4,
+    "front_unsprung_mass": 700.0, "rear_unsprung_mass": 900.0,
+    "front_damping": 1.2e4, "rear_damping": 1.5e4,
+    "front_stiffness": 4.0e5, "rear_stiffness": 6.0e5,
+    "front_tyre_stiffness": 1.8e6, "rear_tyre_stiffness": 2.4e6,
+    "front_tyre_damping": 0.0, "rear_tyre_damping": 0.0,
+}
+QUARTER_CAR = {
+    "model": "quarter_car", "unsprung_mass": 400.0, "sprung_mass": 1500.0,
+    "damping": 3000.0, "stiffness": 6.0e4, "tyre_stiffness": 4.0e5, "tyre_damping": 0.0,
+}
+
+
+def test_vehicle_models_forward(tmp_path: Path) -> None:
+    doc = forward_doc(1)
+    doc["vehicles"] = [dict(QUARTER_CAR), dict(HALF_CAR_TRUCK)]
+    cfg = load_config(write(tmp_path, doc))
+    assert cfg.space is None
+    car, truck = cfg.scenario.vehicles  # type: ignore[misc]
+    assert car.model == vehid.vehicle.QuarterCar() and car.tyre_stiffness == 4.0e5
+    assert truck.model == vehid.vehicle.HalfCar(axle_spacing=4.5, cg_from_front=2.0)
+    assert truck.body_mass == 12000.0 and truck.rear_tyre_stiffness == 2.4e6
+    # an explicit two_dof is the default model
+    doc = forward_doc(1)
+    doc["vehicles"][0]["model"] = "two_dof"
+    assert load_config(write(tmp_path, doc)).scenario.vehicles == load_config(
+        write(tmp_path, forward_doc(1), "d.toml")).scenario.vehicles
+
+
+def test_vehicle_models_identification(tmp_path: Path) -> None:
+    doc = forward_doc(1)
+    car = dict(QUARTER_CAR, damping=[0.0, 1e4], stiffness=[1e4, 2e5])
+    truck = dict(HALF_CAR_TRUCK, front_stiffness=[1e5, 1e6], rear_damping=[0.0, 5e4])
+    doc["vehicles"] = [car, truck]
+    cfg = load_config(write(tmp_path, doc))
+    space = cfg.space
+    assert space is not None
+    assert space.names == ["c_1", "k_1", "cr_2", "kf_2"]
+    assert space.bounds == [(0.0, 1e4), (1e4, 2e5), (0.0, 5e4), (1e5, 1e6)]
+    assert cfg.scenario.models == space.models
+    assert space.models[1] == vehid.vehicle.HalfCar(axle_spacing=4.5, cg_from_front=2.0)
+    full = space.expand(np.array([1.0, 2.0, 3.0, 4.0]))
+    assert full.shape == (18,) and full[0] == 400.0 and full[6 + 5] == 3.0
+    assert full[6 + 6] == 4.0 and full[6 + 8] == 1.8e6
+
+
+@pytest.mark.parametrize(
+    ("change", "location", "needle"),
+    [
+        ({"model": "half_cat"}, "#2 model", "unknown vehicle model 'half_cat' (did you mean "
+         "'half_car'?)"),
+        ({"model": 3}, "#2 model", "must be a vehicle model name (a string), got an integer"),
+        ({"axle_spacing": "4.5"}, "#2 axle_spacing", "must be a number, got a string"),
+        ({"axle_spacing": [4.0, 5.0]}, "#2 axle_spacing", "must be a number, got an array"),
+        ({"cg_from_front": 5.0}, "#2 cg_from_front", "must lie between the axles"),
+        ({"axle_spacing": -1.0}, "#2 axle_spacing", "axle_spacing"),
+        ({"front_tyre_stifness": 1.0}, "#2 front_tyre_stifness",
+         "unknown key (did you mean 'front_tyre_stiffness'?)"),
+        ({"axle_spacin": 1.0}, "#2 axle_spacin", "(did you mean 'axle_spacing'?)"),
+        ({"unsprung_mass": 1.0}, "#2 unsprung_mass", "unknown key"),
+    ],
+)
+def test_vehicle_model_errors(
+    tmp_path: Path, change: dict[str, Any], location: str, needle: str
+) -> None:
+    doc = forward_doc(1)
+    doc["vehicles"] = [dict(QUARTER_CAR), dict(HALF_CAR_TRUCK, **change)]
+    err = config_error(write(tmp_path, doc))
+    assert err.location == f"[[vehicles]] {location}", str(err)
+    assert needle in err.problem, str(err)
+
+
+def test_vehicle_model_missing_key(tmp_path: Path) -> None:
+    doc = forward_doc(1)
+    truck = dict(HALF_CAR_TRUCK)
+    del truck["rear_tyre_damping"]
+    doc["vehicles"] = [truck]
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[[vehicles]] #1 rear_tyre_damping"
+    assert err.problem == "missing required key"
+    doc["vehicles"] = [dict(QUARTER_CAR, tyre_damping="soft")]
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[[vehicles]] #1 tyre_damping"
+    assert "a [low, high] pair (identified), got a string" in err.problem
 
 
 @pytest.mark.parametrize(
@@ -413,8 +515,8 @@ def mutated_config(draw: Any) -> tuple[dict[str, Any], bool]:
                 else:
                     node[key] = [value] if key in ("spans", "stations") else value
             elif op == "bounds_kind" and table == "vehicles":
+                # a known value among bounds, or one bound among numbers: both valid
                 node[key] = 5000.0 if ident else [0.0, 1e4]
-                must_fail = True  # one key of another kind: mixed numbers and bounds
     return doc, must_fail
 
 

@@ -10,6 +10,7 @@ A configuration file describes one crossing::
     inertia = 3.854              # m⁴
 
     [[vehicles]]                 # one table per vehicle, leading vehicle first
+    model = "two_dof"            # optional (default "two_dof"): a name of vehid.VEHICLE_MODELS
     unsprung_mass = 4800.0       # kg
     sprung_mass = 27000.0        # kg
     damping = 86000.0            # N·s/m
@@ -49,9 +50,24 @@ record's own time grid comes from the measurement file, not from the config
 sanity limit (the limits of :mod:`vehid.limits`, which every Scenario enforces). A UTF-8
 byte-order mark at the start of the file is ignored.
 
-An *identification* configuration is the same file with search bounds ``[low, high]`` instead
-of numbers for every vehicle property (``0 <= low < high``); the number of ``[[vehicles]]``
-tables gives the number of vehicles to identify.
+The keys of a ``[[vehicles]]`` table are its model's parameter keys
+(:attr:`vehid.vehicle.ParameterSpec.key`, all required) and its settings (known geometry,
+numbers only, optional: the model's defaults), e.g. a two-axle truck::
+
+    [[vehicles]]
+    model = "half_car"
+    axle_spacing = 4.5           # m, settings: never identified
+    cg_from_front = 2.0          # m behind the front axle
+    body_mass = 12000.0          # kg; + pitch_inertia, front_/rear_ unsprung_mass, damping,
+                                 # stiffness, tyre_stiffness, tyre_damping
+
+An *identification* configuration is the same file with search bounds ``[low, high]``
+(``0 <= low < high``) for at least one vehicle property: each pair is an identified parameter,
+each number a known value (a truck's masses from a weighbridge, say). The
+:class:`~vehid.parameters.ParameterSpace` holds the bounds of the identified parameters only
+(names ``f"{spec.name}_{vehicle}"``, e.g. ``kf_2``) and a
+:class:`~vehid.parameters.ConvoyLayout` with the models and known values. A file with no pair
+at all is a simulation (forward) configuration.
 
 Validation is strict: a TOML syntax error, a missing table or key, an unknown table or key (a
 misspelt property), a value of the wrong type, or a value that vehid rejects all raise
@@ -61,6 +77,7 @@ key, and the problem.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import os
@@ -70,14 +87,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._validation import check_path as _path_name
 from .bridge import Bridge
 from .limits import MAX_N_MODES, MAX_N_STEPS
 from .measurement import FILTER_STAGES, UNITS, Butterworth, MeasurementChain, Sampling
-from .parameters import ParameterSpace
+from .parameters import ConvoyLayout, ParameterSpace
 from .record_model import ModelSettings, RecordModel
 from .scenario import Scenario
-from .vehicle import Vehicle
+from .vehicle import TWO_DOF, VEHICLE_MODELS, ParameterSpec, Vehicle, VehicleModel
 
 __all__ = [
     "MAX_N_MODES",
@@ -91,7 +110,7 @@ __all__ = [
 
 #: Keys of each table: name -> (kind, default); ``default is _REQUIRED`` for required keys.
 #: Kinds: "number", "numbers" (a number or a non-empty array of numbers), "int", "value"
-#: (a vehicle property: a number or a [low, high] pair, decided per file).
+#: (a vehicle property: a number, known, or a [low, high] pair, identified).
 _REQUIRED = object()
 
 _BRIDGE_KEYS: dict[str, tuple[str, Any]] = {
@@ -101,11 +120,11 @@ _BRIDGE_KEYS: dict[str, tuple[str, Any]] = {
     "area": ("number", _REQUIRED),
     "inertia": ("number", _REQUIRED),
 }
+#: Keys of a two_dof ``[[vehicles]]`` table (the default model); other models' keys come from
+#: their :class:`~vehid.vehicle.ParameterSpec` keys and settings (:func:`_vehicle_schema`).
 _VEHICLE_KEYS: dict[str, tuple[str, Any]] = {
-    "unsprung_mass": ("value", _REQUIRED),
-    "sprung_mass": ("value", _REQUIRED),
-    "damping": ("value", _REQUIRED),
-    "stiffness": ("value", _REQUIRED),
+    "model": ("string", TWO_DOF.name),
+    **{p.key: ("value", _REQUIRED) for p in TWO_DOF.parameters},
 }
 _MOTION_KEYS: dict[str, tuple[str, Any]] = {
     "speed": ("number", _REQUIRED),
@@ -149,8 +168,23 @@ _OPTIONAL_TABLES = ("model",)
 FILTER_KINDS = ("butterworth",)
 #: Sanity limits on the integer keys: those of vehid.limits (re-exported here).
 _INT_LIMITS = {"n_steps": MAX_N_STEPS, "n_modes": MAX_N_MODES}
-#: Vehicle property order = theta order (M1, M2, c, k).
-_VEHICLE_ORDER = ("unsprung_mass", "sprung_mass", "damping", "stiffness")
+
+
+def _settings_of(mcls: type[VehicleModel]) -> tuple[str, ...]:
+    """Names of a model's settings (its dataclass fields: known geometry, never identified)."""
+    return tuple(f.name for f in dataclasses.fields(mcls))
+
+
+def _vehicle_schema(mcls: type[VehicleModel]) -> dict[str, tuple[str, Any]]:
+    """Keys of a ``[[vehicles]]`` table of model class ``mcls``: ``model``, the settings
+    (numbers, optional: the model's defaults) and the parameter keys (required)."""
+    fields = {f.name: f for f in dataclasses.fields(mcls)}
+    schema: dict[str, tuple[str, Any]] = {"model": ("string", TWO_DOF.name)}
+    for name, f in fields.items():
+        schema[name] = ("number", f.default)
+    for p in mcls.parameters:
+        schema[p.key] = ("value", _REQUIRED)
+    return schema
 
 
 class ConfigError(ValueError):
@@ -183,10 +217,12 @@ class LoadedConfig:
     path : str
         The file it came from.
     scenario : Scenario
-        The crossing; ``scenario.vehicles`` is a tuple of Vehicle for a forward configuration
-        and the vehicle count for an identification configuration.
+        The crossing; ``scenario.vehicles`` is a tuple of Vehicle for a forward configuration;
+        for an identification configuration the vehicle count (every vehicle two_dof) or the
+        tuple of VehicleModel.
     space : ParameterSpace or None
-        Search bounds (theta order M1, M2, c, k per vehicle) of an identification
+        Search bounds of the identified parameters (x order: θ order, the known values left
+        out; the layout holds the models and known values) of an identification
         configuration; None for a forward configuration.
     """
 
@@ -218,7 +254,7 @@ class LoadedConfig:
         """
         theta = None
         if self.space is not None:  # auto judges at the centre of the search bounds
-            theta = 0.5 * (self.space.lower + self.space.upper)
+            theta = self.space.expand(0.5 * (self.space.lower + self.space.upper))
         try:
             return self.model.build(self.scenario, self.chain(sampling), theta)
         except ValueError as exc:
@@ -270,14 +306,15 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 
 
 def load_identification(path: str | os.PathLike[str]) -> tuple[Scenario, ParameterSpace]:
-    """Load an identification configuration (vehicles given by ``[low, high]`` bounds).
+    """Load an identification configuration (at least one ``[low, high]`` vehicle property).
 
     Returns
     -------
     scenario : Scenario
-        The crossing with ``vehicles`` = the number of vehicles.
+        The crossing with ``vehicles`` = the number of vehicles (all two_dof) or their models.
     space : ParameterSpace
-        The search bounds, theta order (M1, M2, c, k per vehicle), SI units.
+        The search bounds of the identified parameters, SI units, with the known values in
+        its layout.
 
     Raises
     ------
@@ -290,7 +327,8 @@ def load_identification(path: str | os.PathLike[str]) -> tuple[Scenario, Paramet
             cfg.path,
             "[[vehicles]]",
             "vehicles are given as numbers (a simulation config); identification needs "
-            "[low, high] search bounds for every vehicle property",
+            "[low, high] search bounds for at least one vehicle property (the numbers are "
+            "then known values)",
         )
     return cfg.scenario, cfg.space
 
@@ -467,7 +505,8 @@ class _Loader:
         self._check_keys(f"[{table}]", value, _TABLES[table])
         return value
 
-    def _vehicle_tables(self) -> list[dict[str, Any]]:
+    def _vehicle_tables(self) -> list[tuple[type[VehicleModel], dict[str, Any]]]:
+        """The ``[[vehicles]]`` tables with their model classes, keys checked per model."""
         value = self.data["vehicles"]
         if isinstance(value, dict):
             raise self.error(
@@ -481,9 +520,28 @@ class _Loader:
             )
         if not value:
             raise self.error("[[vehicles]]", "needs at least one vehicle")
+        out = []
         for i, table in enumerate(value):
-            self._check_keys(self._veh_loc(i), table, _VEHICLE_KEYS)
-        return value
+            mcls = self._model_class(i, table)
+            self._check_keys(self._veh_loc(i), table, _vehicle_schema(mcls))
+            out.append((mcls, table))
+        return out
+
+    def _model_class(self, i: int, table: dict[str, Any]) -> type[VehicleModel]:
+        name = table.get("model", TWO_DOF.name)
+        loc = self._veh_loc(i, "model")
+        if not isinstance(name, str):
+            raise self.error(
+                loc, f"must be a vehicle model name (a string), got {_type_name(name)} "
+                f"{_show(name)}"
+            )
+        if name not in VEHICLE_MODELS:
+            raise self.error(
+                loc,
+                f"unknown vehicle model {_show(name)}{_suggest(name, VEHICLE_MODELS)}; "
+                f"expected one of {', '.join(VEHICLE_MODELS)}",
+            )
+        return VEHICLE_MODELS[name]
 
     @staticmethod
     def _veh_loc(i: int, key: str | None = None) -> str:
@@ -580,53 +638,90 @@ class _Loader:
             raise self._attribute(exc, "[bridge]", _BRIDGE_KEYS) from exc
 
     def _vehicles(
-        self, tables: list[dict[str, Any]]
-    ) -> tuple[tuple[Vehicle, ...] | int, ParameterSpace | None]:
-        bounds_mode = self._vehicle_mode(tables)
-        if bounds_mode:
-            pairs: list[tuple[float, float]] = []
-            for i, table in enumerate(tables):
-                pairs.extend(self._pair(self._veh_loc(i, k), table[k]) for k in _VEHICLE_ORDER)
-            try:
-                space = ParameterSpace.from_bounds(pairs)
-            except ValueError as exc:  # pragma: no cover - pairs are checked above
-                raise self.error("[[vehicles]]", str(exc)) from exc
-            return len(tables), space
-        vehicles = []
-        for i, table in enumerate(tables):
-            values = {k: self._number(self._veh_loc(i, k), table[k]) for k in _VEHICLE_ORDER}
-            try:
-                vehicles.append(Vehicle(**values))
-            except ValueError as exc:
-                raise self._attribute(exc, self._veh_loc(i), _VEHICLE_KEYS) from exc
-        return tuple(vehicles), None
+        self, tables: list[tuple[type[VehicleModel], dict[str, Any]]]
+    ) -> tuple[tuple[Vehicle, ...] | tuple[VehicleModel, ...] | int, ParameterSpace | None]:
+        """The convoy: vehicles (forward config) or models and search space (identification).
 
-    def _vehicle_mode(self, tables: list[dict[str, Any]]) -> bool:
-        """True when the vehicles hold [low, high] bounds, False for numbers; mixed raises."""
-        first_num: str | None = None
-        first_pair: str | None = None
-        for i, table in enumerate(tables):
-            for key in _VEHICLE_ORDER:
-                value = table[key]
-                loc = self._veh_loc(i, key)
+        In an identification config (at least one ``[low, high]`` pair) a pair is an identified
+        parameter and a number a known value.
+        """
+        models = tuple(self._model(i, mcls, table) for i, (mcls, table) in enumerate(tables))
+        if not self._has_pairs(tables, models):
+            vehicles = []
+            for i, ((_, table), model) in enumerate(zip(tables, models, strict=True)):
+                values = {
+                    p.key: self._number(self._veh_loc(i, p.key), table[p.key])
+                    for p in model.parameters
+                }
+                try:
+                    vehicles.append(Vehicle(model, **values))
+                except ValueError as exc:
+                    schema = _vehicle_schema(type(model))
+                    raise self._attribute(exc, self._veh_loc(i), schema) from exc
+            return tuple(vehicles), None
+        pairs: list[tuple[float, float]] = []
+        free: list[bool] = []
+        fixed: list[float] = []
+        for i, ((_, table), model) in enumerate(zip(tables, models, strict=True)):
+            for p in model.parameters:
+                loc = self._veh_loc(i, p.key)
+                value = table[p.key]
                 if isinstance(value, list):
-                    first_pair = first_pair or loc
-                elif _is_number(value):
-                    first_num = first_num or loc
+                    pairs.append(self._pair(loc, value))
+                    free.append(True)
+                    fixed.append(math.nan)
                 else:
+                    fixed.append(self._known(loc, value, p))
+                    free.append(False)
+        try:
+            layout = ConvoyLayout(models, np.array(free), np.array(fixed))
+            space = ParameterSpace.from_bounds(pairs, layout)
+        except ValueError as exc:  # pragma: no cover - pairs and known values are checked above
+            raise self.error("[[vehicles]]", str(exc)) from exc
+        if all(m == TWO_DOF for m in models):
+            return len(models), space
+        return models, space
+
+    def _model(self, i: int, mcls: type[VehicleModel], table: dict[str, Any]) -> VehicleModel:
+        """The model of vehicle ``i`` with its settings (numbers only)."""
+        settings = {
+            key: self._number(self._veh_loc(i, key), table[key])
+            for key in _settings_of(mcls)
+            if key in table
+        }
+        try:
+            return mcls(**settings)
+        except ValueError as exc:
+            raise self._attribute(exc, self._veh_loc(i), _vehicle_schema(mcls)) from exc
+
+    def _has_pairs(
+        self, tables: list[tuple[type[VehicleModel], dict[str, Any]]],
+        models: tuple[VehicleModel, ...],
+    ) -> bool:
+        """True when a vehicle property is a [low, high] pair (an identification config)."""
+        found = False
+        for i, ((_, table), model) in enumerate(zip(tables, models, strict=True)):
+            for key in model.keys:
+                value = table[key]
+                if isinstance(value, list):
+                    found = True
+                elif not _is_number(value):
                     raise self.error(
-                        loc,
-                        "must be a number (simulation) or a [low, high] pair (identification), "
+                        self._veh_loc(i, key),
+                        "must be a number (a known value) or a [low, high] pair (identified), "
                         f"got {_type_name(value)} {_show(value)}",
                     )
-        if first_num and first_pair:
-            raise self.error(
-                "[[vehicles]]",
-                f"mixes numbers ({first_num}) and [low, high] bounds ({first_pair}); give "
-                "every vehicle property as a number (simulation) or every one as bounds "
-                "(identification)",
-            )
-        return first_pair is not None
+        return found
+
+    def _known(self, location: str, value: Any, spec: ParameterSpec) -> float:
+        """A known value of an identification config: finite, > 0 for masses, inertias and
+        forces, >= 0 otherwise."""
+        out = self._number(location, value)
+        if spec.positive and not out > 0.0:
+            raise self.error(location, f"must be > 0 (a {spec.kind}, {spec.unit}), got {out:g}")
+        if out < 0.0:
+            raise self.error(location, f"must be >= 0 ({spec.unit}), got {out:g}")
+        return out
 
     def _pair(self, location: str, value: Any) -> tuple[float, float]:
         if not (isinstance(value, list) and len(value) == 2):
@@ -642,7 +737,7 @@ class _Loader:
     def _scenario(
         self,
         bridge: Bridge,
-        vehicles: tuple[Vehicle, ...] | int,
+        vehicles: tuple[Vehicle, ...] | tuple[VehicleModel, ...] | int,
         motion: dict[str, Any],
         measurement: dict[str, Any],
     ) -> Scenario:
