@@ -320,9 +320,11 @@ def test_identify_config_errors(capsys: pytest.CaptureFixture[str], tmp_path: Pa
     assert run(capsys, "simulate", CASE1, "--out", str(csv_path))[0] == 0
     base = ["--measurements", str(csv_path), "--strategy", "cli_test_lsq"]
     assert_one_line_error(*run(capsys, "identify", CASE1, *base), needle="a simulation config")
+    # a number among bounds is a known value: c is not identified
     mixed = identify_config(tmp_path, **{"damping = [0.0, 200000.0]": "damping = 86000.0"})
-    assert_one_line_error(*run(capsys, "identify", str(mixed), *base),
-                          needle="mixes numbers")
+    code, out, err = run(capsys, "identify", str(mixed), *base, "--json", "--no-check")
+    assert code == 0 and err == ""
+    assert json.loads(out)["names"] == ["M1_1", "M2_1", "k_1"]
     assert_one_line_error(*run(capsys, "identify", CASE1_ID, "--measurements",
                                str(tmp_path / "none.csv"), "--strategy", "cli_test_lsq"),
                           needle="none.csv: No such file or directory")

@@ -128,7 +128,6 @@ def test_mixed_convoy_simulate_then_identify(
     out = json.loads(_run(
         capsys, "identify", str(ident), "--measurements", str(record),
         "--strategy", "least_squares", "--option", "n_starts=2", "--json",
-        "--no-check",  # see test_identify_discretisation_check_with_known_values
     ))
     assert out["names"] == list(TRUTH)
     x = np.array(out["x"])
@@ -140,12 +139,6 @@ def test_mixed_convoy_simulate_then_identify(
     assert cfg.space.expand(x)[6] == 20000.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="vehid/cli.py _identify_run hands check_discretisation the identified x (p,) "
-    "where the record model needs the full theta (P,): space.expand(result.x)",
-)
 def test_identify_discretisation_check_with_known_values(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -300,7 +300,10 @@ def _identify_run(args: argparse.Namespace) -> int:
     facts: dict[str, float] = {}
     warning = None
     if not args.no_check and all(math.isfinite(float(v)) for v in result.x):
-        facts, warning = check_discretisation(model, result.x, objective.residual(result.x))
+        facts, warning = check_discretisation(
+            model, space.expand(result.x),
+            objective.residual(result.x), free=space.layout.free,
+        )
     if args.json:
         out = result.to_dict()
         out["units"] = list(space.units)

@@ -86,7 +86,7 @@ def record_sampling(cfg: LoadedConfig, rate: float | None, duration: float | Non
 
 # ---------------------------------------------------------------------- discretisation check
 def check_discretisation(
-    model: RecordModel, theta: Any, residual: Any
+    model: RecordModel, theta: Any, residual: Any, free: Any = None
 ) -> tuple[dict[str, float], str | None]:
     """Estimate the model's discretisation error at ``theta`` against the record's noise.
 
@@ -94,11 +94,13 @@ def check_discretisation(
     ----------
     model : RecordModel
         The identification model (its settings are judged).
-    theta : array_like, shape (4 N,)
-        The estimate.
+    theta : array_like, shape (P,)
+        The estimate, known parameters included (the full θ).
     residual : array_like
         The residual of the fit at ``theta`` (model minus record), m/s²: its RMS estimates
         the record's noise.
+    free : array_like of bool, shape (P,), optional
+        The identified parameters (default all).
 
     Returns
     -------
@@ -120,7 +122,7 @@ def check_discretisation(
     noise = float(np.sqrt(np.mean(res**2))) / scale if scale > 0.0 else float("nan")
     level = noise if math.isfinite(noise) and noise > 1e-9 else None
     try:
-        est = estimate_error(model, theta, noise_level=level)
+        est = estimate_error(model, theta, noise_level=level, free=free)
     except ValueError as exc:
         return {}, f"the discretisation check could not judge the estimate: {exc}"
     facts = {

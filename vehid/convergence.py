@@ -185,7 +185,8 @@ class _Predictions:
 
 
 def _estimate(
-    pred: _Predictions, n: int, r: int, extrapolate: bool, noise_level: float | None
+    pred: _Predictions, n: int, r: int, extrapolate: bool, noise_level: float | None,
+    free: Any = None,
 ) -> SettingError:
     """The error estimate of one setting; with a noise level, its bias through the setting's
     own sensitivities (those of a coarser model can point elsewhere entirely)."""
@@ -208,24 +209,35 @@ def _estimate(
         mode_error=_rms(e_mode) / scale,
         bias_sigma=None if noise_level is None else _Bias(
             pred.base.with_settings(n_modes=n, steps_per_sample=r, extrapolate=extrapolate),
-            pred.theta, noise_level,
+            pred.theta, noise_level, free,
         )(err),
         cost=base_cost,
     )
 
 
 class _Bias:
-    """Linearised least-squares bias of a model error, in Cramér–Rao standard deviations."""
+    """Linearised least-squares bias of a model error, in Cramér–Rao standard deviations.
 
-    def __init__(self, model: RecordModel, theta: Array, noise_level: float) -> None:
+    ``free`` (bool, shape (P,)) marks the identified parameters; the known ones stay fixed, so
+    the bias is that of the free ones (default: every parameter is identified).
+    """
+
+    def __init__(
+        self, model: RecordModel, theta: Array, noise_level: float, free: Any = None
+    ) -> None:
         from .noise import noise_sigma
 
-        p = theta.size
-        z = np.log(theta)
-        rows = np.vstack(
-            [z, z[None, :] + _SENS_STEP * np.eye(p), z[None, :] - _SENS_STEP * np.eye(p)]
-        )
-        out = model.predict_batch(np.exp(rows))
+        mask = np.ones(theta.size, dtype=bool) if free is None else np.asarray(free, bool)
+        if mask.shape != theta.shape:
+            raise ValueError(f"free must have shape {theta.shape}, got {mask.shape}")
+        idx = np.flatnonzero(mask)
+        p = idx.size
+        z = np.log(np.where(mask, theta, 1.0))
+        steps = np.zeros((p, theta.size))
+        steps[np.arange(p), idx] = _SENS_STEP
+        rows = np.vstack([z, z[None, :] + steps, z[None, :] - steps])
+        phys = np.where(mask, np.exp(rows), theta)  # known values (possibly 0) untouched
+        out = model.predict_batch(phys)
         sens = (out[1 : 1 + p] - out[1 + p :]) / (2.0 * _SENS_STEP)
         self.S = sens.reshape(p, -1).T  # (Q K, p)
         sigma = noise_sigma(out[0], noise_level)
@@ -251,7 +263,8 @@ class _Bias:
 
 
 def estimate_error(
-    model: RecordModel, theta: Any = None, *, noise_level: float | None = None
+    model: RecordModel, theta: Any = None, *, noise_level: float | None = None,
+    free: Any = None,
 ) -> SettingError:
     """Estimate the discretisation error of ``model``'s prediction at ``theta``.
 
@@ -264,6 +277,9 @@ def estimate_error(
     noise_level : float, optional
         Eq. (27) noise level (fraction); with it the estimate includes the least-squares bias
         the error causes, in Cramér–Rao standard deviations.
+    free : array_like of bool, shape (P,), optional
+        The identified parameters (the bias is theirs, the others held at their values);
+        default all.
 
     Returns
     -------
@@ -279,7 +295,7 @@ def estimate_error(
         level = check_number("noise_level", noise_level, positive=True)
     pred = _Predictions(model, th)
     return _estimate(
-        pred, model.simulation.n_modes, model.steps_per_sample, model.extrapolate, level
+        pred, model.simulation.n_modes, model.steps_per_sample, model.extrapolate, level, free
     )
 
 
