@@ -59,6 +59,7 @@ from .cli_records import (
     prepare_run,
     record_sampling,
 )
+from .cli_road import road_args, road_run
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main", "parse_option"]
 
@@ -527,6 +528,8 @@ COMMANDS: tuple[Command, ...] = (
             _run_args, _run_run),
     Command("report", "tables (CSV, Markdown, LaTeX) and figures of a results database",
             _report_args, _report_run),
+    Command("road", "an ISO 8608 road profile over a config's bridge as CSV (and a PNG)",
+            road_args, road_run),
 )
 
 
