@@ -21,7 +21,10 @@ stated band ``[n_min, n_max]`` of spatial frequencies:
   band and phases φ_i uniform on [0, 2π) (the sum is evaluated exactly, to rounding, by
   chirp-z transforms instead of one cosine per wave and point);
 - ``method="ifft"``: the same sum on the frequencies of the FFT grid (``n_k = k / (N dx)``,
-  the ones inside the band), evaluated by one inverse real FFT.
+  the ones inside the band), evaluated by one inverse real FFT; each term carries the target's
+  variance over its bin ``[n_k - Δn/2, n_k + Δn/2]`` clipped to the band (``2 ∫ G_d dn``
+  instead of ``2 G_d(n_k) Δn``), so the bins tile the band and the profile's variance is the
+  band integral exactly. The profile is periodic over its own length ``N dx``.
 
 Both give amplitudes fixed by the target, so the variance of a long profile is
 ``Σ G_d(n_i) Δn ≈ ∫ G_d dn`` over the band (:func:`band_variance`) and only the phases are
