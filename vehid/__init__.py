@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from .plausibility import PlausibilityWarning
     from .record_model import ModelSettings, RecordModel
     from .result import IdentificationResult
+    from .road import RoadProfile, iso8608_profile, iso8608_psd
     from .scenario import Scenario
     from .solver import NonFiniteResponse, Response, simulate, simulate_batch
     from .strategy import Strategy, available_strategies, get_strategy, identify, register_strategy
@@ -74,6 +75,9 @@ _EXPORTS: dict[str, str] = {
     "identify": "strategy",
     "register_strategy": "strategy",
     "Vehicle": "vehicle",
+    "RoadProfile": "road",
+    "iso8608_profile": "road",
+    "iso8608_psd": "road",
     "VehicleModel": "vehicle",
     "TwoDof": "vehicle",
     "QuarterCar": "vehicle",
@@ -109,6 +113,7 @@ __all__ = [
     "QuarterCar",
     "RecordModel",
     "Response",
+    "RoadProfile",
     "Sampling",
     "Scenario",
     "Strategy",
@@ -124,6 +129,8 @@ __all__ = [
     "fisher_information",
     "get_strategy",
     "identify",
+    "iso8608_profile",
+    "iso8608_psd",
     "modal_frequencies",
     "noise_sigma",
     "optimal_stations",
