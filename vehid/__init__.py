@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from .bridge import Bridge, ModalBasis, modal_frequencies
     from .cases import PaperCase, paper_bridge, paper_case
+    from .damping import BridgeDamping
     from .diagnostics import OptimumDistance, optimum_distance
     from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
     from .measurement import Butterworth, MeasurementChain, Sampling
@@ -41,6 +42,7 @@ _EXPORTS: dict[str, str] = {
     "PaperCase": "cases",
     "paper_bridge": "cases",
     "paper_case": "cases",
+    "BridgeDamping": "damping",
     "OptimumDistance": "diagnostics",
     "optimum_distance": "diagnostics",
     "CRLBResult": "fisher",
@@ -88,6 +90,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Bridge",
+    "BridgeDamping",
     "Butterworth",
     "CRLBResult",
     "ConvoyLayout",

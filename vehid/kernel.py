@@ -6,9 +6,11 @@ every vehicle is the paper's model; this module marches any mix of :mod:`vehid.v
 
 Derivation
 ----------
-Bridge in Ritz coordinates (:mod:`vehid.solver`): :math:`\ddot\eta + \Omega^2\eta =
--\sum_a f_a\phi_a`, :math:`\phi_a = \Psi^T\Phi(x_a)` (0 off the bridge), summed over all
-axles ``a`` of the convoy; axle ``a`` of vehicle ``s`` is at :math:`x_a = x_s - d_a` with
+Bridge in Ritz coordinates (:mod:`vehid.solver`): :math:`\ddot\eta + C_\eta\dot\eta +
+\Omega^2\eta = -\sum_a f_a\phi_a` with the diagonal bridge damping
+:math:`C_\eta = \mathrm{diag}(2\zeta_j\omega_j)` (:mod:`vehid.damping`; zero by default),
+:math:`\phi_a = \Psi^T\Phi(x_a)` (0 off the bridge), summed over all axles ``a`` of the convoy;
+axle ``a`` of vehicle ``s`` is at :math:`x_a = x_s - d_a` with
 :math:`d_a` its offset behind the leading axle.
 
 Vehicle. A model (:class:`vehid.vehicle.VehicleModel`) gives its matrices over (internal DOFs
@@ -64,11 +66,14 @@ equations are
 
 .. math::
 
-    \Big(\mathrm{diag}(1 + \beta h^2\Omega^2) + \sum_{a\ \mathrm{on}}\phi_a p_a^T\Big)\ddot\eta
-    = -\Omega^2\tilde u_\eta - \sum_{a\ \mathrm{on}}\phi_a\alpha_a ,
+    \Big(\mathrm{diag}(1 + \gamma h\,2\zeta_j\omega_j + \beta h^2\omega_j^2)
+    + \sum_{a\ \mathrm{on}}\phi_a p_a^T\Big)\ddot\eta
+    = -\Omega^2\tilde u_\eta - C_\eta\tilde v_\eta - \sum_{a\ \mathrm{on}}\phi_a\alpha_a ,
 
-a diagonal plus one rank-one term per axle on the bridge, solved by the Woodbury identity over
-the on-bridge axles exactly as the fast path does per vehicle. Then
+(the damping term :math:`C_\eta\dot\eta = C_\eta(\tilde v_\eta + \gamma h\ddot\eta)` splits
+between the diagonal, ``Geometry.dg``, and the right-hand side; the bridge damping touches the
+beam rows only) a diagonal plus one rank-one term per axle on the bridge, solved by the
+Woodbury identity over the on-bridge axles exactly as the fast path does per vehicle. Then
 :math:`\ddot z = D^{-1}b - (D^{-1}C_{ic})\omega - \beta h^2(D^{-1}K_{ic})\psi`. An axle off the
 bridge has :math:`\tilde w = \dot{\tilde w} = \tilde h = \omega = \psi = 0`, no beam term and a
 recorded force of 0 (the rigid road carries it). D, E, :math:`\hat C`, :math:`\hat K` do not
@@ -229,13 +234,15 @@ def vehicle_coefficients(
 
 # ---------------------------------------------------------------------------------- kernel
 def _march_generic_impl(
-    coef, voff, vdof, vnax, aoff, zoff, weight, h, beta, gamma, omega2, dg, vec, on,
+    coef, voff, vdof, vnax, aoff, zoff, weight, h, beta, gamma, omega2, cdamp, dg, vec, on,
     station_phi, bound, out, record, rec_q, rec_z, rec_f, k0, k1, s_in, s_out,
 ):
     """Newmark march of every candidate (rows of ``coef``) for any convoy; module docstring.
 
     Steps k = k0 .. k1 - 1 (each from t_{k-1} to t_k; k = 0 solves for the initial
-    accelerations). ``vec[k, a, i, :]`` packs the per-step axle vectors (i = 0..6: φ, g, e1,
+    accelerations). ``cdamp`` holds the bridge damping 2ζ_jω_j, shape (n,), or nothing (shape
+    (0,), undamped: the arithmetic is then exactly the undamped march's); ``dg[k]`` includes it.
+    ``vec[k, a, i, :]`` packs the per-step axle vectors (i = 0..6: φ, g, e1,
     e2, w, vφ', φ/dg) and ``on[k, a]`` the on-bridge flags. The march starts from ``s_in[b]``
     (shape (B, 3n + 3D): η, η̇, η̈, z, ż, z̈), or from rest when ``s_in`` has no rows, and
     writes the last state to ``s_out[b]`` when ``s_out`` has rows. ``out[b, q, k]`` receives
@@ -304,6 +311,9 @@ def _march_generic_impl(
                 ut[j] = u[j] + hk * v[j] + c1 * acc[j]
                 vt[j] = v[j] + c2 * acc[j]
                 rhs[j] = -omega2[j] * ut[j]
+            if cdamp.shape[0] > 0:
+                for j in range(n):
+                    rhs[j] -= cdamp[j] * vt[j]
             for i in range(ND):
                 z[i] = z[i] + hk * zd[i] + c1 * zdd[i]  # predictors; corrected below
                 zd[i] = zd[i] + c2 * zdd[i]
@@ -522,6 +532,13 @@ def _march_generic_impl(
 
 
 _march_generic: Any = numba.njit(cache=True)(_march_generic_impl)
+_NO_DAMPING = np.zeros(0)
+
+
+def damping_arg(cdamp: Array) -> Array:
+    """The kernels' ``cdamp`` argument: 2ζω, shape (n,), or an empty array when all zero."""
+    return cdamp if np.any(cdamp) else _NO_DAMPING
+
 _NO_STATES = np.zeros((0, 0))
 _NO_OUT = np.zeros((0, 0, 0))
 
@@ -550,7 +567,8 @@ def step_states(states: Array, k: int, c: Coefficients, geometry: Any) -> Array:
     s_out = np.empty_like(s_in)
     _march_generic(
         c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, g.h, g.beta, g.gamma,
-        g.omega2, g.dg, g.packed, g.on, g.station_phi, np.inf, _NO_OUT, False, _NO_OUT,
+        g.omega2, damping_arg(g.cdamp), g.dg, g.packed, g.on, g.station_phi, np.inf, _NO_OUT,
+        False, _NO_OUT,
         _NO_OUT, _NO_STATES, int(k), int(k) + 1, s_in, s_out,
     )
     return s_out

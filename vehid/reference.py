@@ -23,9 +23,13 @@ with the deck under axle a, :math:`w_a = \Phi_a^Tq`, substituted:
     F = \begin{bmatrix} -\sum_a P_a\Phi_a \\ 0\end{bmatrix}
 
 (:math:`c^{ci}_a` row a of :math:`C_{ci}`, :math:`c^{ic}_a` column a of :math:`C_{ic}`; sums
-over the axles on the bridge). For two_dof this is the system written in :mod:`vehid.solver`
-with :math:`-\Phi_s` times vehicle row s added to the beam rows: a row operation at one instant,
-which leaves the Newmark solution unchanged (up to rounding).
+over the axles on the bridge), plus the bridge's own damping :math:`c` in the top-left block of C
+(:func:`bridge_damping_matrix`: :math:`\alpha m + \beta k` for Rayleigh damping, literally;
+:math:`\Psi^{-T}\mathrm{diag}(2\zeta_j\omega_j)\Psi^{-1} = m\Psi\,\mathrm{diag}(2\zeta_j
+\omega_j)\Psi^Tm` for modal ratios, since :math:`\Psi^Tm\Psi = I`).
+For two_dof this is the system written in :mod:`vehid.solver` with :math:`-\Phi_s` times
+vehicle row s added to the beam rows: a row operation at one instant, which leaves the
+Newmark solution unchanged (up to rounding).
 """
 
 from __future__ import annotations
@@ -37,7 +41,28 @@ from numpy.typing import NDArray
 
 from .scenario import Scenario
 
-__all__ = ["coupled_matrices", "newmark_linear", "reference_simulate"]
+__all__ = ["bridge_damping_matrix", "coupled_matrices", "newmark_linear", "reference_simulate"]
+
+
+def bridge_damping_matrix(scenario: Scenario) -> NDArray[np.float64]:
+    r"""The bridge's damping matrix c in the generalised coordinates q, shape (n, n), N·s/m.
+
+    Rayleigh: :math:`\alpha m + \beta k`; modal ratios: :math:`m\Psi\,\mathrm{diag}(2\zeta_j
+    \omega_j)\Psi^Tm` (module docstring); zeros for an undamped scenario.
+    """
+    basis = scenario.basis
+    n = scenario.n_modes
+    dmp = scenario.damping
+    if dmp is None:
+        return np.zeros((n, n))
+    if dmp.kind == "rayleigh":
+        alpha, beta = dmp.rayleigh_coefficients
+        return alpha * basis.mass + beta * basis.stiffness
+    w2, psi = basis.eigen
+    w = np.sqrt(w2)
+    zeta = np.broadcast_to(np.asarray(dmp.ratios, dtype=np.float64), (n,))
+    mp = basis.mass @ psi
+    return (mp * (2.0 * zeta * w)) @ mp.T
 
 
 def _vehicle_blocks(scenario: Scenario, theta: NDArray[np.float64]) -> list[tuple[Any, ...]]:
@@ -85,6 +110,7 @@ def coupled_matrices(
     F = np.zeros(n + D)
     M[:n, :n] = basis.mass
     K[:n, :n] = basis.stiffness
+    C[:n, :n] = bridge_damping_matrix(scenario)
     L = scenario.bridge.length
     for d, z0, a0, Mv, Cv, Kv, P in blocks:
         zs = slice(n + z0, n + z0 + d)

@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from . import limits, plausibility
 from ._validation import check_int, check_number, show
 from .bridge import Bridge, ModalBasis, _check_stations
+from .damping import BridgeDamping
 from .vehicle import TWO_DOF, Vehicle, VehicleModel, vehicles_to_vector
 
 __all__ = ["Scenario"]
@@ -58,6 +59,9 @@ class Scenario:
     t_end : float, optional
         Last time of the grid, s, > ``t_start`` (default the crossing time T). A value beyond
         T adds the bridge's free vibration after the last vehicle has left.
+    damping : BridgeDamping, optional
+        Viscous damping of the bridge (modal ratios or Rayleigh, :mod:`vehid.damping`);
+        default None, the undamped beam.
 
     Raises
     ------
@@ -88,6 +92,7 @@ class Scenario:
     gravity: float = GRAVITY
     t_start: float = 0.0
     t_end: float | None = None
+    damping: BridgeDamping | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.bridge, Bridge):
@@ -160,6 +165,12 @@ class Scenario:
                     f"{self.travel:g} m); a must be > {-self.speed**2 / (2 * self.travel):g}"
                 )
         self._check_window()
+        if self.damping is not None:
+            if not isinstance(self.damping, BridgeDamping):
+                raise ValueError(
+                    f"damping must be a vehid.BridgeDamping or None, got {show(self.damping)}"
+                )
+            self.damping.check_modes(self.n_modes)
         plausibility.check_scenario(self)
 
     def _check_window(self) -> None:
@@ -299,6 +310,7 @@ class Scenario:
             for name in (
                 "bridge", "vehicles", "speed", "spacing", "acceleration", "stations",
                 "n_modes", "n_steps", "beta", "gamma", "gravity", "t_start", "t_end",
+                "damping",
             )
         }
         unknown = set(changes) - set(fields)

@@ -28,7 +28,13 @@ and the contact force on the deck, positive downwards, is eq. (7),
 Beam. Lagrange's equations with the generalised force :math:`f_i = -\sum_s f_{cs}\Phi_i(x_s)`
 (eq. 18) give
 
-.. math:: \sum_j m_{ij}\ddot q_j + \sum_j k_{ij} q_j = -\sum_s f_{cs}\,\Phi_i(x_s).
+.. math:: \sum_j m_{ij}\ddot q_j + \sum_j c_{ij}\dot q_j + \sum_j k_{ij} q_j
+          = -\sum_s f_{cs}\,\Phi_i(x_s),
+
+with the bridge's own viscous damping :math:`c = m\Psi\,\mathrm{diag}(2\zeta_j\omega_j)\,
+\Psi^Tm` (:mod:`vehid.damping`: modal ratios or Rayleigh :math:`c = \alpha m + \beta k`; zero
+by default, the paper's undamped beam). It adds :math:`c` to the top-left block of the damping
+matrix below.
 
 Substituting :math:`f_{cs}` and :math:`\ddot y_{s1}` gives the paper's eqs. (21)–(24) **plus**
 the term :math:`-M_{s2}\ddot y_{s2}\Phi_i(x_s)` of eq. (19) that the printed eq. (25) drops.
@@ -62,7 +68,9 @@ constant change of coordinates and with row operations at one instant, so the di
 is the same up to rounding):
 
 1. Modal coordinates :math:`q = \Psi\eta` with the Ritz eigenvectors
-   (:math:`\Psi^T m\Psi = I`, :math:`\Psi^T k\Psi = \Omega^2`), so the bare beam is diagonal;
+   (:math:`\Psi^T m\Psi = I`, :math:`\Psi^T k\Psi = \Omega^2`,
+   :math:`\Psi^T c\Psi = C_\eta = \mathrm{diag}(2\zeta_j\omega_j)`), so the bare beam is
+   diagonal, :math:`\ddot\eta_j + 2\zeta_j\omega_j\dot\eta_j + \omega_j^2\eta_j = \dots`;
    :math:`\phi_s = \Psi^T\Phi(x_s)` etc.
 2. Each vehicle row is solved for its sprung acceleration,
    :math:`\ddot y_{s2} = (b_s + d_s^T\ddot\eta)/D_s` with
@@ -76,9 +84,13 @@ is the same up to rounding):
    :math:`g_s = \phi_s + 2v\gamma h\phi'_s + \beta h^2(v^2\phi''_s + a\phi'_s)` and
    :math:`\tilde h_s = 2v\phi_s'^T\tilde v_\eta + (v^2\phi_s''+a\phi_s')^T\tilde u_\eta`.
 4. The beam equations become
-   :math:`(\mathrm{diag}(1+\beta h^2\Omega^2) + \sum_s\phi_s p_s^T)\ddot\eta =
-   -\Omega^2\tilde u_\eta - \sum_s\phi_s\alpha_s`, a diagonal matrix plus one rank-one term per
-   vehicle on the bridge, solved by the Woodbury identity with an (on-bridge N)² system.
+   :math:`(\mathrm{diag}(1 + \gamma h\,2\zeta_j\omega_j + \beta h^2\omega_j^2)
+   + \sum_s\phi_s p_s^T)\ddot\eta = -\Omega^2\tilde u_\eta - C_\eta\tilde v_\eta
+   - \sum_s\phi_s\alpha_s` (:math:`C_\eta\dot\eta = C_\eta\tilde v_\eta + \gamma h
+   C_\eta\ddot\eta`: the damping's implicit part joins the diagonal ``Geometry.dg``, its
+   predictor the right-hand side; vehicle rows are unchanged), a diagonal matrix plus one
+   rank-one term per vehicle on the bridge, solved by the Woodbury identity with an
+   (on-bridge N)² system.
 
 All theta-independent vectors (:math:`\phi_s, g_s, \dots` per step) are computed once per
 scenario (:func:`build_geometry`); per candidate and step the kernel does O(nN + N³) work.
@@ -117,7 +129,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validation import as_finite_array
-from .kernel import _march_generic, vehicle_coefficients
+from .kernel import _march_generic, damping_arg, vehicle_coefficients
 from .scenario import Scenario
 from .vehicle import TWO_DOF, Vehicle, VehicleModel
 
@@ -157,8 +169,10 @@ class Geometry:
     x: NDArray[np.float64]  # (K+1, A) axle positions, m
     on: NDArray[np.bool_]  # (K+1, A)
     omega2: NDArray[np.float64]  # (n,) rad²/s²
+    #: (n,) 2 ζ_j ω_j, 1/s, the bridge damping in η (:mod:`vehid.damping`); zeros if undamped
+    cdamp: NDArray[np.float64]
     psi: NDArray[np.float64]  # (n, n) q = psi @ eta
-    dg: NDArray[np.float64]  # (K+1, n) 1 + beta h² Ω²
+    dg: NDArray[np.float64]  # (K+1, n) 1 + γ h 2ζω + β h² Ω²
     phi: NDArray[np.float64]  # (K+1, A, n) φ_s
     dphi: NDArray[np.float64]  # (K+1, A, n) φ'_s
     gvec: NDArray[np.float64]  # (K+1, A, n) g_s
@@ -206,6 +220,11 @@ def build_geometry(scenario: Scenario) -> Geometry:
     hg = (gamma * h)[:, None, None]
     vv = v[:, None, None]
     dg = 1.0 + (beta * h * h)[:, None] * w2[None, :]
+    if scenario.damping is None:
+        cdamp = np.zeros(n)
+    else:  # 1 + γh·2ζω + βh²ω² (the undamped dg above is left bit for bit as it was)
+        cdamp = scenario.damping.modal_damping(w2)
+        dg = 1.0 + (gamma * h)[:, None] * cdamp[None, :] + (beta * h * h)[:, None] * w2[None, :]
     # every per-step vector is written straight into its slot of the packed array
     packed = np.empty((K1, N, 7, n))
     p0, gvec, e1, e2, wvec, vphi1, psi_s = (packed[:, :, i, :] for i in range(7))
@@ -228,6 +247,7 @@ def build_geometry(scenario: Scenario) -> Geometry:
         x=x,
         on=on,
         omega2=w2,
+        cdamp=cdamp,
         psi=psi,
         dg=dg,
         phi=p0,
@@ -250,10 +270,13 @@ def build_geometry(scenario: Scenario) -> Geometry:
 
 # ---------------------------------------------------------------------------------- kernel
 def _kernel_impl(
-    theta, h, beta, gamma, grav, omega2, dg, vec, on, station_phi, bound, out, record, rec_q,
-    rec_v,
+    theta, h, beta, gamma, grav, omega2, cdamp, dg, vec, on, station_phi, bound, out, record,
+    rec_q, rec_v,
 ):
     """Newmark march of every candidate (rows of theta); see the module docstring.
+
+    ``cdamp`` holds 2ζ_jω_j of a damped bridge, shape (n,), or nothing (shape (0,)) for the
+    undamped one, whose arithmetic is then exactly the undamped march's.
 
     ``vec[k, s, i, :]`` packs the per-step vectors (i = 0..6: φ, g, e1, e2, w, vφ', φ/dg) so
     that the call unboxes few arrays. ``out[b, q, k]`` receives station accelerations. With
@@ -313,6 +336,9 @@ def _kernel_impl(
                 ut[j] = u[j] + hk * v[j] + c1 * acc[j]
                 vt[j] = v[j] + c2 * acc[j]
                 rhs[j] = -omega2[j] * ut[j]
+            if cdamp.shape[0] > 0:
+                for j in range(n):
+                    rhs[j] -= cdamp[j] * vt[j]
             m_on = 0
             for s in range(N):
                 yts = y[s] + hk * yd[s] + c1 * ydd[s]
@@ -531,7 +557,8 @@ class Response:
 
 def _kernel_args(g: Geometry) -> tuple[Any, ...]:
     bound = RESPONSE_BOUND_FACTOR * g.accel_scale
-    return (g.h, g.beta, g.gamma, g.gravity, g.omega2, g.dg, g.packed, g.on, g.station_phi, bound)
+    return (g.h, g.beta, g.gamma, g.gravity, g.omega2, damping_arg(g.cdamp), g.dg, g.packed,
+            g.on, g.station_phi, bound)
 
 
 def _weight(scenario: Scenario, theta: NDArray[np.float64]) -> float:
