@@ -157,3 +157,79 @@ def test_state_space_reproduces_the_generic_kernel_for_a_mixed_convoy():
     rng = np.random.default_rng(5)
     thetas = sc.theta() * rng.uniform(0.8, 1.2, size=(3, sc.n_params))
     assert _rel(ss.simulate(thetas), vehid.simulate_batch(sc, thetas)) < 1e-12
+
+
+# ---------------------------------------------------------------------- damped bridge
+_DAMPINGS = {
+    "modal": vehid.BridgeDamping.modal([0.02, 0.05, 0.1]),
+    "rayleigh": vehid.BridgeDamping.rayleigh(2.0, 8.0, 0.03, 0.05),
+}
+
+
+def _damped(case, kind):
+    sc = vehid.paper_case(case).scenario.replace(damping=_DAMPINGS[kind])
+    if case == 5:
+        sc = sc.replace(stations=(18.0, 60.0, 100.0), acceleration=0.4)
+    return sc
+
+
+@pytest.mark.parametrize(("case", "kind"), [(1, "modal"), (5, "rayleigh"), (5, "modal")])
+def test_damped_kernel_matches_reference(case, kind):
+    # measured: acceleration <= 7.8e-14, contact force <= 6.3e-16, q <= 3.0e-15
+    sc = _damped(case, kind)
+    r = vehid.simulate(sc)
+    ref = reference_simulate(sc, sc.theta())
+    for name, key in (("acceleration", "acceleration"), ("contact_force", "contact_force"),
+                      ("modal_displacement", "q"), ("sprung_acceleration", "ddy2")):
+        assert _rel(getattr(r, name), ref[key]) < 1e-9, name
+    # the damping matters at this tolerance (measured: 65-77 % of the undamped peak)
+    assert _rel(r.acceleration, vehid.simulate(sc.replace(damping=None)).acceleration) > 0.1
+
+
+@pytest.mark.parametrize(("case", "kind"), [(1, "rayleigh"), (5, "modal")])
+def test_damped_generic_kernel_matches_fast_path(case, kind):
+    # measured <= 3.8e-14
+    from vehid.solver import _run_batch
+
+    sc = _damped(case, kind)
+    rng = np.random.default_rng(7)
+    thetas = np.ascontiguousarray(sc.theta() * rng.uniform(0.5, 1.5, size=(8, sc.n_params)))
+    assert _rel(_run_batch(sc, thetas, path="generic"), _run_batch(sc, thetas)) < 1e-13
+    r_fast, r_gen = vehid.simulate(sc), vehid.simulate(sc, _path="generic")
+    for name in ("contact_force", "dof_displacement", "modal_displacement"):
+        assert _rel(getattr(r_gen, name), getattr(r_fast, name)) < 1e-13, name
+
+
+@pytest.mark.parametrize(("case", "kind"), [(1, "modal"), (5, "rayleigh")])
+def test_damped_state_space_reproduces_simulate_batch(case, kind):
+    # measured <= 3.3e-14
+    sc = _damped(case, kind)
+    ss = CoupledStateSpace.from_scenario(sc)
+    rng = np.random.default_rng(11)
+    thetas = sc.theta() * rng.uniform(0.6, 1.4, size=(4, sc.n_params))
+    assert _rel(ss.simulate(thetas), vehid.simulate_batch(sc, thetas)) < 1e-9
+
+
+def test_damped_mixed_convoy_matches_reference():
+    # the generic kernel (quarter car, half car, moving force) on a damped bridge; measured:
+    # acceleration 5.2e-14, contact force 5.6e-16, z 1.6e-15 (damping changes it by 86 %)
+    import warnings
+
+    from vehid.vehicle import HalfCar, MovingForce, QuarterCar, Vehicle
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", vehid.PlausibilityWarning)
+        sc = vehid.Scenario(
+            vehid.paper_bridge(),
+            [Vehicle(QuarterCar(), 4800, 27000, 86000, 9.12e6, 3.5e6, 2000.0),
+             Vehicle(HalfCar(4.5, 2.0), 20000, 6e4, 1500, 1800, 9e4, 8e4, 8e6, 7e6, 4e6,
+                     4.5e6, 3000, 2500),
+             Vehicle(MovingForce(), 3e5)],
+            speed=17.0, spacing=15.0, stations=(18.0, 60.0, 102.0), n_modes=4, n_steps=300,
+            acceleration=0.3, damping=vehid.BridgeDamping.rayleigh(2.0, 8.0, 0.03, 0.05),
+        )
+    r = vehid.simulate(sc)
+    ref = reference_simulate(sc, sc.theta())
+    assert _rel(r.acceleration, ref["acceleration"]) < 1e-9
+    assert _rel(r.contact_force, ref["contact_force"]) < 1e-9
+    assert _rel(r.dof_displacement, ref["z"]) < 1e-9
