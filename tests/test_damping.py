@@ -1,4 +1,4 @@
-"""Bridge damping (vehid.damping): definition, validation, and the kernels against exact truths.
+"""Bridge damping (vehid.BridgeDamping): definition, validation, the kernels against exact truths.
 
 Independent truths: the exact damped free vibration of each Ritz mode once the vehicle has left
 (η_j(τ) = e^{-ζωτ}(η0 cos ω_d τ + (η̇0 + ζωη0)/ω_d sin ω_d τ), ω_d = ω√(1-ζ²)); the Rayleigh

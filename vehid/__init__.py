@@ -6,9 +6,8 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .bridge import Bridge, ModalBasis, modal_frequencies
+    from .bridge import Bridge, BridgeDamping, ModalBasis, modal_frequencies
     from .cases import PaperCase, paper_bridge, paper_case
-    from .damping import BridgeDamping
     from .diagnostics import OptimumDistance, optimum_distance
     from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
     from .measurement import Butterworth, MeasurementChain, Sampling
@@ -42,7 +41,7 @@ _EXPORTS: dict[str, str] = {
     "PaperCase": "cases",
     "paper_bridge": "cases",
     "paper_case": "cases",
-    "BridgeDamping": "damping",
+    "BridgeDamping": "bridge",
     "OptimumDistance": "diagnostics",
     "optimum_distance": "diagnostics",
     "CRLBResult": "fisher",

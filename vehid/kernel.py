@@ -8,7 +8,7 @@ Derivation
 ----------
 Bridge in Ritz coordinates (:mod:`vehid.solver`): :math:`\ddot\eta + C_\eta\dot\eta +
 \Omega^2\eta = -\sum_a f_a\phi_a` with the diagonal bridge damping
-:math:`C_\eta = \mathrm{diag}(2\zeta_j\omega_j)` (:mod:`vehid.damping`; zero by default),
+:math:`C_\eta = \mathrm{diag}(2\zeta_j\omega_j)` (:class:`~vehid.BridgeDamping`; zero by default),
 :math:`\phi_a = \Psi^T\Phi(x_a)` (0 off the bridge), summed over all axles ``a`` of the convoy;
 axle ``a`` of vehicle ``s`` is at :math:`x_a = x_s - d_a` with
 :math:`d_a` its offset behind the leading axle.

@@ -12,8 +12,7 @@ from numpy.typing import NDArray
 
 from . import limits, plausibility
 from ._validation import check_int, check_number, show
-from .bridge import Bridge, ModalBasis, _check_stations
-from .damping import BridgeDamping
+from .bridge import Bridge, BridgeDamping, ModalBasis, _check_stations
 from .vehicle import TWO_DOF, Vehicle, VehicleModel, vehicles_to_vector
 
 __all__ = ["Scenario"]
@@ -60,7 +59,7 @@ class Scenario:
         Last time of the grid, s, > ``t_start`` (default the crossing time T). A value beyond
         T adds the bridge's free vibration after the last vehicle has left.
     damping : BridgeDamping, optional
-        Viscous damping of the bridge (modal ratios or Rayleigh, :mod:`vehid.damping`);
+        Viscous damping of the bridge (modal ratios or Rayleigh, :class:`~vehid.BridgeDamping`);
         default None, the undamped beam.
 
     Raises

@@ -32,9 +32,9 @@ Beam. Lagrange's equations with the generalised force :math:`f_i = -\sum_s f_{cs
           = -\sum_s f_{cs}\,\Phi_i(x_s),
 
 with the bridge's own viscous damping :math:`c = m\Psi\,\mathrm{diag}(2\zeta_j\omega_j)\,
-\Psi^Tm` (:mod:`vehid.damping`: modal ratios or Rayleigh :math:`c = \alpha m + \beta k`; zero
-by default, the paper's undamped beam). It adds :math:`c` to the top-left block of the damping
-matrix below.
+\Psi^Tm` (:class:`~vehid.BridgeDamping`: modal ratios or Rayleigh :math:`c = \alpha m +
+\beta k`; zero by default, the paper's undamped beam). It adds :math:`c` to the top-left block
+of the damping matrix below.
 
 Substituting :math:`f_{cs}` and :math:`\ddot y_{s1}` gives the paper's eqs. (21)–(24) **plus**
 the term :math:`-M_{s2}\ddot y_{s2}\Phi_i(x_s)` of eq. (19) that the printed eq. (25) drops.
@@ -169,7 +169,8 @@ class Geometry:
     x: NDArray[np.float64]  # (K+1, A) axle positions, m
     on: NDArray[np.bool_]  # (K+1, A)
     omega2: NDArray[np.float64]  # (n,) rad²/s²
-    #: (n,) 2 ζ_j ω_j, 1/s, the bridge damping in η (:mod:`vehid.damping`); zeros if undamped
+    #: (n,) 2 ζ_j ω_j, 1/s, the bridge damping in η (:class:`~vehid.BridgeDamping`); zeros
+    #: if undamped
     cdamp: NDArray[np.float64]
     psi: NDArray[np.float64]  # (n, n) q = psi @ eta
     dg: NDArray[np.float64]  # (K+1, n) 1 + γ h 2ζω + β h² Ω²
