@@ -32,7 +32,9 @@ Implementation: the step *is* the generic kernel's step (:func:`vehid.kernel.ste
 numba), applied to a batch of states (sigma points, finite-difference perturbations) with the
 per-state coefficients of :func:`vehid.kernel.vehicle_coefficients` at the states' parameters:
 there is no third copy of the equations, and the station accelerations agree with
-:func:`vehid.simulate_batch` to rounding.
+:func:`vehid.simulate_batch` to rounding. The bridge's damping (``Scenario.damping``, known, not
+a state) is part of the geometry (``Geometry.cdamp`` and ``dg``), so the step carries it too
+(tested to 1e-9 against :func:`vehid.simulate_batch` with modal and Rayleigh damping).
 """
 
 from __future__ import annotations
