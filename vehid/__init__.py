@@ -6,7 +6,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .bridge import Bridge, ModalBasis, modal_frequencies
+    from .bridge import Bridge, BridgeDamping, ModalBasis, modal_frequencies
     from .cases import PaperCase, paper_bridge, paper_case
     from .diagnostics import OptimumDistance, optimum_distance
     from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
@@ -42,6 +42,7 @@ _EXPORTS: dict[str, str] = {
     "PaperCase": "cases",
     "paper_bridge": "cases",
     "paper_case": "cases",
+    "BridgeDamping": "bridge",
     "OptimumDistance": "diagnostics",
     "optimum_distance": "diagnostics",
     "CRLBResult": "fisher",
@@ -92,6 +93,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Bridge",
+    "BridgeDamping",
     "Butterworth",
     "CRLBResult",
     "ConvoyLayout",
