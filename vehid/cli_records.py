@@ -45,6 +45,10 @@ def _positive_float(text: str) -> float:
     return _number_arg(text, positive=True)
 
 
+def _nonneg_float(text: str) -> float:
+    return _number_arg(text, positive=False)
+
+
 def _fraction(text: str) -> float:
     return _number_arg(text, positive=True, below_one=True)
 
