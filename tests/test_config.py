@@ -8,13 +8,12 @@ the file, never another exception and never a partial result.
 from __future__ import annotations
 
 import copy
-import json
-import math
 import tempfile
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
+import _probes
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -26,47 +25,8 @@ from vehid.config import ConfigError, load_config, load_identification, load_sce
 
 CONFIGS = Path(str(files("vehid.experiments") / "configs"))
 
-# ---------------------------------------------------------------------- a tiny TOML writer
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(v)
-
-
-def _key(k: str) -> str:
-    return k if k.replace("_", "").replace("-", "").isalnum() and k.isascii() else json.dumps(k)
-
-
-def dump_toml(doc: dict[str, Any]) -> str:
-    """Serialise a document of scalars, arrays, tables and arrays of tables."""
-    head, body = [], []
-    for k, v in doc.items():
-        if isinstance(v, dict):
-            body.append(f"[{_key(k)}]")
-            body.extend(f"{_key(a)} = {_value(b)}" for a, b in v.items())
-        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-            for table in v:
-                body.append(f"[[{_key(k)}]]")
-                body.extend(f"{_key(a)} = {_value(b)}" for a, b in table.items())
-        else:
-            head.append(f"{_key(k)} = {_value(v)}")
-    return "\n".join(head + body) + "\n"
+# TOML writing: one writer for the config tests and the CLI probes
+dump_toml = _probes.dumps
 
 
 def forward_doc(n_vehicles: int = 1) -> dict[str, Any]:

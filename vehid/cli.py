@@ -51,6 +51,7 @@ from dataclasses import dataclass
 from typing import Any, NoReturn
 
 from .cli_records import (
+    _nonneg_int,
     add_record_grid_args,
     check_discretisation,
     converge_args,
@@ -94,16 +95,6 @@ class Command:
 
 
 # ---------------------------------------------------------------------- argument types
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
-
-
 def _n_modes(text: str) -> int:
     from .config import MAX_N_MODES
 

@@ -41,6 +41,17 @@ def _number_arg(text: str, *, positive: bool, below_one: bool = False) -> float:
     return value
 
 
+def _nonneg_int(text: str) -> int:
+    """An argparse value: an integer >= 0 (seeds, counts)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
 def _positive_float(text: str) -> float:
     return _number_arg(text, positive=True)
 

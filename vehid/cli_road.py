@@ -17,7 +17,7 @@ import argparse
 import math
 from typing import Any
 
-from .cli_records import _nonneg_float, _positive_float
+from .cli_records import _nonneg_float, _nonneg_int, _positive_float
 
 __all__ = ["road_args", "road_run"]
 
@@ -26,14 +26,7 @@ _positive = _positive_float
 _nonneg = _nonneg_float
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
+_seed = _nonneg_int
 
 
 def road_args(p: argparse.ArgumentParser) -> None:
