@@ -1,6 +1,6 @@
 """Forward-model speed: microseconds per evaluation of the batched kernel vs the plain reference.
 
-Run: python benchmarks/bench_forward.py [--repeat R] [--no-records] [--no-models]
+Run: python benchmarks/bench_forward.py [--repeat R] [--no-records] [--no-models] [--no-roads]
 
 Absolute times drift on shared machines, so every figure is also given as the ratio to the
 plain per-time-step NumPy reference (vehid.reference), which solves the same equations. The
@@ -9,7 +9,10 @@ the warm start (cache hit) in a second fresh process.
 
 The second table prices the vehicle models of the generic kernel (quarter car, half car, and
 the paper's model forced onto the generic path) against the paper's two_dof fast path.
-The third table prices records: the model at the settings ``vehid converge`` recommends for a
+The road table prices a class-C road (with a 20 m approach) and 2 % modal bridge damping
+against the same vehicle on the smooth, undamped bridge, both on the generic kernel (target:
+at most 1.3x).
+The last table prices records: the model at the settings ``vehid converge`` recommends for a
 200 Hz record (0.5 s lead and tail, 4th-order zero-phase Butterworth low-pass) at the noise of
 the case, as a ratio to the paper's settings (3 modes, 200 steps) measured in the same run,
 with the share of the time spent in the measurement chain (padding, filter, sampling).
@@ -164,6 +167,45 @@ def models_table(repeat: int) -> None:
             print(f"{label:<34}{batch:>7}{best * 1e6:>12.2f}{best * 1e6 / fast:>15.2f}x")
 
 
+def _road_scenarios() -> list[tuple[str, vehid.Scenario]]:
+    """(label, smooth scenario) of every generic-path model on Case 1's grid."""
+    return [(label, sc) for label, sc in _model_scenarios() if "two_dof" not in label]
+
+
+def _generic_us(sc: vehid.Scenario, batch: int, repeat: int) -> float:
+    from vehid.solver import _run_batch
+
+    theta = np.ascontiguousarray(np.repeat(sc.theta()[None], batch, axis=0))
+    _run_batch(sc, theta, path="generic")
+    n_calls = max(1, int(3000 / batch))
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(n_calls):
+            _run_batch(sc, theta, path="generic")
+        best = min(best, (time.perf_counter() - t0) / (n_calls * batch))
+    return best * 1e6
+
+
+def roads_table(repeat: int) -> None:
+    """Print the cost of a class-C road and bridge damping relative to neither (module doc)."""
+    print()
+    print(f"{'road + damping (Case 1 grid)':<34}{'batch':>7}{'us/eval':>12}{'smooth us':>12}"
+          f"{'ratio':>8}")
+    for label, smooth in _road_scenarios():
+        road = vehid.iso8608_profile("C", smooth.bridge.length, approach=40.0,
+                                     rng=np.random.default_rng(0)).smoothed(0.2)
+        rough = smooth.replace(road=road, approach=20.0,
+                               damping=vehid.BridgeDamping.modal(0.02))
+        for batch in (1, 30, 1000):
+            # interleaved, best of each, so drift on a shared machine hits both alike
+            a = b = np.inf
+            for _ in range(max(1, repeat)):
+                a = min(a, _generic_us(smooth, batch, 1))
+                b = min(b, _generic_us(rough, batch, 1))
+            print(f"{label:<34}{batch:>7}{b:>12.2f}{a:>12.2f}{b / a:>7.2f}x")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -171,6 +213,8 @@ def main() -> None:
                         help="skip the table of record models at recommended settings")
     parser.add_argument("--no-models", action="store_true",
                         help="skip the table of vehicle models on the generic kernel")
+    parser.add_argument("--no-roads", action="store_true",
+                        help="skip the table of roads and bridge damping")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
@@ -191,6 +235,8 @@ def main() -> None:
             print(f"{label:<34}{batch:>7}{us:>12.2f}{ref:>15.0f}{ref / us:>10.0f}x")
     if not args.no_models:
         models_table(args.repeat)
+    if not args.no_roads:
+        roads_table(args.repeat)
     if not args.no_records:
         records_table(args.repeat)
 

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from .result import IdentificationResult
     from .road import RoadProfile, iso8608_profile, iso8608_psd
     from .scenario import Scenario
-    from .solver import NonFiniteResponse, Response, simulate, simulate_batch
+    from .solver import ContactLoss, NonFiniteResponse, Response, simulate, simulate_batch
     from .strategy import Strategy, available_strategies, get_strategy, identify, register_strategy
     from .vehicle import (
         HalfCar,
@@ -67,6 +67,7 @@ _EXPORTS: dict[str, str] = {
     "IdentificationResult": "result",
     "Scenario": "scenario",
     "NonFiniteResponse": "solver",
+    "ContactLoss": "solver",
     "Response": "solver",
     "simulate": "solver",
     "simulate_batch": "solver",
@@ -96,6 +97,7 @@ __all__ = [
     "BridgeDamping",
     "Butterworth",
     "CRLBResult",
+    "ContactLoss",
     "ConvoyLayout",
     "HalfCar",
     "IdentificationResult",

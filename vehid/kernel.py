@@ -235,7 +235,7 @@ def vehicle_coefficients(
 # ---------------------------------------------------------------------------------- kernel
 def _march_generic_impl(
     coef, voff, vdof, vnax, aoff, zoff, weight, h, beta, gamma, omega2, cdamp, dg, vec, on,
-    station_phi, bound, out, record, rec_q, rec_z, rec_f, k0, k1, s_in, s_out,
+    station_phi, bound, out, record, rec_q, rec_z, rec_f, k0, k1, s_in, s_out, road, k_out,
 ):
     """Newmark march of every candidate (rows of ``coef``) for any convoy; module docstring.
 
@@ -250,6 +250,10 @@ def _march_generic_impl(
     acceleration| exceeds ``bound × weight[b]`` or is NaN stops the march: its index is
     returned; otherwise -1, and NaN propagates). With ``record`` (one candidate)
     ``rec_q[k] = (η, η̇, η̈)``, ``rec_z[k] = (z, ż, z̈)`` and ``rec_f[k, a]`` the forces.
+    ``road[k, a]`` holds (r, v r', v² r'' + a r') of the road under axle a at t_k, added to
+    (w̃, ẇ̃, h̃) on the bridge and off it (shape (0, 0, 0): the smooth road, arithmetic unchanged).
+    Outputs and records of step k go to index ``k - k_out``; steps before ``k_out`` (the
+    approach) are not written.
     """
     B = coef.shape[0]
     n = omega2.shape[0]
@@ -260,6 +264,7 @@ def _march_generic_impl(
     for s in range(N):
         ND += vdof[s]
     want_out = out.shape[2] > 0
+    has_road = road.shape[0] > 0
     u = np.zeros(n)
     v = np.zeros(n)
     acc = np.zeros(n)
@@ -347,9 +352,17 @@ def _march_generic_impl(
                             w0 += vec[k, a, 0, j] * ut[j]
                             w1 += vec[k, a, 0, j] * vt[j] + vec[k, a, 5, j] * ut[j]
                             w2 += vec[k, a, 2, j] * vt[j] + vec[k, a, 3, j] * ut[j]
+                        if has_road:
+                            w0 += road[k, a, 0]
+                            w1 += road[k, a, 1]
+                            w2 += road[k, a, 2]
                         wt[a] = w0
                         wdt[a] = w1
                         ht[a] = w2
+                    elif has_road:
+                        wt[a] = road[k, a, 0]
+                        wdt[a] = road[k, a, 1]
+                        ht[a] = road[k, a, 2]
                     else:
                         wt[a] = 0.0
                         wdt[a] = 0.0
@@ -494,31 +507,34 @@ def _march_generic_impl(
                 for i in range(d):
                     z[z0 + i] += hb * zdd[z0 + i]
                     zd[z0 + i] += hg * zdd[z0 + i]
+            if k < k_out:
+                continue
+            ko = k - k_out
             if want_out:
                 for q in range(Q):
                     sq = 0.0
                     for j in range(n):
                         sq += station_phi[q, j] * acc[j]
-                    out[b, q, k] = sq
+                    out[b, q, ko] = sq
                     mag = abs(sq)
                     if not mag <= limit or mag == np.inf:
                         return b
             if record:
                 for j in range(n):
-                    rec_q[k, 0, j] = u[j]
-                    rec_q[k, 1, j] = v[j]
-                    rec_q[k, 2, j] = acc[j]
+                    rec_q[ko, 0, j] = u[j]
+                    rec_q[ko, 1, j] = v[j]
+                    rec_q[ko, 2, j] = acc[j]
                 for i in range(ND):
-                    rec_z[k, 0, i] = z[i]
-                    rec_z[k, 1, i] = zd[i]
-                    rec_z[k, 2, i] = zdd[i]
+                    rec_z[ko, 0, i] = z[i]
+                    rec_z[ko, 1, i] = zd[i]
+                    rec_z[ko, 2, i] = zdd[i]
                 for a in range(NA):
                     f = 0.0
                     if on[k, a]:
                         f = alpha[a]
                         for j in range(n):
                             f += pvec[a, j] * acc[j]
-                    rec_f[k, a] = f
+                    rec_f[ko, a] = f
         if s_out.shape[0] > 0:
             for j in range(n):
                 s_out[b, j] = u[j]
@@ -569,6 +585,6 @@ def step_states(states: Array, k: int, c: Coefficients, geometry: Any) -> Array:
         c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, g.h, g.beta, g.gamma,
         g.omega2, damping_arg(g.cdamp), g.dg, g.packed, g.on, g.station_phi, np.inf, _NO_OUT,
         False, _NO_OUT,
-        _NO_OUT, _NO_STATES, int(k), int(k) + 1, s_in, s_out,
+        _NO_OUT, _NO_STATES, int(k), int(k) + 1, s_in, s_out, g.road, 0,
     )
     return s_out

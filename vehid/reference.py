@@ -27,6 +27,14 @@ over the axles on the bridge), plus the bridge's own damping :math:`c` in the to
 (:func:`bridge_damping_matrix`: :math:`\alpha m + \beta k` for Rayleigh damping, literally;
 :math:`\Psi^{-T}\mathrm{diag}(2\zeta_j\omega_j)\Psi^{-1} = m\Psi\,\mathrm{diag}(2\zeta_j
 \omega_j)\Psi^Tm` for modal ratios, since :math:`\Psi^Tm\Psi = I`).
+A road profile r under the wheels makes the contact motion :math:`w_a = \Phi_a^Tq + r_a`
+(:math:`r_a` alone off the bridge), with :math:`\dot r_a = v r'(x_a)` and
+:math:`\ddot r_a = v^2r''(x_a) + a r'(x_a)`. Its terms are known functions of time, so they go to
+the load: :math:`F_q \mathrel{-}= \sum_{a\ \mathrm{on}}\Phi_a\sum_b([M_{cc}]_{ab}\ddot r_b +
+[C_{cc}]_{ab}\dot r_b + [K_{cc}]_{ab}r_b)` and :math:`F_z \mathrel{-}= C_{ic}\dot r + K_{ic}r`
+(b over all the vehicle's axles). The march starts ``Scenario.n_approach_steps`` steps early,
+each vehicle quasi-static on the road (:math:`z = -K_{ii}^+K_{ic}r`,
+:math:`\dot z = -K_{ii}^+K_{ic}\dot r`).
 For two_dof this is the system written in :mod:`vehid.solver` with :math:`-\Phi_s` times
 vehicle row s added to the beam rows: a row operation at one instant, which leaves the
 Newmark solution unchanged (up to rounding).
@@ -141,7 +149,23 @@ def coupled_matrices(
             C[zs, :n] += np.outer(Cv[:d, ci], p0[i])
             K[zs, :n] += np.outer(Cv[:d, ci], v * p1[i]) + np.outer(Kv[:d, ki], p0[i])
             F[:n] -= P[i] * p0[i]
+        if scenario.road is not None:
+            r, dr, ddr = _road_at(scenario, x[a0 : a0 + A], v, t)
+            fr = Mv[d:, d:] @ ddr + Cv[d:, d:] @ dr + Kv[d:, d:] @ r  # contact force's road part
+            for i in on:
+                F[:n] -= fr[i] * p0[i]
+            F[zs] -= Cv[:d, d:] @ dr + Kv[:d, d:] @ r
     return M, C, K, F
+
+
+def _road_at(
+    scenario: Scenario, x: NDArray[np.float64], v: float, t: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Road elevation r, ṙ = v r' and r̈ = v² r'' + a r' under axles at ``x`` (A,) at time t."""
+    assert scenario.road is not None
+    r, r1, r2 = scenario.road.evaluate(x, derivatives=2)
+    acc = float(scenario.accelerations(np.array([t]))[0])
+    return r, v * r1, v * v * r2 + acc * r1
 
 
 def newmark_linear(
@@ -204,23 +228,42 @@ def reference_simulate(scenario: Scenario, theta: Any) -> dict[str, NDArray[np.f
     dict
         ``acceleration`` (Q, K+1), ``displacement`` (Q, K+1), ``contact_force`` (A, K+1) from
         its definition :math:`f = P + M_{cc}\ddot w + C_{cc}\dot w + K_{cc}w + C_{ci}\dot z +
-        K_{ci}z` (0 off the bridge), ``q`` / ``dq`` / ``ddq`` (n, K+1) and ``z`` / ``dz`` /
+        K_{ci}z` (0 off the bridge), ``wheel_force`` (A, K+1) the same on the deck or the road,
+        ``q`` / ``dq`` / ``ddq`` (n, K+1) and ``z`` / ``dz`` /
         ``ddz`` (D, K+1); for two_dof convoys also ``y2`` / ``dy2`` / ``ddy2`` (= z...).
     """
     theta = np.asarray(theta, dtype=np.float64).ravel()
-    t = scenario.time
+    t = scenario.march_time
     n = scenario.n_modes
+    blocks = _vehicle_blocks(scenario, theta)
+    D = sum(b[0] for b in blocks)
+    u0, v0 = np.zeros(n + D), np.zeros(n + D)
+    if scenario.road is not None:  # quasi-static on the road at the start of the march
+        x0 = scenario.axle_positions(t[:1])[:, 0]
+        v_0 = float(scenario.velocities(t[:1])[0])
+        for d, z0, a0, _, _, Kv, _ in blocks:
+            A = Kv.shape[0] - d
+            if d == 0:
+                continue
+            r, dr, _ = _road_at(scenario, x0[a0 : a0 + A], v_0, float(t[0]))
+            gain = -np.linalg.pinv(Kv[:d, :d]) @ Kv[:d, d:]
+            u0[n + z0 : n + z0 + d] = gain @ r
+            v0[n + z0 : n + z0 + d] = gain @ dr
     u, v, a = newmark_linear(
-        lambda tt: coupled_matrices(scenario, theta, tt), t, scenario.beta, scenario.gamma
+        lambda tt: coupled_matrices(scenario, theta, tt), t, scenario.beta, scenario.gamma,
+        u0, v0,
     )
+    ko = scenario.n_approach_steps
+    t, u, v, a = t[ko:], u[ko:], v[ko:], a[ko:]
     basis = scenario.basis
     ps = basis.phi(np.asarray(scenario.stations), 0)
     q, dq, ddq = u[:, :n].T, v[:, :n].T, a[:, :n].T
     force = np.zeros((scenario.n_axles, t.size))
+    wheel = np.zeros((scenario.n_axles, t.size))
     x = scenario.axle_positions(t)
     vel = scenario.velocities(t)
     acc = scenario.acceleration
-    for d, z0, a0, Mv, Cv, Kv, P in _vehicle_blocks(scenario, theta):
+    for d, z0, a0, Mv, Cv, Kv, P in blocks:
         A = Mv.shape[0] - d
         zs = slice(n + z0, n + z0 + d)
         for i in range(t.size):
@@ -228,23 +271,27 @@ def reference_simulate(scenario: Scenario, theta: Any) -> dict[str, NDArray[np.f
             w = np.zeros(A)
             dw = np.zeros(A)
             ddw = np.zeros(A)
+            if scenario.road is not None:
+                w, dw, ddw = _road_at(scenario, x[a0 : a0 + A, i], float(vel[i]), float(t[i]))
             for j in on:
                 p0 = basis.phi([x[a0 + j, i]], 0)[0]
                 p1 = basis.phi([x[a0 + j, i]], 1)[0]
                 p2 = basis.phi([x[a0 + j, i]], 2)[0]
-                w[j] = p0 @ q[:, i]
-                dw[j] = p0 @ dq[:, i] + vel[i] * p1 @ q[:, i]
-                ddw[j] = p0 @ ddq[:, i] + 2 * vel[i] * p1 @ dq[:, i] + (
+                w[j] += p0 @ q[:, i]
+                dw[j] += p0 @ dq[:, i] + vel[i] * p1 @ q[:, i]
+                ddw[j] += p0 @ ddq[:, i] + 2 * vel[i] * p1 @ dq[:, i] + (
                     vel[i] ** 2 * p2 + acc * p1
                 ) @ q[:, i]
             f = (P + Mv[d:, d:] @ ddw + Cv[d:, d:] @ dw + Kv[d:, d:] @ w
                  + Cv[d:, :d] @ v[i, zs] + Kv[d:, :d] @ u[i, zs])
+            wheel[a0 : a0 + A, i] = f
             for j in on:
                 force[a0 + j, i] = f[j]
     out = {
         "acceleration": ps @ ddq,
         "displacement": ps @ q,
         "contact_force": force,
+        "wheel_force": wheel,
         "q": q,
         "dq": dq,
         "ddq": ddq,

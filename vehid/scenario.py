@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -13,6 +14,7 @@ from numpy.typing import NDArray
 from . import limits, plausibility
 from ._validation import check_int, check_number, show
 from .bridge import Bridge, BridgeDamping, ModalBasis, _check_stations
+from .road import RoadProfile
 from .vehicle import TWO_DOF, Vehicle, VehicleModel, vehicles_to_vector
 
 __all__ = ["Scenario"]
@@ -61,6 +63,15 @@ class Scenario:
     damping : BridgeDamping, optional
         Viscous damping of the bridge (modal ratios or Rayleigh, :class:`~vehid.BridgeDamping`);
         default None, the undamped beam.
+    road : RoadProfile, optional
+        Elevation of the road under the wheels, on the bridge and off it (x = 0 at the left
+        support, :class:`~vehid.RoadProfile`); default None, the smooth road. Its derivatives
+        drive the vehicles, so give it as a tyre sees it (:meth:`RoadProfile.smoothed`).
+    approach : float
+        Distance the convoy drives on the road before ``t_start``, m (>= 0, default 0). The
+        march starts that far back, each vehicle at rest at the height the road gives it
+        (quasi-static, ``z = -K_ii⁻¹ K_ic w``), so it reaches the grid with the motion the road
+        has given it; the approach itself is not part of the outputs. Used only with a road.
 
     Raises
     ------
@@ -76,6 +87,8 @@ class Scenario:
     the convoy approaches at the constant speed v, and a decelerating convoy that comes to rest
     stays where it stopped. The time grid runs from ``t_start`` to ``t_end``, by default from
     the leading vehicle entering at x = 0 (t = 0) to the last axle leaving at x = L (t = T).
+    With a road and an approach the march starts ``n_approach_steps`` steps of the same size
+    earlier (:attr:`march_time`).
     """
 
     bridge: Bridge
@@ -92,6 +105,8 @@ class Scenario:
     t_start: float = 0.0
     t_end: float | None = None
     damping: BridgeDamping | None = None
+    road: RoadProfile | None = None
+    approach: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.bridge, Bridge):
@@ -170,6 +185,7 @@ class Scenario:
                     f"damping must be a vehid.BridgeDamping or None, got {show(self.damping)}"
                 )
             self.damping.check_modes(self.n_modes)
+        self._check_road()
         plausibility.check_scenario(self)
 
     def _check_window(self) -> None:
@@ -184,6 +200,24 @@ class Scenario:
             raise ValueError(
                 f"t_start must be < the crossing time T = {self.duration:g} s when t_end is not "
                 f"given, got {t0:g} s"
+            )
+
+    def _check_road(self) -> None:
+        object.__setattr__(
+            self, "approach", check_number("approach", self.approach, nonnegative=True)
+        )
+        if self.road is None:
+            return
+        if not isinstance(self.road, RoadProfile):
+            raise ValueError(f"road must be a vehid.RoadProfile or None, got {show(self.road)}")
+        x = self.axle_positions(self.march_time)
+        lo, hi = float(x.min()), float(x.max())
+        r = self.road
+        if lo < r.start - 1e-9 * r.dx or hi > r.end + 1e-9 * r.dx:
+            raise ValueError(
+                f"road must cover the axles' positions from {lo:g} m to {hi:g} m (the grid "
+                f"with an approach of {self.approach:g} m), got a profile over [{r.start:g}, "
+                f"{r.end:g}] m; make its approach and exit longer"
             )
 
     # ------------------------------------------------------------------ derived quantities
@@ -269,6 +303,29 @@ class Scenario:
         """Time grid, shape (n_steps + 1,), s."""
         return np.linspace(self.t_start, self.end_time, self.n_steps + 1)
 
+    @property
+    def n_approach_steps(self) -> int:
+        """Steps of size ``dt`` marched before ``t_start`` over the approach (0 without a road)."""
+        if self.road is None or self.approach == 0.0:
+            return 0
+        return math.ceil(self.approach / (self.speed * self.dt) * (1.0 - 1e-12))
+
+    @property
+    def march_time(self) -> NDArray[np.float64]:
+        """The grid the forward model marches on: ``n_approach_steps`` steps, then :attr:`time`,
+        shape (n_approach_steps + n_steps + 1,), s."""
+        m = self.n_approach_steps
+        if m == 0:
+            return self.time
+        return np.concatenate([self.t_start - self.dt * np.arange(m, 0, -1), self.time])
+
+    def accelerations(self, t: Any = None) -> NDArray[np.float64]:
+        """Convoy acceleration dv/dt, shape (len(t),), m/s²: a while it acts, else 0."""
+        t = self.time if t is None else np.asarray(t, dtype=np.float64)
+        tau = self._motion_time(t)
+        acting = (t >= 0.0) & (tau == np.maximum(t, 0.0))
+        return np.where(acting, self.acceleration, 0.0)
+
     def _motion_time(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         """Time the acceleration has acted: 0 before entry, held once a slowing convoy stops."""
         tau = np.maximum(t, 0.0)
@@ -309,7 +366,7 @@ class Scenario:
             for name in (
                 "bridge", "vehicles", "speed", "spacing", "acceleration", "stations",
                 "n_modes", "n_steps", "beta", "gamma", "gravity", "t_start", "t_end",
-                "damping",
+                "damping", "road", "approach",
             )
         }
         unknown = set(changes) - set(fields)

@@ -135,6 +135,7 @@ from .vehicle import TWO_DOF, Vehicle, VehicleModel
 
 __all__ = [
     "RESPONSE_BOUND_FACTOR",
+    "ContactLoss",
     "Geometry",
     "NonFiniteResponse",
     "Response",
@@ -158,7 +159,8 @@ class NonFiniteResponse(ValueError):
 class Geometry:
     """Theta-independent arrays of a scenario's discretised coupled model.
 
-    Shapes: K = n_steps, A axles (one per vehicle when every vehicle is two_dof; leading
+    Shapes: K = n_steps (plus the approach's ``k_out`` steps, :attr:`Scenario.march_time`), A
+    axles (one per vehicle when every vehicle is two_dof; leading
     vehicle's axles first), n modes, Q stations. Vectors are in Ritz (η) coordinates; the index
     ``s`` of the per-axle arrays is an axle (for two_dof, the vehicle).
     """
@@ -194,6 +196,11 @@ class Geometry:
     packed: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 7, 0)))
     #: (A,): vehicle index of every axle
     axle_vehicle: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: (K+1, A, 3): r, v r', v² r'' + a r' of the road under every axle, m, m/s, m/s²; shape
+    #: (0, 0, 0) on the smooth road
+    road: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    #: steps of the approach before the output grid: index k of these arrays is output k - k_out
+    k_out: int = 0
 
     @cached_property
     def kernel_args(self) -> tuple[Any, ...]:
@@ -205,7 +212,7 @@ def build_geometry(scenario: Scenario) -> Geometry:
     """Precompute the theta-independent per-step arrays of ``scenario``."""
     basis = scenario.basis
     w2, psi = basis.eigen
-    t = scenario.time
+    t = scenario.march_time
     K1 = t.size
     N, n = scenario.n_axles, scenario.n_modes  # N: axles (= vehicles for two_dof)
     h = np.full(K1, scenario.dt)
@@ -240,6 +247,7 @@ def build_geometry(scenario: Scenario) -> Geometry:
     wvec[...] = hg * p0 + hb * vphi1
     np.divide(p0, dg[:, None, :], out=psi_s)
     station_phi = basis.phi(np.asarray(scenario.stations), 0) @ psi
+    road = _road_inputs(scenario, t, x, v)
     accel_scale = float(np.abs(p0).max(axis=(0, 1)) @ np.abs(station_phi).max(axis=0))
     return Geometry(
         t=t,
@@ -266,7 +274,26 @@ def build_geometry(scenario: Scenario) -> Geometry:
         accel_scale=accel_scale,
         packed=packed,
         axle_vehicle=scenario.axle_vehicle,
+        road=road,
+        k_out=scenario.n_approach_steps,
     )
+
+
+def _road_inputs(
+    scenario: Scenario, t: NDArray[np.float64], x: NDArray[np.float64], v: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(r, ṙ, r̈) under every axle on the grid t, shape (K+1, A, 3); (0, 0, 0) if smooth.
+
+    ṙ = v r'(x) and r̈ = v² r''(x) + a r'(x), with a the convoy's acceleration while it acts.
+    """
+    if scenario.road is None:
+        return np.zeros((0, 0, 0))
+    r, r1, r2 = scenario.road.evaluate(x.ravel(), derivatives=2)
+    shape = x.shape
+    r, r1, r2 = r.reshape(shape), r1.reshape(shape), r2.reshape(shape)
+    vv = v[:, None]
+    acc = scenario.accelerations(t)[:, None]
+    return np.ascontiguousarray(np.stack([r, vv * r1, vv * vv * r2 + acc * r1], axis=2))
 
 
 # ---------------------------------------------------------------------------------- kernel
@@ -457,6 +484,32 @@ _EMPTY3 = np.zeros((0, 0, 0))
 
 
 # ---------------------------------------------------------------------------------- public
+@dataclass(frozen=True)
+class ContactLoss:
+    """A wheel that would leave the surface: its force fell below zero.
+
+    Attributes
+    ----------
+    axle, vehicle : int
+        0-based axle (convoy order) and vehicle index.
+    t_first, t_last : float
+        First and last time of the grid with a negative wheel force, s.
+    min_force : float
+        Most negative wheel force, N.
+    """
+
+    axle: int
+    vehicle: int
+    t_first: float
+    t_last: float
+    min_force: float
+
+    def describe(self) -> str:
+        """One line: which axle, when."""
+        return (f"axle {self.axle + 1} (vehicle {self.vehicle + 1}) loses contact at "
+                f"t = {self.t_first:.3f} s (to {self.t_last:.3f} s, min {self.min_force:.3g} N)")
+
+
 @dataclass(frozen=True, eq=False)
 class Response:
     """Result of :func:`simulate`.
@@ -474,11 +527,17 @@ class Response:
         Deck deflection at each station, m, upward positive.
     contact_force : ndarray, shape (A, K+1)
         Contact force of each axle on the deck (eq. 7, gravity included), N; 0 off the bridge.
+    wheel_force : ndarray, shape (A, K+1)
+        Force of each axle on what carries it, the deck or the road before and after it
+        (gravity included), N: equal to ``contact_force`` on the bridge. The model keeps every
+        wheel in contact; where this is negative the wheel would have left the surface
+        (:meth:`contact_losses`).
     position : ndarray, shape (N, K+1)
         Positions of the vehicles' leading axles x_s(t), m.
     unsprung_displacement, unsprung_velocity, unsprung_acceleration : ndarray, shape (A, K+1)
-        Deck motion under each axle, w_a and its derivatives (for two_dof y_s1, eqs. 1–3), m,
-        m/s, m/s²; zero off the bridge. Aliases: ``contact_displacement`` etc.
+        Motion of each axle's contact point, w_a and its derivatives (for two_dof y_s1,
+        eqs. 1–3), m, m/s, m/s²: the deck under the axle plus the road's elevation (zero off
+        the bridge on the smooth road). Aliases: ``contact_displacement`` etc.
     dof_displacement, dof_velocity, dof_acceleration : ndarray, shape (D, K+1)
         Internal vehicle DOFs (named by ``dof_names``), m or rad and their rates.
     modal_displacement, modal_velocity, modal_acceleration : ndarray, shape (n, K+1)
@@ -500,6 +559,7 @@ class Response:
     acceleration: NDArray[np.float64]
     displacement: NDArray[np.float64]
     contact_force: NDArray[np.float64]
+    wheel_force: NDArray[np.float64]
     position: NDArray[np.float64]
     unsprung_displacement: NDArray[np.float64]
     unsprung_velocity: NDArray[np.float64]
@@ -514,6 +574,27 @@ class Response:
     axle_position: NDArray[np.float64]
     axle_vehicle: NDArray[np.int64]
     dof_names: tuple[str, ...]
+
+    def contact_losses(self) -> tuple[ContactLoss, ...]:
+        """Every axle whose wheel force falls below zero during the record, in axle order.
+
+        The model assumes permanent contact; a loss means its response is not valid from
+        ``t_first`` on (the wheel would have lifted off).
+        """
+        out = []
+        for a, f in enumerate(self.wheel_force):
+            below = np.flatnonzero(f < 0.0)
+            if below.size:
+                out.append(ContactLoss(
+                    axle=a, vehicle=int(self.axle_vehicle[a]), t_first=float(self.t[below[0]]),
+                    t_last=float(self.t[below[-1]]), min_force=float(f[below].min()),
+                ))
+        return tuple(out)
+
+    @property
+    def contact_lost(self) -> bool:
+        """True when any wheel force falls below zero (:meth:`contact_losses`)."""
+        return bool((self.wheel_force < 0.0).any())
 
     @property
     def contact_displacement(self) -> NDArray[np.float64]:
@@ -709,18 +790,84 @@ def _run_batch(
     every vehicle is two_dof, ``"generic"`` forces the generic kernel of :mod:`vehid.kernel`.
     """
     g = scenario.geometry
-    out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size))
-    if path == "auto" and scenario.all_two_dof:
+    out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size - g.k_out))
+    if path == "auto" and scenario.all_two_dof and scenario.road is None:
         bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
     else:
         bad = _march_generic(*_generic_args(scenario, theta), out, False, _EMPTY3, _EMPTY3,
-                             _EMPTY2, 0, g.t.size, _EMPTY2, _EMPTY2)
+                             _EMPTY2, 0, g.t.size, _initial_states(scenario, theta), _EMPTY2,
+                             g.road, g.k_out)
     if bad >= 0:
         _refuse(scenario, theta, out, bad)
     return out
 
 
 _EMPTY2 = np.zeros((0, 0))
+
+
+def _vehicle_matrices(
+    scenario: Scenario, theta: NDArray[np.float64]
+) -> list[tuple[VehicleModel, int, int, tuple[NDArray[np.float64], ...], NDArray[np.float64]]]:
+    """Per vehicle: (model, first DOF, first axle, (M, C, K) over (z, w) for every candidate
+    (B, d + A, d + A), static loads (B, A))."""
+    out: list[tuple[VehicleModel, int, int, tuple[NDArray[np.float64], ...],
+                    NDArray[np.float64]]] = []
+    col = z0 = a0 = 0
+    for model in scenario.models:
+        th = theta[:, col : col + model.n_params]
+        out.append((model, z0, a0, model.matrices(th), model.static_loads(th, scenario.gravity)))
+        col += model.n_params
+        z0 += model.n_dofs
+        a0 += model.n_axles
+    return out
+
+
+def _initial_states(scenario: Scenario, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """States (B, 3n + 3D) to start the march from on a road: the bridge at rest, every vehicle
+    quasi-static on the road under its axles (z = -K_ii⁺ K_ic w, ż = -K_ii⁺ K_ic ẇ); no rows
+    (start from rest) on the smooth road."""
+    g = scenario.geometry
+    if g.road.shape[0] == 0:
+        return _EMPTY2
+    n = g.omega2.size
+    D = sum(m.n_dofs for m in scenario.models)
+    states = np.zeros((theta.shape[0], 3 * n + 3 * D))
+    for model, z0, a0, (_, _, K), _ in _vehicle_matrices(scenario, theta):
+        d, A = model.n_dofs, model.n_axles
+        if d == 0:
+            continue
+        gain = -np.linalg.pinv(K[:, :d, :d]) @ K[:, :d, d:]  # (B, d, A)
+        w0 = g.road[0, a0 : a0 + A, 0]
+        dw0 = g.road[0, a0 : a0 + A, 1]
+        states[:, 3 * n + z0 : 3 * n + z0 + d] = gain @ w0
+        states[:, 3 * n + D + z0 : 3 * n + D + z0 + d] = gain @ dw0
+    return states
+
+
+def _wheel_forces(
+    scenario: Scenario,
+    theta: NDArray[np.float64],
+    contact: tuple[NDArray[np.float64], ...],
+    dofs: tuple[NDArray[np.float64], ...],
+) -> NDArray[np.float64]:
+    """Force of every axle on what carries it (deck or road), shape (A, K+1), N.
+
+    From its definition ``f = P + M_cc ẅ + C_cc ẇ + K_cc w + C_ci ż + K_ci z`` (gravity
+    included) with the contact motion ``contact`` = (w, ẇ, ẅ), each (A, K+1), and the DOF
+    histories ``dofs`` = (z, ż, z̈), each (D, K+1).
+    """
+    w, dw, ddw = contact
+    z, dz = dofs[0], dofs[1]
+    force = np.empty_like(w)
+    for model, z0, a0, (M, C, K), P in _vehicle_matrices(scenario, theta[None, :]):
+        d, A = model.n_dofs, model.n_axles
+        ax, zs = slice(a0, a0 + A), slice(z0, z0 + d)
+        f = (P[0][:, None] + M[0, d:, d:] @ ddw[ax] + C[0, d:, d:] @ dw[ax]
+             + K[0, d:, d:] @ w[ax])
+        if d:
+            f += C[0, d:, :d] @ dz[zs] + K[0, d:, :d] @ z[zs]
+        force[ax] = f
+    return force
 
 
 def _dof_names(scenario: Scenario) -> tuple[str, ...]:
@@ -770,10 +917,11 @@ def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -
         theta = np.concatenate([v.as_array() for v in vs])
     else:
         theta = np.asarray(vehicles, dtype=np.float64).ravel()
-    fast = _path == "auto" and scenario.all_two_dof
+    fast = _path == "auto" and scenario.all_two_dof and scenario.road is None
     theta = _check_theta(theta[None, :], scenario.n_vehicles if fast else scenario.models)[0]
     g = scenario.geometry
-    K1, n, N = g.t.size, g.omega2.size, g.on.shape[1]
+    ko = g.k_out
+    K1, n, N = g.t.size - ko, g.omega2.size, g.on.shape[1]
     rec_q = np.empty((K1, 3, n))
     acc_st = np.empty((1, g.station_phi.shape[0], K1))
     if fast:
@@ -785,7 +933,8 @@ def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -
         rec_z = np.empty((K1, 3, D))
         rec_f = np.empty((K1, N))
         bad = _march_generic(*_generic_args(scenario, theta[None, :]), acc_st, True, rec_q,
-                             rec_z, rec_f, 0, K1, _EMPTY2, _EMPTY2)
+                             rec_z, rec_f, 0, g.t.size, _initial_states(scenario, theta[None, :]),
+                             _EMPTY2, g.road, ko)
     if bad >= 0 or not (
         np.isfinite(rec_q).all() and np.isfinite(rec_z).all() and np.isfinite(rec_f).all()
     ):
@@ -793,30 +942,39 @@ def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -
     eta, deta, ddeta = rec_q[:, 0], rec_q[:, 1], rec_q[:, 2]
     # back to the generalised coordinates of the modified functions and to physical outputs
     q, dq, ddq = (g.psi @ e.T for e in (eta, deta, ddeta))
-    y1 = np.einsum("ksj,kj->sk", g.phi, eta)
-    dy1 = np.einsum("ksj,kj->sk", g.phi, deta) + np.einsum("ksj,kj->sk", g.vphi1, eta)
+    phi, vphi1, e1, e2 = g.phi[ko:], g.vphi1[ko:], g.e1[ko:], g.e2[ko:]
+    y1 = np.einsum("ksj,kj->sk", phi, eta)
+    dy1 = np.einsum("ksj,kj->sk", phi, deta) + np.einsum("ksj,kj->sk", vphi1, eta)
     ddy1 = (
-        np.einsum("ksj,kj->sk", g.phi, ddeta)
-        + np.einsum("ksj,kj->sk", g.e1, deta)
-        + np.einsum("ksj,kj->sk", g.e2, eta)
+        np.einsum("ksj,kj->sk", phi, ddeta)
+        + np.einsum("ksj,kj->sk", e1, deta)
+        + np.einsum("ksj,kj->sk", e2, eta)
     )
+    if g.road.shape[0]:  # the contact point rides the deck plus the road
+        y1 += g.road[ko:, :, 0].T
+        dy1 += g.road[ko:, :, 1].T
+        ddy1 += g.road[ko:, :, 2].T
+    contact = (y1, dy1, ddy1)
+    dofs = (rec_z[:, 0].T.copy(), rec_z[:, 1].T.copy(), rec_z[:, 2].T.copy())
+    wheel = _wheel_forces(scenario, theta, contact, dofs)
     return Response(
-        t=g.t.copy(),
+        t=g.t[ko:].copy(),
         acceleration=acc_st[0],
         displacement=g.station_phi @ eta.T,
         contact_force=rec_f.T.copy(),
+        wheel_force=wheel,
         position=scenario.positions(g.t),
         unsprung_displacement=y1,
         unsprung_velocity=dy1,
         unsprung_acceleration=ddy1,
-        dof_displacement=rec_z[:, 0].T.copy(),
-        dof_velocity=rec_z[:, 1].T.copy(),
-        dof_acceleration=rec_z[:, 2].T.copy(),
+        dof_displacement=dofs[0],
+        dof_velocity=dofs[1],
+        dof_acceleration=dofs[2],
         modal_displacement=q,
         modal_velocity=dq,
         modal_acceleration=ddq,
         stations=tuple(scenario.stations),
-        axle_position=g.x.T.copy(),
+        axle_position=g.x[ko:].T.copy(),
         axle_vehicle=g.axle_vehicle.copy(),
         dof_names=_dof_names(scenario),
     )
