@@ -7,6 +7,8 @@ functions:
   the Cramér–Rao bound of the same configuration;
 * :mod:`.guide_placement` (no database needed): the sensor-placement study, Table 6 against
   D-optimal layouts;
+* :mod:`.guide_road` (no database needed): a quarter car crossing Case 1's bridge on the
+  smooth road and on a class-C road;
 * :mod:`.guide_studies`, from the guide's results databases (``experiments/specs/guide_*.toml``):
   the method comparison across noise levels, the bound, interval coverage and RMSE against
   the bound per station layout; the accuracy-vs-cost and error-vs-noise figures are the
@@ -43,6 +45,7 @@ from .guide_paper import (
     plot_paper_vs_crlb,
 )
 from .guide_placement import placement_table, plot_sensor_placement, single_station_table
+from .guide_road import plot_road_crossing, road_crossings
 from .guide_studies import (
     _accuracy,
     bound_table,
@@ -76,8 +79,10 @@ __all__ = [
     "plot_coverage",
     "plot_paper_vs_crlb",
     "plot_rmse_over_crlb",
+    "plot_road_crossing",
     "plot_sensor_placement",
     "plot_stations",
+    "road_crossings",
     "single_station_table",
     "stations_table",
 ]
@@ -153,6 +158,7 @@ def build(
         single, [("case 4: one vehicle, 10 %", place4), ("case 5: three vehicles, 10 %", place5)],
         out_dir / "sensor_placement.png",
     ))
+    written.append(plot_road_crossing(out_dir / "road_crossing.png"))
     if dbs["--noise-db"] is not None:
         df, acc = _accuracy(dbs["--noise-db"])
         _emit(noise_table(df, acc), "noise_methods", tab_dir)

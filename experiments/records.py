@@ -286,3 +286,12 @@ def clean_record(model: Scenario | RecordModel, scenario: Scenario, key: str) ->
     while len(_cache) > _CACHE_SIZE:
         _cache.popitem(last=False)
     return out.copy()
+
+
+def truth_contact_lost(model: Scenario | RecordModel, scenario: Scenario) -> bool:
+    """Whether a wheel loses contact in the crossing the data model makes of ``scenario``'s
+    vehicles (:meth:`vehid.Response.contact_losses`)."""
+    from vehid.solver import simulate
+
+    sim = model.simulation if isinstance(model, RecordModel) else model
+    return simulate(sim, scenario.theta()).contact_lost

@@ -311,6 +311,10 @@ def load_runs(
         df["extras_json"].map(lambda e: e.get("optimum_distance") if isinstance(e, dict) else None),
         errors="coerce",
     )
+    df["contact_loss"] = df["extras_json"].map(
+        lambda e: bool(e.get("contact_loss") or e.get("truth_contact_loss"))
+        if isinstance(e, dict) else False
+    )
     df["success"] = df["success"].astype(bool)
     df["nfev"] = pd.to_numeric(df["nfev"]).fillna(0).astype(int)
     for col in ("max_error", "wall_time", "cpu_time", "fun"):
@@ -413,7 +417,9 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
 
     Columns: the :data:`CONDITION` columns, ``runs``, ``failed`` (runs that raised),
     ``converged`` (fraction whose strategy reported success), ``max_err_median`` and
-    ``max_err_iqr`` (%), ``rmse`` (% over every parameter and run), ``at_optimum`` (fraction
+    ``max_err_iqr`` (%), ``rmse`` (% over every parameter and run), ``contact_loss``
+    (fraction of runs whose data crossing or estimate loses wheel contact, which the model
+    cannot represent), ``at_optimum`` (fraction
     of all runs whose estimate is within :data:`AT_OPTIMUM` bound standard deviations of its
     record's least-squares optimum, :func:`vehid.optimum_distance`; NaN for noise-free
     conditions and databases written before the runner stored the distance),
@@ -434,6 +440,7 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
             max_err_median=float(ok["max_error"].median()) if len(ok) else math.nan,
             max_err_iqr=_iqr(ok["max_error"]),
             rmse=float(np.sqrt(np.mean(errs**2))) if errs.size else math.nan,
+            contact_loss=float(g["contact_loss"].mean()),
         )
         dist = ok["optimum_distance"].to_numpy(dtype=float)
         known = np.isfinite(dist)

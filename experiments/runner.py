@@ -70,7 +70,7 @@ from vehid.record_model import RecordModel
 from vehid.result import IdentificationResult
 
 from ._faults import InfrastructureError, PlanError, worker_initializer
-from .records import DataSpec, clean_record
+from .records import DataSpec, clean_record, truth_contact_lost
 from .spec import (
     MAX_PLANNED_RUNS,
     MAX_ROOT_SEED,
@@ -381,6 +381,9 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     errors = res.errors(truth)
     extras = dict(res.extras)
     extras["optimum_distance"] = _optimum_distance(model, measured, space, task, res.x, clean)
+    # the model assumes contact: say when the data's crossing or the estimate's loses it
+    extras["truth_contact_loss"] = truth_contact_lost(truth_model, scenario)
+    extras["contact_loss"] = res.contact_lost
     out: dict[str, Any] = {
         "estimate_json": json.dumps([float(v) for v in res.x]),
         "errors_json": json.dumps([float(v) for v in errors]),

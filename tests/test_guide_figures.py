@@ -13,7 +13,7 @@ pytest.importorskip("matplotlib")
 
 from vehid.experiments import figures, guide_figures
 
-JOBS = ("guide_paper", "guide_placement", "guide_studies")
+JOBS = ("guide_paper", "guide_placement", "guide_road", "guide_studies")
 
 
 def test_guide_figures_re_exports_each_job_module():

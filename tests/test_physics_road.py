@@ -206,3 +206,21 @@ def test_road_must_cover_the_march() -> None:
         _scenario([Vehicle(*QC[:4])], None).replace(approach=-1.0)
     with pytest.raises(ValueError, match=r"road must be a vehid\.RoadProfile"):
         _scenario([Vehicle(*QC[:4])], "C")  # type: ignore[arg-type]
+
+
+def test_identification_result_flags_an_estimate_that_loses_contact() -> None:
+    amp, lam, v, m = 0.01, 2.0, 17.0, 5000.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", vehid.PlausibilityWarning)
+        sc = vehid.Scenario(vehid.paper_bridge(), [Vehicle(MovingMass(), m)], speed=v,
+                            stations=STATIONS, n_modes=3, n_steps=600,
+                            road=_profile(_sine(amp, lam)))
+    space = vehid.ParameterSpace.from_models(sc.models)
+    measured = vehid.simulate(sc).acceleration
+    res = vehid.identify(vehid.Objective(sc, measured, space), "least_squares")
+    assert abs(res.x[0] / m - 1.0) < 1e-6
+    assert res.contact_lost and res.contact_losses[0].vehicle == 0
+    smooth = sc.replace(road=None)
+    res = vehid.identify(vehid.Objective(smooth, vehid.simulate(smooth).acceleration, space),
+                         "least_squares")
+    assert not res.contact_lost and res.contact_losses == ()

@@ -9,6 +9,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .solver import ContactLoss
 from .vehicle import Vehicle
 
 __all__ = ["IdentificationResult"]
@@ -50,6 +51,10 @@ class IdentificationResult:
         mean "undefined" (e.g. a rank-deficient Jacobian); None, not computed.
     samples : ndarray, shape (S, p), or None
         Posterior samples in physical units, theta order (MCMC); None, not a sampler.
+    contact_losses : tuple of ContactLoss
+        Wheels that lose contact in the crossing the estimate predicts (one uncounted
+        simulation at ``x`` after the strategy stops). The model assumes contact, so an
+        estimate with a loss describes a crossing the model cannot represent; empty if none.
     extras : dict
         Further method-specific outputs (correlation, filter traces, diagnostics, ...).
 
@@ -73,7 +78,13 @@ class IdentificationResult:
     trace: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     covariance: NDArray[np.float64] | None = None
     samples: NDArray[np.float64] | None = None
+    contact_losses: tuple[ContactLoss, ...] = ()
     extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def contact_lost(self) -> bool:
+        """True when a wheel loses contact in the crossing the estimate predicts."""
+        return bool(self.contact_losses)
 
     def _checked(self, which: Literal["covariance", "samples"]) -> NDArray[np.float64] | None:
         """``covariance`` or ``samples`` as a float array of the documented shape, or None."""

@@ -24,11 +24,13 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ._validation import show
 from .noise import as_generator
 from .objective import Objective
 from .result import IdentificationResult
+from .solver import ContactLoss, NonFiniteResponse, simulate
 
 __all__ = [
     "Strategy",
@@ -93,6 +95,7 @@ class Strategy:
             tr = tr.copy()
             tr[:, 0] -= nfev0
         res.trace = tr
+        res.contact_losses = _contact_losses(objective, res.x)
         return res
 
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
@@ -110,6 +113,19 @@ class Strategy:
             else:
                 out[f.name] = None
         return out
+
+
+def _contact_losses(objective: Objective, x: NDArray[np.float64]) -> tuple[ContactLoss, ...]:
+    """Wheels losing contact in the crossing the estimate ``x`` (free parameters) predicts.
+
+    One simulation outside the Objective's counters: it checks the result, it is not part of
+    the search. An estimate the model cannot simulate (NonFiniteResponse) has none to report.
+    """
+    full = objective.space.expand(x)
+    try:
+        return simulate(objective.scenario, full).contact_losses()
+    except NonFiniteResponse:
+        return ()
 
 
 def register_strategy(name: str, target: type[Strategy] | str) -> None:
