@@ -13,7 +13,7 @@ LAYERS: dict[str, int] = {
     "_validation": 0, "_optional": 0, "_output": 0,
     "bridge": 1, "vehicle": 1, "scenario": 1, "solver": 1, "kernel": 1, "reference": 1,
     "measurement": 1, "noise": 1, "record_model": 1, "convergence": 1, "limits": 1,
-    "plausibility": 1, "road": 1,
+    "plausibility": 1, "road": 1, "road_settings": 1,
     "parameters": 2, "cases": 2, "objective": 2, "result": 2, "strategy": 2,
     "fisher": 3, "placement": 3, "diagnostics": 3,
     "config": 4, "io": 4, "cli": 4, "cli_records": 4, "cli_road": 4,

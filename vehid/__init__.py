@@ -19,6 +19,7 @@ if TYPE_CHECKING:
     from .record_model import ModelSettings, RecordModel
     from .result import IdentificationResult
     from .road import RoadProfile, iso8608_profile, iso8608_psd
+    from .road_settings import RoadSettings
     from .scenario import Scenario
     from .solver import ContactLoss, NonFiniteResponse, Response, simulate, simulate_batch
     from .strategy import Strategy, available_strategies, get_strategy, identify, register_strategy
@@ -78,6 +79,7 @@ _EXPORTS: dict[str, str] = {
     "register_strategy": "strategy",
     "Vehicle": "vehicle",
     "RoadProfile": "road",
+    "RoadSettings": "road_settings",
     "iso8608_profile": "road",
     "iso8608_psd": "road",
     "VehicleModel": "vehicle",
@@ -118,6 +120,7 @@ __all__ = [
     "RecordModel",
     "Response",
     "RoadProfile",
+    "RoadSettings",
     "Sampling",
     "Scenario",
     "Strategy",
