@@ -538,3 +538,55 @@ def test_property_truncated_config(cut: int, length: int) -> None:
         path = Path(d) / "truncated.toml"
         path.write_text(broken, encoding="utf-8")
         _check_outcome(path, must_fail=False)
+
+
+# ---------------------------------------------------------- FieldError: the field as data
+def _field_error(build: Any) -> Any:
+    from vehid._validation import FieldError
+
+    with pytest.raises(FieldError) as info:
+        build()
+    assert isinstance(info.value, ValueError)
+    return info.value
+
+
+@pytest.mark.parametrize(
+    ("build", "field", "needle"),
+    [
+        (lambda: vehid.Bridge([36.0, -1.0], 3e10, 2400.0, 3.46, 3.854), "spans[1]",
+         "spans[1] must be > 0"),
+        (lambda: vehid.Bridge([36.0], 3e10, float("nan"), 3.46, 3.854), "density",
+         "density must be finite"),
+        (lambda: vehid.paper_case(1).scenario.replace(speed=-1.0), "speed", "speed must be > 0"),
+        (lambda: vehid.paper_case(1).scenario.replace(stations=(0.0,)), "stations[0]",
+         "must lie inside the bridge"),
+        (lambda: vehid.paper_case(1).scenario.replace(gamma=0.4), "gamma", "gamma must be >= 0.5"),
+        (lambda: vehid.paper_case(1).scenario.replace(damping=0.02), "damping",
+         "damping must be a vehid.BridgeDamping"),
+        (lambda: vehid.BridgeDamping.modal([0.01, 1.5]), "ratios[1]",
+         "damping ratios[1] must be in [0, 1)"),
+        (lambda: vehid.BridgeDamping.rayleigh(1.0, -2.0, 0.01, 0.02), "frequencies[1]",
+         "damping frequencies[1] must be > 0"),
+        (lambda: vehid.vehicle.HalfCar(axle_spacing=4.0, cg_from_front=5.0), "cg_from_front",
+         "cg_from_front must lie between the axles"),
+        (lambda: vehid.Vehicle(unsprung_mass=1.0, sprung_mass=1.0, damping=-1.0, stiffness=1.0),
+         "damping", "damping must be >= 0"),
+        (lambda: vehid.measurement.Butterworth(order=0), "order", "order must be >= 1"),
+        (lambda: vehid.record_model.ModelSettings(tolerance=2.0), "tolerance",
+         "tolerance must be in (0, 1)"),
+    ],
+)
+def test_core_errors_carry_the_field(build: Any, field: str, needle: str) -> None:
+    err = _field_error(build)
+    assert err.field == field and needle in str(err) and str(err) == err.message
+    assert err.root == field.split("[")[0]
+
+
+def test_field_error_pickles() -> None:
+    import pickle
+
+    from vehid._validation import FieldError
+
+    err = pickle.loads(pickle.dumps(FieldError("speed", "speed must be > 0, got -1.0")))
+    assert isinstance(err, FieldError) and err.field == "speed"
+    assert str(err) == "speed must be > 0, got -1.0"

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 from scipy.linalg import eigh
 
-from ._validation import as_finite_array, check_int, check_number, show
+from ._validation import FieldError, as_finite_array, check_int, check_number, show
 
 __all__ = ["Bridge", "BridgeDamping", "ModalBasis", "modal_frequencies"]
 
@@ -46,10 +46,11 @@ def _check_property(name: str, value: Any, probe: NDArray[np.float64]) -> Proper
         arr = np.broadcast_to(np.asarray(out, dtype=np.float64), probe.shape)
         if not np.all(np.isfinite(arr)):
             bad = arr[~np.isfinite(arr)][0]
-            raise ValueError(f"{name}(x) must return finite values, got {float(bad)!r}")
+            raise FieldError(name, f"{name}(x) must return finite values, got {float(bad)!r}")
         if np.min(arr) <= 0.0:
             i = int(np.argmin(arr))
-            raise ValueError(
+            raise FieldError(
+                name,
                 f"{name}(x) must be > 0 along the bridge, "
                 f"got {float(arr[i])!r} at x={probe[i]:.6g} m"
             )
@@ -103,18 +104,19 @@ class Bridge:
         try:
             raw = list(spans)
         except TypeError as exc:
-            raise ValueError(
-                f"spans must be a sequence of span lengths in m, got {show(spans)}"
+            raise FieldError(
+                "spans", f"spans must be a sequence of span lengths in m, got {show(spans)}"
             ) from exc
         if not raw:
-            raise ValueError("spans must contain at least one span length, got []")
+            raise FieldError("spans", "spans must contain at least one span length, got []")
         checked = tuple(check_number(f"spans[{i}]", s, positive=True) for i, s in enumerate(raw))
         object.__setattr__(self, "spans", checked)
         supports = np.concatenate([[0.0], np.cumsum(checked)])
         lost = np.flatnonzero(np.diff(supports) <= 0.0)
         if lost.size:  # a span below the round-off of the supports before it
             i = int(lost[0])
-            raise ValueError(
+            raise FieldError(
+                f"spans[{i}]",
                 f"spans[{i}] = {checked[i]:g} m is lost to round-off next to a bridge of "
                 f"{supports[i]:g} m (the supports would coincide); expected a span length "
                 "that changes the support positions"
@@ -345,22 +347,27 @@ def _check_stations(stations: Any, bridge: Bridge) -> NDArray[np.float64]:
     arr = as_finite_array("stations", stations)
     arr = np.atleast_1d(arr)
     if arr.ndim != 1 or arr.size == 0:
-        raise ValueError(
-            f"stations must be a non-empty list of positions in m, got {show(stations)}"
+        raise FieldError(
+            "stations",
+            f"stations must be a non-empty list of positions in m, got {show(stations)}",
         )
     L = bridge.length
     for i, x in enumerate(arr):
         if not 0.0 < x < L:
-            raise ValueError(f"stations[{i}] must lie inside the bridge (0, {L:g}) m, got {x:g}")
+            raise FieldError(
+                f"stations[{i}]",
+                f"stations[{i}] must lie inside the bridge (0, {L:g}) m, got {x:g}",
+            )
         d = np.min(np.abs(bridge.supports - x))
         if d < 1e-9 * L:
-            raise ValueError(
+            raise FieldError(
+                f"stations[{i}]",
                 f"stations[{i}] = {x:g} m lies on a support, where the deflection is zero; "
                 "choose a position inside a span"
             )
     if np.unique(arr).size != arr.size:
         dup = arr[np.flatnonzero(np.diff(np.sort(arr)) == 0)[0]]
-        raise ValueError(f"stations must be distinct, got {dup:g} m twice")
+        raise FieldError("stations", f"stations must be distinct, got {dup:g} m twice")
     return arr
 
 
@@ -368,10 +375,10 @@ def _check_stations(stations: Any, bridge: Bridge) -> NDArray[np.float64]:
 _KINDS = ("modal", "rayleigh")
 
 
-def _check_ratio(name: str, value: Any) -> float:
-    out = check_number(name, value, nonnegative=True)
+def _check_ratio(name: str, value: Any, field: str) -> float:
+    out = check_number(name, value, nonnegative=True, field=field)
     if not out < 1.0:
-        raise ValueError(f"{name} must be in [0, 1) (a damping ratio), got {out!r}")
+        raise FieldError(field, f"{name} must be in [0, 1) (a damping ratio), got {out!r}")
     return out
 
 
@@ -428,33 +435,44 @@ class BridgeDamping:
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
-            raise ValueError(f"damping kind must be one of {list(_KINDS)}, got {show(self.kind)}")
+            raise FieldError(
+                "kind", f"damping kind must be one of {list(_KINDS)}, got {show(self.kind)}"
+            )
         try:
             raw = tuple(np.atleast_1d(np.asarray(self.ratios, dtype=object)).tolist())
         except TypeError as exc:  # pragma: no cover - asarray of object accepts anything
-            raise ValueError(f"damping ratios must be numbers, got {show(self.ratios)}") from exc
+            raise FieldError(
+                "ratios", f"damping ratios must be numbers, got {show(self.ratios)}"
+            ) from exc
         if not raw:
-            raise ValueError("damping ratios must contain at least one value, got []")
-        ratios = tuple(_check_ratio(f"damping ratios[{i}]", z) for i, z in enumerate(raw))
+            raise FieldError("ratios", "damping ratios must contain at least one value, got []")
+        ratios = tuple(
+            _check_ratio(f"damping ratios[{i}]", z, f"ratios[{i}]") for i, z in enumerate(raw)
+        )
         freqs = tuple(np.atleast_1d(np.asarray(self.frequencies, dtype=object)).tolist())
         if self.kind == "modal":
             if freqs:
-                raise ValueError(
+                raise FieldError(
+                    "frequencies",
                     "damping frequencies are for kind 'rayleigh' only, got "
                     f"{show(self.frequencies)}"
                 )
         else:
             if len(ratios) != 2 or len(freqs) != 2:
-                raise ValueError(
+                raise FieldError(
+                    "ratios" if len(ratios) != 2 else "frequencies",
                     f"rayleigh damping needs two ratios and two frequencies, got ratios "
                     f"{show(self.ratios)} and frequencies {show(self.frequencies)}"
                 )
             freqs = tuple(
-                check_number(f"damping frequencies[{i}]", f, positive=True)
+                check_number(
+                    f"damping frequencies[{i}]", f, positive=True, field=f"frequencies[{i}]"
+                )
                 for i, f in enumerate(freqs)
             )
             if freqs[0] == freqs[1]:
-                raise ValueError(
+                raise FieldError(
+                    "frequencies",
                     f"rayleigh damping frequencies must be distinct, got {freqs[0]:g} Hz twice"
                 )
         object.__setattr__(self, "ratios", ratios)
@@ -462,7 +480,8 @@ class BridgeDamping:
         if self.kind == "rayleigh":
             a, b = self.rayleigh_coefficients
             if a < 0.0 or b < 0.0:
-                raise ValueError(
+                raise FieldError(
+                    "ratios",
                     f"rayleigh damping (f = {freqs[0]:g}, {freqs[1]:g} Hz, zeta = "
                     f"{ratios[0]:g}, {ratios[1]:g}) gives alpha = {a:g} 1/s, beta = {b:g} s; "
                     "both must be >= 0 (else some frequency has a negative damping ratio)"
@@ -494,7 +513,8 @@ class BridgeDamping:
     def check_modes(self, n_modes: int) -> None:
         """Raise a ValueError when per-mode ratios do not match ``n_modes``."""
         if self.kind == "modal" and len(self.ratios) not in (1, n_modes):
-            raise ValueError(
+            raise FieldError(
+                "damping",
                 f"damping ratios must be one value or one per mode ({n_modes}), got "
                 f"{len(self.ratios)} values"
             )

@@ -26,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import as_finite_array, check_int, check_number
+from ._validation import FieldError, as_finite_array, check_int, check_number
 
 __all__ = [
     "FILTER_STAGES",
@@ -73,13 +73,15 @@ class Butterworth:
     def __post_init__(self) -> None:
         order = check_int("order", self.order, minimum=1)
         if order > MAX_ORDER:
-            raise ValueError(f"order must be <= {MAX_ORDER}, got {order}")
+            raise FieldError("order", f"order must be <= {MAX_ORDER}, got {order}")
         object.__setattr__(self, "order", order)
         object.__setattr__(
             self, "cutoff_hz", check_number("cutoff_hz", self.cutoff_hz, positive=True)
         )
         if not isinstance(self.zero_phase, (bool, np.bool_)):
-            raise ValueError(f"zero_phase must be true or false, got {self.zero_phase!r}")
+            raise FieldError(
+                "zero_phase", f"zero_phase must be true or false, got {self.zero_phase!r}"
+            )
         object.__setattr__(self, "zero_phase", bool(self.zero_phase))
 
     def sos(self, rate_hz: float) -> Array:
@@ -219,18 +221,21 @@ class MeasurementChain:
 
     def __post_init__(self) -> None:
         if not isinstance(self.sampling, Sampling):
-            raise ValueError(
+            raise FieldError(
+                "sampling",
                 f"sampling must be a vehid.measurement.Sampling, got {type(self.sampling).__name__}"
             )
         object.__setattr__(self, "t_enter", check_number("t_enter", self.t_enter))
         if self.filter is not None and not isinstance(self.filter, Butterworth):
-            raise ValueError(
+            raise FieldError(
+                "filter",
                 f"filter must be a vehid.measurement.Butterworth or None, got {self.filter!r}"
             )
         if self.units not in UNITS:
-            raise ValueError(f"units must be one of {sorted(UNITS)}, got {self.units!r}")
+            raise FieldError("units", f"units must be one of {sorted(UNITS)}, got {self.units!r}")
         if self.filter_stage not in FILTER_STAGES:
-            raise ValueError(
+            raise FieldError(
+                "filter_stage",
                 f"filter_stage must be one of {FILTER_STAGES}, got {self.filter_stage!r}"
             )
         if self.filter is not None and self.filter_stage == "sampled":

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import check_int, check_number
+from ._validation import FieldError, check_int, check_number
 from .measurement import MeasurementChain
 from .scenario import Scenario
 
@@ -84,10 +84,12 @@ class ModelSettings:
             object.__setattr__(self, "n_steps", check_int("n_steps", self.n_steps, minimum=2))
         for name in ("auto", "extrapolate"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+                raise FieldError(
+                    name, f"{name} must be true or false, got {getattr(self, name)!r}"
+                )
         tol = check_number("tolerance", self.tolerance, positive=True)
         if not tol < 1.0:
-            raise ValueError(f"tolerance must be in (0, 1), got {tol:g}")
+            raise FieldError("tolerance", f"tolerance must be in (0, 1), got {tol:g}")
         object.__setattr__(self, "tolerance", tol)
         given = [
             name

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import limits, plausibility
-from ._validation import check_int, check_number, show
+from ._validation import FieldError, check_int, check_number, show
 from .bridge import Bridge, BridgeDamping, ModalBasis, _check_stations
 from .vehicle import TWO_DOF, Vehicle, VehicleModel, vehicles_to_vector
 
@@ -95,7 +95,9 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if not isinstance(self.bridge, Bridge):
-            raise ValueError(f"bridge must be a vehid.Bridge, got {type(self.bridge).__name__}")
+            raise FieldError(
+                "bridge", f"bridge must be a vehid.Bridge, got {type(self.bridge).__name__}"
+            )
         veh: Any = self.vehicles
         if isinstance(veh, (int, np.integer)) and not isinstance(veh, bool):
             check_int("vehicles", veh, minimum=1)
@@ -106,29 +108,36 @@ class Scenario:
             try:
                 veh_t = tuple(veh)
             except TypeError as exc:
-                raise ValueError(
+                raise FieldError(
+                    "vehicles",
                     f"vehicles must be a list of vehid.Vehicle or a vehicle count, got {show(veh)}"
                 ) from exc
             if not veh_t:
-                raise ValueError("vehicles must contain at least one vehid.Vehicle, got []")
+                raise FieldError(
+                    "vehicles", "vehicles must contain at least one vehid.Vehicle, got []"
+                )
             kind = VehicleModel if isinstance(veh_t[0], VehicleModel) else Vehicle
             for i, v in enumerate(veh_t):
                 if not isinstance(v, kind):
                     what = "a vehid.Vehicle" if kind is Vehicle else "a vehid.VehicleModel"
-                    raise ValueError(f"vehicles[{i}] must be {what}, got {show(v)}")
+                    raise FieldError(
+                        f"vehicles[{i}]", f"vehicles[{i}] must be {what}, got {show(v)}"
+                    )
             object.__setattr__(self, "vehicles", veh_t)
         object.__setattr__(self, "speed", check_number("speed", self.speed, positive=True))
         object.__setattr__(
             self, "spacing", check_number("spacing", self.spacing, nonnegative=True)
         )
         if self.n_vehicles > 1 and self.spacing <= 0.0:
-            raise ValueError(
+            raise FieldError(
+                "spacing",
                 f"spacing must be > 0 for a convoy of {self.n_vehicles} vehicles, "
                 f"got {self.spacing:g}"
             )
         spread = max(m.axle_offsets[-1] for m in self.models[:-1]) if self.n_vehicles > 1 else 0.0
         if self.n_vehicles > 1 and not self.spacing > spread:
-            raise ValueError(
+            raise FieldError(
+                "spacing",
                 f"spacing must exceed the axle spread of the preceding vehicles ({spread:g} m), "
                 f"got {self.spacing:g} m"
             )
@@ -144,12 +153,14 @@ class Scenario:
         object.__setattr__(self, "gamma", check_number("gamma", self.gamma, positive=True))
         object.__setattr__(self, "gravity", check_number("gravity", self.gravity, nonnegative=True))
         if self.gamma < 0.5:
-            raise ValueError(
+            raise FieldError(
+                "gamma",
                 f"gamma must be >= 0.5 for unconditional stability of Newmark's method, "
                 f"got {self.gamma:g}"
             )
         if self.beta < (self.gamma + 0.5) ** 2 / 4.0 * (1.0 - 1e-12):  # rounding of the bound
-            raise ValueError(
+            raise FieldError(
+                "beta",
                 f"beta must be >= (gamma + 1/2)²/4 = {(self.gamma + 0.5) ** 2 / 4.0:g} for "
                 f"unconditional stability of Newmark's method (gamma = {self.gamma:g}), "
                 f"got {self.beta:g}"
@@ -158,7 +169,8 @@ class Scenario:
         if self.acceleration < 0.0:
             v2 = self.speed**2 + 2.0 * self.acceleration * self.travel
             if v2 <= 0.0:
-                raise ValueError(
+                raise FieldError(
+                    "acceleration",
                     f"acceleration {self.acceleration:g} m/s² stops the convoy before the last "
                     f"vehicle leaves the bridge (speed {self.speed:g} m/s, travel "
                     f"{self.travel:g} m); a must be > {-self.speed**2 / (2 * self.travel):g}"
@@ -166,7 +178,8 @@ class Scenario:
         self._check_window()
         if self.damping is not None:
             if not isinstance(self.damping, BridgeDamping):
-                raise ValueError(
+                raise FieldError(
+                    "damping",
                     f"damping must be a vehid.BridgeDamping or None, got {show(self.damping)}"
                 )
             self.damping.check_modes(self.n_modes)
@@ -178,10 +191,11 @@ class Scenario:
         if self.t_end is not None:
             t1 = check_number("t_end", self.t_end)
             if not t1 > t0:
-                raise ValueError(f"t_end must be > t_start = {t0:g} s, got {t1:g} s")
+                raise FieldError("t_end", f"t_end must be > t_start = {t0:g} s, got {t1:g} s")
             object.__setattr__(self, "t_end", t1)
         elif not self.duration > t0:
-            raise ValueError(
+            raise FieldError(
+                "t_start",
                 f"t_start must be < the crossing time T = {self.duration:g} s when t_end is not "
                 f"given, got {t0:g} s"
             )

@@ -39,7 +39,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import check_number
+from ._validation import FieldError, check_number
 
 __all__ = [
     "PARAMETER_NAMES",
@@ -352,7 +352,8 @@ class HalfCar(VehicleModel):
         s = check_number("axle_spacing", self.axle_spacing, nonnegative=True)
         e = check_number("cg_from_front", self.cg_from_front, nonnegative=True)
         if e > s:
-            raise ValueError(
+            raise FieldError(
+                "cg_from_front",
                 f"cg_from_front must lie between the axles, in [0, axle_spacing = {s:g}] m, "
                 f"got {e:g} m"
             )
@@ -548,7 +549,7 @@ class Vehicle:
         elif "model" in kwargs:
             model = kwargs.pop("model")
             if not isinstance(model, VehicleModel):
-                raise ValueError(f"model must be a vehid.VehicleModel, got {model!r}")
+                raise FieldError("model", f"model must be a vehid.VehicleModel, got {model!r}")
         specs = model.parameters
         if len(args) == 1 and not kwargs and np.ndim(args[0]) == 1:
             args = tuple(np.asarray(args[0], dtype=np.float64).ravel())
@@ -561,16 +562,19 @@ class Vehicle:
         index = {s.name: i for i, s in enumerate(specs)} | {s.key: i for i, s in enumerate(specs)}
         for key, value in kwargs.items():
             if key not in index:
-                raise ValueError(
+                raise FieldError(
+                    key,
                     f"unknown parameter {key!r} of a {model.name} vehicle; expected one of "
                     f"{', '.join(model.keys)}"
                 )
             if index[key] in given:
-                raise ValueError(f"parameter {specs[index[key]].key} given twice")
+                raise FieldError(
+                    specs[index[key]].key, f"parameter {specs[index[key]].key} given twice"
+                )
             given[index[key]] = value
         missing = [s.key for i, s in enumerate(specs) if i not in given]
         if missing:
-            raise ValueError(f"a {model.name} vehicle needs {', '.join(missing)}")
+            raise FieldError(missing[0], f"a {model.name} vehicle needs {', '.join(missing)}")
         values = tuple(
             check_number(s.key, given[i], positive=s.positive, nonnegative=not s.positive)
             for i, s in enumerate(specs)
