@@ -47,10 +47,8 @@ anything is planned.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import hashlib
 import json
-import math
 import os
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -61,6 +59,8 @@ from typing import Any
 import numpy as np
 
 from vehid import ParameterSpace, Scenario, paper_case
+from vehid._toml import Reader, is_number, parse, show, suggest, type_name
+from vehid._validation import FieldError
 from vehid.bridge import Bridge
 from vehid.cases import STATION_LAYOUTS
 from vehid.config import ConfigError
@@ -401,15 +401,7 @@ def load_spec(path: str | os.PathLike[str]) -> StudySpec:
     if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
         raise ValueError(f"path must be a str or os.PathLike, got {path!r}")
     p = Path(path)
-    raw = p.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise SpecError(str(p), "", f"not UTF-8 text (byte {exc.start})") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(str(p), "", f"TOML syntax error: {exc}") from exc
+    text, data = parse(str(p), p.read_bytes(), SpecError)
     return _Loader(p, data, text).load()
 
 
@@ -460,30 +452,6 @@ def listed_labels(text: str) -> tuple[list[str], list[str]]:
 
 
 # ------------------------------------------------------------------------------ helpers
-def _suggest(word: str, choices: Sequence[str]) -> str:
-    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {match[0]!r}?)" if match else ""
-
-
-def _type_name(value: Any) -> str:
-    for kind, text in (
-        (bool, "a boolean"), (int, "an integer"), (float, "a float"), (str, "a string"),
-        (list, "an array"), (dict, "a table"),
-    ):
-        if isinstance(value, kind):
-            return text
-    return f"a {type(value).__name__}"
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _tupled(value: Any) -> Any:
     """TOML arrays as tuples (frozen dataclass fields), recursively; tables stay dicts."""
     if isinstance(value, list):
@@ -512,51 +480,20 @@ def _class_target(cls: type) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
-class _Loader:
+class _Loader(Reader):
     """Validate one parsed spec document and build the spec objects."""
 
     def __init__(self, path: Path, data: dict[str, Any], text: str) -> None:
-        self.path = path
+        super().__init__(str(path), SpecError)
+        self.file = path
         self.name = str(path)
         self.base = path.resolve().parent
         self.data = data
         self.text = text
 
-    def error(self, location: str, problem: str) -> SpecError:
-        return SpecError(self.name, location, problem)
-
     # ---------------------------------------------------------------- generic checks
-    def _keys(self, location: str, table: Any, allowed: Sequence[str]) -> dict[str, Any]:
-        if not isinstance(table, dict):
-            raise self.error(location, f"must be a table, got {_type_name(table)} {_show(table)}")
-        for key in table:
-            if key not in allowed:
-                where = f"{location} {key}".strip()
-                raise self.error(
-                    where,
-                    f"unknown key{_suggest(key, allowed)}; allowed keys: {', '.join(allowed)}",
-                )
-        return table
-
-    def _int(self, loc: str, value: Any, minimum: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(loc, f"must be an integer, got {_type_name(value)} {_show(value)}")
-        if value < minimum:
-            raise self.error(loc, f"must be >= {minimum}, got {value}")
-        return value
-
-    def _float(self, loc: str, value: Any) -> float:
-        if not _is_number(value):
-            raise self.error(loc, f"must be a number, got {_type_name(value)} {_show(value)}")
-        out = float(value)
-        if not math.isfinite(out):
-            raise self.error(loc, f"must be finite, got {out!r}")
-        return out
-
     def _str(self, loc: str, value: Any) -> str:
-        if not isinstance(value, str) or not value.strip():
-            raise self.error(loc, f"must be a non-empty string, got {_show(value)}")
-        return value
+        return self.string(loc, value, nonempty=True)
 
     def _resolve(self, loc: str, value: Any) -> str:
         p = Path(self._str(loc, value)).expanduser()
@@ -567,33 +504,33 @@ class _Loader:
 
     # ---------------------------------------------------------------- the document
     def load(self) -> StudySpec:
-        top = self._keys("", self.data, _TOP_KEYS)
+        top = self.check_keys("", self.data, _TOP_KEYS)
         for key in ("root_seed", "n_seeds", "scenarios", "strategies"):
             if key not in top:
                 raise self.error(key, "missing required key")
-        root_seed = self._int("root_seed", top["root_seed"], 0)
+        root_seed = self.integer("root_seed", top["root_seed"], 0)
         if root_seed > MAX_ROOT_SEED:
             raise self.error("root_seed", f"must be at most 2**63 - 1 = {MAX_ROOT_SEED} (it is "
                              f"stored as a 64-bit integer), got {root_seed}")
-        n_seeds = self._int("n_seeds", top["n_seeds"], 1)
+        n_seeds = self.integer("n_seeds", top["n_seeds"], 1)
         if n_seeds > MAX_PLANNED_RUNS:
             raise self.error("n_seeds", f"must be at most {MAX_PLANNED_RUNS} (the limit of runs "
                              f"one spec plans), got {n_seeds}")
         cost_form = top.get("cost_form", "eq30")
         if cost_form not in _COST_FORMS:
             raise self.error(
-                "cost_form", f"must be one of {', '.join(_COST_FORMS)}, got {_show(cost_form)}"
+                "cost_form", f"must be one of {', '.join(_COST_FORMS)}, got {show(cost_form)}"
             )
-        trace_points = self._int("trace_points", top.get("trace_points", 100), 2)
-        name = self._str("name", top.get("name", self.path.stem))
+        trace_points = self.integer("trace_points", top.get("trace_points", 100), 2)
+        name = self._str("name", top.get("name", self.file.stem))
         description = top.get("description", "")
         if not isinstance(description, str):
-            raise self.error("description", f"must be a string, got {_type_name(description)}")
+            raise self.error("description", f"must be a string, got {type_name(description)}")
         database = None
         if "database" in top:
             db = Path(self._str("database", top["database"])).expanduser()
             database = str(db if db.is_absolute() else self.base / db)
-        workers = self._int("workers", top["workers"], 1) if "workers" in top else None
+        workers = self.integer("workers", top["workers"], 1) if "workers" in top else None
         scheduler = self._str("scheduler", top["scheduler"]) if "scheduler" in top else None
         default_noise = (
             self._noise_levels("noise_levels", top["noise_levels"], None)
@@ -663,7 +600,7 @@ class _Loader:
         return out
 
     def _strategy(self, loc: str, table: dict[str, Any]) -> list[StrategySpec]:
-        self._keys(loc, table, _STRATEGY_KEYS)
+        self.check_keys(loc, table, _STRATEGY_KEYS)
         if "name" not in table:
             raise self.error(f"{loc} name", "missing required key")
         name = self._str(f"{loc} name", table["name"])
@@ -678,13 +615,13 @@ class _Loader:
         label = self._str(f"{loc} label", table.get("label", name))
         options = table.get("options", {})
         if not isinstance(options, dict):
-            raise self.error(f"{loc} options", f"must be a table, got {_type_name(options)}")
+            raise self.error(f"{loc} options", f"must be a table, got {type_name(options)}")
         allowed = [f.name for f in dataclasses.fields(cls)]
         for key in options:
             if key not in allowed:
                 raise self.error(
                     f"{loc} options {key}",
-                    f"unknown option{_suggest(key, allowed)} of strategy {name!r}; allowed: "
+                    f"unknown option{suggest(key, allowed)} of strategy {name!r}; allowed: "
                     f"{', '.join(allowed)}",
                 )
         budgets: list[int | float | None] = [None]
@@ -702,9 +639,9 @@ class _Loader:
                     f"{loc} budgets", f"{budget_option!r} is also given in options; give one"
                 )
             raw = table["budgets"]
-            if not isinstance(raw, list) or not raw or not all(_is_number(b) for b in raw):
+            if not isinstance(raw, list) or not raw or not all(is_number(b) for b in raw):
                 raise self.error(f"{loc} budgets", f"must be a non-empty array of numbers, got "
-                                 f"{_show(raw)}")
+                                 f"{show(raw)}")
             budgets = list(raw)
         elif "budget_option" in table:
             raise self.error(f"{loc} budget_option", "given without budgets")
@@ -763,7 +700,7 @@ class _Loader:
         default_layouts: Any,
         default_bounds: BoundsSpec,
     ) -> ScenarioSpec:
-        self._keys(loc, table, _SCENARIO_KEYS)
+        self.check_keys(loc, table, _SCENARIO_KEYS)
         if ("case" in table) == ("config" in table):
             raise self.error(loc, "give exactly one of case = K (a paper case) or config = FILE")
         case_no: int | None = None
@@ -837,19 +774,19 @@ class _Loader:
         return data
 
     def _record(self, loc: str, value: Any) -> RecordSpec:
-        table = self._keys(loc, value, _RECORD_KEYS)
+        table = self.check_keys(loc, value, _RECORD_KEYS)
         if "rate_hz" not in table:
             raise self.error(f"{loc} rate_hz", "missing required key")
-        rate = self._float(f"{loc} rate_hz", table["rate_hz"])
-        lead = self._float(f"{loc} lead", table.get("lead", 0.0))
-        tail = self._float(f"{loc} tail", table.get("tail", 0.0))
+        rate = self.number(f"{loc} rate_hz", table["rate_hz"])
+        lead = self.number(f"{loc} lead", table.get("lead", 0.0))
+        tail = self.number(f"{loc} tail", table.get("tail", 0.0))
         for key, v in (("rate_hz", rate), ("lead", lead), ("tail", tail)):
             if v < 0.0 or (key == "rate_hz" and v == 0.0):
                 raise self.error(f"{loc} {key}", f"must be {'> 0' if key == 'rate_hz' else '>= 0'}"
                                  f", got {v!r}")
         filt = None
         if "filter" in table:
-            ft = self._keys(f"{loc} filter", table["filter"], _FILTER_KEYS)
+            ft = self.check_keys(f"{loc} filter", table["filter"], _FILTER_KEYS)
             if "cutoff_hz" not in ft:
                 raise self.error(f"{loc} filter cutoff_hz", "missing required key")
             zero_phase = ft.get("zero_phase", True)
@@ -857,8 +794,8 @@ class _Loader:
                 raise self.error(f"{loc} filter zero_phase", "must be true or false")
             try:
                 filt = Butterworth(
-                    order=self._int(f"{loc} filter order", ft.get("order", 4), 1),
-                    cutoff_hz=self._float(f"{loc} filter cutoff_hz", ft["cutoff_hz"]),
+                    order=self.integer(f"{loc} filter order", ft.get("order", 4), 1),
+                    cutoff_hz=self.number(f"{loc} filter cutoff_hz", ft["cutoff_hz"]),
                     zero_phase=zero_phase,
                 )
                 filt.sos(rate)
@@ -867,19 +804,19 @@ class _Loader:
         return RecordSpec(rate, lead, tail, filt)
 
     def _model(self, loc: str, value: Any, keys: Sequence[str]) -> ModelSpec:
-        table = self._keys(loc, value, keys)
+        table = self.check_keys(loc, value, keys)
         n_modes = (
-            self._int(f"{loc} n_modes", table["n_modes"], 1) if "n_modes" in table else None
+            self.integer(f"{loc} n_modes", table["n_modes"], 1) if "n_modes" in table else None
         )
-        r = self._int(f"{loc} steps_per_sample", table.get("steps_per_sample", 1), 1)
+        r = self.integer(f"{loc} steps_per_sample", table.get("steps_per_sample", 1), 1)
         ext = table.get("extrapolate", False)
         if not isinstance(ext, bool):
-            raise self.error(f"{loc} extrapolate", f"must be true or false, got {_show(ext)}")
+            raise self.error(f"{loc} extrapolate", f"must be true or false, got {show(ext)}")
         factors: dict[str, float] = {}
         if "bridge" in table:
-            bt = self._keys(f"{loc} bridge", table["bridge"], BRIDGE_FACTORS)
+            bt = self.check_keys(f"{loc} bridge", table["bridge"], BRIDGE_FACTORS)
             for key, v in bt.items():
-                f = self._float(f"{loc} bridge {key}", v)
+                f = self.number(f"{loc} bridge {key}", v)
                 if f <= 0.0:
                     raise self.error(f"{loc} bridge {key}", f"a factor must be > 0, got {f!r}")
                 factors[key] = f
@@ -901,12 +838,16 @@ class _Loader:
         return scenario
 
     def _overrides(self, loc: str, scenario: Scenario, value: Any) -> Scenario:
-        table = self._keys(loc, value, _OVERRIDE_KEYS)
+        table = self.check_keys(loc, value, _OVERRIDE_KEYS)
         for key, v in table.items():
-            if not _is_number(v):
-                raise self.error(f"{loc} {key}", f"must be a number, got {_type_name(v)}")
+            if not is_number(v):
+                raise self.error(f"{loc} {key}", f"must be a number, got {type_name(v)}")
         try:
             return scenario.replace(**table) if table else scenario
+        except FieldError as exc:  # an overridden field is named as its key
+            if exc.root in table:
+                raise self.error(f"{loc} {exc.root}", str(exc), key=exc.root) from exc
+            raise self.error(loc, str(exc)) from exc
         except ValueError as exc:
             raise self.error(loc, str(exc)) from exc
 
@@ -919,11 +860,11 @@ class _Loader:
             return tuple(paper)
         if not isinstance(value, list) or not value:
             raise self.error(
-                loc, f"must be a non-empty array of fractions or \"paper\", got {_show(value)}"
+                loc, f"must be a non-empty array of fractions or \"paper\", got {show(value)}"
             )
         out = []
         for j, v in enumerate(value):
-            lvl = self._float(f"{loc}[{j}]", v)
+            lvl = self.number(f"{loc}[{j}]", v)
             if not 0.0 <= lvl <= 1.0:
                 raise self.error(f"{loc}[{j}]", f"must be a fraction in [0, 1], got {lvl!r}")
             out.append(lvl)
@@ -942,7 +883,7 @@ class _Loader:
             raise self.error(
                 loc,
                 "must be a non-empty array of layouts (arrays of positions in m, or the number "
-                f"of stations of a Table 6 layout), got {_show(value)}",
+                f"of stations of a Table 6 layout), got {show(value)}",
             )
         out: list[tuple[float, ...]] = []
         for j, v in enumerate(value):
@@ -955,11 +896,11 @@ class _Loader:
                     )
                 out.append(tuple(STATION_LAYOUTS[v]))
             elif isinstance(v, list) and v:
-                out.append(tuple(self._float(f"{loc}[{j}]", x) for x in v))
+                out.append(tuple(self.number(f"{loc}[{j}]", x) for x in v))
             else:
                 raise self.error(
                     f"{loc}[{j}]",
-                    f"must be an array of positions (m) or a Table 6 station count, got {_show(v)}",
+                    f"must be an array of positions (m) or a Table 6 station count, got {show(v)}",
                 )
         if len(set(out)) != len(out):
             raise self.error(loc, "repeats a station layout")
@@ -972,7 +913,7 @@ class _Loader:
             return tuple(s.label for s in strategies)
         if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
             raise self.error(
-                loc, f"must be a non-empty array of strategy labels, got {_show(value)}"
+                loc, f"must be a non-empty array of strategy labels, got {show(value)}"
             )
         known = list(dict.fromkeys([*(s.base_label for s in strategies),
                                     *(s.label for s in strategies)]))
@@ -981,26 +922,26 @@ class _Loader:
             if v not in known:
                 raise self.error(
                     loc,
-                    f"unknown strategy label {v!r}{_suggest(v, known)}; labels: {', '.join(known)}",
+                    f"unknown strategy label {v!r}{suggest(v, known)}; labels: {', '.join(known)}",
                 )
             chosen.extend(s.label for s in strategies if v in (s.label, s.base_label))
         return tuple(dict.fromkeys(chosen))
 
     def _bounds(self, loc: str, value: Any) -> BoundsSpec:
-        table = self._keys(loc, value, _BOUNDS_KEYS)
+        table = self.check_keys(loc, value, _BOUNDS_KEYS)
         kind = table.get("kind", "paper")
         if kind not in _BOUNDS_KINDS:
             raise self.error(
                 f"{loc} kind",
-                f"unknown bounds kind {_show(kind)}{_suggest(str(kind), _BOUNDS_KINDS)}; "
+                f"unknown bounds kind {show(kind)}{suggest(str(kind), _BOUNDS_KINDS)}; "
                 f"allowed: {', '.join(_BOUNDS_KINDS)}",
             )
         for key, kinds in (("lower_factor", ("around_truth",)), ("upper_factor", ("around_truth",)),
                            ("path", ("config",))):
             if key in table and kind not in kinds:
                 raise self.error(f"{loc} {key}", f"only used with kind = \"{kinds[0]}\"")
-        lo = self._float(f"{loc} lower_factor", table.get("lower_factor", 0.5))
-        hi = self._float(f"{loc} upper_factor", table.get("upper_factor", 1.5))
+        lo = self.number(f"{loc} lower_factor", table.get("lower_factor", 0.5))
+        hi = self.number(f"{loc} upper_factor", table.get("upper_factor", 1.5))
         if not 0.0 <= lo < 1.0 < hi:
             raise self.error(loc, f"factors must satisfy 0 <= lower_factor < 1 < upper_factor, "
                              f"got ({lo}, {hi})")

@@ -590,3 +590,41 @@ def test_field_error_pickles() -> None:
     err = pickle.loads(pickle.dumps(FieldError("speed", "speed must be > 0, got -1.0")))
     assert isinstance(err, FieldError) and err.field == "speed"
     assert str(err) == "speed must be > 0, got -1.0"
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "value", "where"),
+    [
+        ("bridge", "E", -1.0, ("[bridge]", "E")),
+        ("bridge", "spans", [36.0, 0.0], ("[bridge]", "spans")),
+        ("measurement", "stations", [36.0], ("[measurement]", "stations")),
+        ("measurement", "n_steps", 1, ("[measurement]", "n_steps")),
+        ("motion", "speed", 0.0, ("[motion]", "speed")),
+        ("vehicles", "damping", [0.0, "1"], ("[[vehicles]] #1", "damping")),
+    ],
+)
+def test_config_errors_carry_the_key(
+    tmp_path: Path, table: str, key: str, value: Any, where: tuple[str, str]
+) -> None:
+    doc = identify_doc(1) if isinstance(value, list) and table == "vehicles" else forward_doc(2)
+    err = config_error(write(tmp_path, _edit(doc, table, key, value)))
+    assert (err.table, err.key) == where, str(err)
+
+
+def test_unknown_key_and_table_errors_carry_the_key(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["bridge"]["densty"] = 1.0
+    err = config_error(write(tmp_path, doc))
+    assert (err.table, err.key) == ("[bridge]", "densty")
+    doc = forward_doc()
+    doc["bridges"] = {"E": 1.0}
+    err = config_error(write(tmp_path, doc))
+    assert (err.location, err.key) == ("[bridges]", None)
+
+
+def test_n_modes_error_of_the_model_table_names_it(tmp_path: Path) -> None:
+    doc = forward_doc()
+    del doc["measurement"]["n_modes"]
+    doc["model"] = {"n_modes": 0}
+    err = config_error(write(tmp_path, doc))
+    assert (err.table, err.key) == ("[model]", "n_modes") and "n_modes must be >= 1" in str(err)

@@ -10,7 +10,7 @@ VEHID = Path(__file__).resolve().parents[1] / "vehid"
 
 #: Layer of every core module (docs/architecture.md, "Layers").
 LAYERS: dict[str, int] = {
-    "_validation": 0, "_optional": 0, "_output": 0,
+    "_validation": 0, "_optional": 0, "_output": 0, "_toml": 0,
     "bridge": 1, "vehicle": 1, "scenario": 1, "solver": 1, "kernel": 1, "reference": 1,
     "measurement": 1, "noise": 1, "record_model": 1, "convergence": 1, "limits": 1,
     "plausibility": 1, "road": 1,

@@ -238,3 +238,36 @@ def test_listed_labels_match_the_labels_the_loader_builds():
         assert scenarios == [s.label for s in spec.scenarios], spec_path.name
         assert strategies == [s.label for s in spec.strategies], spec_path.name
     assert listed_labels("not = [toml") == ([], [])
+
+
+@pytest.mark.parametrize(
+    ("edit", "table", "key"),
+    [
+        (("n_seeds = 2", "n_sedes = 2"), "", "n_sedes"),
+        (("n_seeds = 2", "n_seeds = 0"), "", "n_seeds"),
+        (("n_starts = 2", "n_strats = 2"), "[[strategies]] #1 options", "n_strats"),
+        (("case = 1", "case = 1\noverrides = { n_step = 10 }"),
+         "[[scenarios]] #1 (case1) overrides", "n_step"),
+        # a Scenario FieldError of an overridden field is put on its key
+        (("case = 1", "case = 1\noverrides = { gamma = 0.1 }"),
+         "[[scenarios]] #1 (case1) overrides", "gamma"),
+        (("case = 1", "case = 1\noverrides = { speed = -3.0 }"),
+         "[[scenarios]] #1 (case1) overrides", "speed"),
+    ],
+)
+def test_spec_errors_carry_the_key(tmp_path, edit, table, key):
+    old, new = edit
+    with pytest.raises(SpecError) as info:
+        load_spec(_write(tmp_path, BASE.replace(old, new, 1)))
+    err = info.value
+    assert (err.table, err.key) == (table, key), str(err)
+    assert err.location == f"{table} {key}".strip()
+
+
+def test_spec_with_byte_order_mark_loads(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + BASE.encode())
+    assert load_spec(path).root_seed == 1
+    path.write_bytes(b"\xff\xfe" + BASE.encode())
+    with pytest.raises(SpecError, match="not UTF-8 text"):
+        load_spec(path)

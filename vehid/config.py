@@ -78,10 +78,8 @@ key, and the problem.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,6 +87,9 @@ from typing import Any
 
 import numpy as np
 
+from ._toml import REQUIRED as _REQUIRED
+from ._toml import Reader, TomlError, is_number, parse, show, suggest, type_name
+from ._validation import FieldError
 from ._validation import check_path as _path_name
 from .bridge import Bridge
 from .limits import MAX_N_MODES, MAX_N_STEPS
@@ -109,9 +110,8 @@ __all__ = [
 ]
 
 #: Keys of each table: name -> (kind, default); ``default is _REQUIRED`` for required keys.
-#: Kinds: "number", "numbers" (a number or a non-empty array of numbers), "int", "value"
-#: (a vehicle property: a number, known, or a [low, high] pair, identified).
-_REQUIRED = object()
+#: Kinds as in :mod:`vehid._toml`; "value" is a vehicle property: a number, known, or a
+#: [low, high] pair, identified.
 
 _BRIDGE_KEYS: dict[str, tuple[str, Any]] = {
     "spans": ("numbers", _REQUIRED),
@@ -164,6 +164,14 @@ _TABLES: dict[str, dict[str, tuple[str, Any]]] = {
 }
 #: Tables a config may leave out.
 _OPTIONAL_TABLES = ("model",)
+#: The schema of each table location that :meth:`_Loader._get` reads.
+_SCHEMAS: dict[str, dict[str, tuple[str, Any]]] = {
+    "[bridge]": _BRIDGE_KEYS,
+    "[motion]": _MOTION_KEYS,
+    "[measurement]": _MEASUREMENT_KEYS,
+    "[model]": _MODEL_KEYS,
+    "[measurement.filter]": _FILTER_KEYS,
+}
 #: Filter kinds of ``[measurement.filter]``.
 FILTER_KINDS = ("butterworth",)
 #: Sanity limits on the integer keys: those of vehid.limits (re-exported here).
@@ -187,25 +195,14 @@ def _vehicle_schema(mcls: type[VehicleModel]) -> dict[str, tuple[str, Any]]:
     return schema
 
 
-class ConfigError(ValueError):
+class ConfigError(TomlError):
     """A configuration file that cannot be used; the message is one line.
 
-    Attributes
-    ----------
-    path : str
-        The file.
-    location : str
-        Table and key, e.g. ``"[bridge] density"`` (empty for file-level problems).
-    problem : str
-        What is wrong and what was expected.
+    The attributes of :class:`vehid._toml.TomlError`: ``path``, ``location`` (table and key,
+    e.g. ``"[bridge] density"``; empty for file-level problems), ``problem``, and the offending
+    key as data: ``table`` (``"[bridge]"``) and ``key`` (``"density"``, None for a whole table
+    or the file).
     """
-
-    def __init__(self, path: str, location: str, problem: str) -> None:
-        self.path = path
-        self.location = location
-        self.problem = _one_line(problem)
-        where = f"{path}: {location}: " if location else f"{path}: "
-        super().__init__(_one_line(where + self.problem))
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,7 +279,7 @@ def load_config(path: str | os.PathLike[str]) -> LoadedConfig:
         If the file cannot be read.
     """
     name = _path_name(path)
-    data = _parse(name, Path(path).read_bytes())
+    _, data = parse(name, Path(path).read_bytes(), ConfigError)
     return _Loader(name, data).load()
 
 
@@ -333,68 +330,13 @@ def load_identification(path: str | os.PathLike[str]) -> tuple[Scenario, Paramet
     return cfg.scenario, cfg.space
 
 
-# ---------------------------------------------------------------------- helpers
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
-def _parse(name: str, raw: bytes) -> dict[str, Any]:
-    try:
-        text = raw.decode("utf-8-sig")  # tolerates (strips) a byte-order mark
-    except UnicodeDecodeError as exc:
-        raise ConfigError(name, "", f"not UTF-8 text (byte {exc.start})") from exc
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(name, "", f"TOML syntax error: {exc}") from exc
-    except ValueError as exc:  # e.g. an integer literal longer than Python converts
-        raise ConfigError(name, "", f"unreadable TOML value: {exc}") from exc
-
-
-def _type_name(value: Any) -> str:
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a float"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return f"a {type(value).__name__}"
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _suggest(word: str, choices: Any) -> str:
-    lower = {c.lower(): c for c in choices}
-    match = difflib.get_close_matches(word.lower(), list(lower), n=1, cutoff=0.6)
-    return f" (did you mean {lower[match[0]]!r}?)" if match else ""
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _is_pair(value: Any) -> bool:
-    return isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value)
-
-
-class _Loader:
+# ---------------------------------------------------------------------- the loader
+class _Loader(Reader):
     """Validate the parsed TOML document of one file and build the vehid objects."""
 
     def __init__(self, path: str, data: dict[str, Any]) -> None:
-        self.path = path
+        super().__init__(path, ConfigError)
         self.data = data
-
-    def error(self, location: str, problem: str) -> ConfigError:
-        return ConfigError(self.path, location, problem)
 
     # -------------------------------------------------------------- document structure
     def load(self) -> LoadedConfig:
@@ -413,7 +355,7 @@ class _Loader:
                 )
         scenario = self._scenario(bridge, vehicles, motion_t, {**meas_t, **model_t})
         model = self._model_settings(model_t, meas_t)
-        units = self._get(meas_t, "[measurement]", "units", "string")
+        units = self._get(meas_t, "[measurement]", "units")
         if units not in UNITS:
             raise self.error(
                 "[measurement] units", f"must be one of {', '.join(UNITS)}, got {units!r}"
@@ -423,7 +365,7 @@ class _Loader:
             self.path,
             scenario,
             space,
-            t_enter=self._get(meas_t, "[measurement]", "t_enter", "number"),
+            t_enter=self._get(meas_t, "[measurement]", "t_enter"),
             units=units,
             filter=filt,
             filter_stage=stage,
@@ -434,12 +376,12 @@ class _Loader:
         self, model_t: dict[str, Any], meas_t: dict[str, Any]
     ) -> ModelSettings:
         kw = {
-            key: self._get(model_t, "[model]", key, kind)
-            for key, (kind, _) in _MODEL_KEYS.items()
+            key: self._get(model_t, "[model]", key)
+            for key in _MODEL_KEYS
             if key != "n_modes"
         }
         if kw["n_steps"] is None and "n_steps" in meas_t:
-            kw["n_steps"] = self._get(meas_t, "[measurement]", "n_steps", "int")
+            kw["n_steps"] = self._get(meas_t, "[measurement]", "n_steps")
         try:
             return ModelSettings(**kw)
         except ValueError as exc:
@@ -450,14 +392,14 @@ class _Loader:
             return None, "continuous"
         loc = "[measurement.filter]"
         if not isinstance(value, dict):
-            raise self.error(loc, f"must be a table, got {_type_name(value)} {_show(value)}")
-        self._check_keys(loc, value, _FILTER_KEYS)
-        kind = self._get(value, loc, "kind", "string")
+            raise self.error(loc, f"must be a table, got {type_name(value)} {show(value)}")
+        self.check_keys(loc, value, _FILTER_KEYS)
+        kind = self._get(value, loc, "kind")
         if kind not in FILTER_KINDS:
             raise self.error(
                 f"{loc} kind", f"must be one of {', '.join(FILTER_KINDS)}, got {kind!r}"
             )
-        kw = {k: self._get(value, loc, k, kind_) for k, (kind_, _) in _FILTER_KEYS.items()}
+        kw = {k: self._get(value, loc, k) for k in _FILTER_KEYS}
         kw.pop("kind")
         stage = kw.pop("stage")
         if stage not in FILTER_STAGES:
@@ -480,12 +422,12 @@ class _Loader:
                 hint = (
                     f"; it belongs in {self._header(home[0])}"
                     if home
-                    else _suggest(key, _TABLES)
+                    else suggest(key, _TABLES)
                 )
                 raise self.error(key, f"unknown top-level key{hint}")
             raise self.error(
                 f"[{key}]",
-                f"unknown table{_suggest(key, _TABLES)}; allowed tables: "
+                f"unknown table{suggest(key, _TABLES)}; allowed tables: "
                 + ", ".join(self._header(t) for t in _TABLES),
             )
         for table in _TABLES:
@@ -500,9 +442,9 @@ class _Loader:
         value = self.data[table]
         if not isinstance(value, dict):
             raise self.error(
-                f"[{table}]", f"must be a table, got {_type_name(value)} {_show(value)}"
+                f"[{table}]", f"must be a table, got {type_name(value)} {show(value)}"
             )
-        self._check_keys(f"[{table}]", value, _TABLES[table])
+        self.check_keys(f"[{table}]", value, _TABLES[table])
         return value
 
     def _vehicle_tables(self) -> list[tuple[type[VehicleModel], dict[str, Any]]]:
@@ -515,15 +457,15 @@ class _Loader:
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
             raise self.error(
                 "[[vehicles]]",
-                f"must be an array of tables, one per vehicle, got {_type_name(value)} "
-                f"{_show(value)}",
+                f"must be an array of tables, one per vehicle, got {type_name(value)} "
+                f"{show(value)}",
             )
         if not value:
             raise self.error("[[vehicles]]", "needs at least one vehicle")
         out = []
         for i, table in enumerate(value):
             mcls = self._model_class(i, table)
-            self._check_keys(self._veh_loc(i), table, _vehicle_schema(mcls))
+            self.check_keys(self._veh_loc(i), table, _vehicle_schema(mcls))
             out.append((mcls, table))
         return out
 
@@ -532,13 +474,13 @@ class _Loader:
         loc = self._veh_loc(i, "model")
         if not isinstance(name, str):
             raise self.error(
-                loc, f"must be a vehicle model name (a string), got {_type_name(name)} "
-                f"{_show(name)}"
+                loc, f"must be a vehicle model name (a string), got {type_name(name)} "
+                f"{show(name)}"
             )
         if name not in VEHICLE_MODELS:
             raise self.error(
                 loc,
-                f"unknown vehicle model {_show(name)}{_suggest(name, VEHICLE_MODELS)}; "
+                f"unknown vehicle model {show(name)}{suggest(name, VEHICLE_MODELS)}; "
                 f"expected one of {', '.join(VEHICLE_MODELS)}",
             )
         return VEHICLE_MODELS[name]
@@ -548,90 +490,18 @@ class _Loader:
         loc = f"[[vehicles]] #{i + 1}"
         return f"{loc} {key}" if key else loc
 
-    def _check_keys(
-        self, location: str, table: Mapping[str, Any], schema: Mapping[str, Any]
-    ) -> None:
-        for key in table:
-            if key not in schema:
-                raise self.error(
-                    f"{location} {key}",
-                    f"unknown key{_suggest(key, schema)}; allowed keys: " + ", ".join(schema),
-                )
-        for key, (_, default) in schema.items():
-            if default is _REQUIRED and key not in table:
-                raise self.error(f"{location} {key}", "missing required key")
-
     # -------------------------------------------------------------- value checks
-    def _number(self, location: str, value: Any) -> float:
-        if not _is_number(value):
-            raise self.error(
-                location, f"must be a number, got {_type_name(value)} {_show(value)}"
-            )
-        try:
-            out = float(value)
-        except OverflowError as exc:
-            raise self.error(location, f"number too large, got {_show(value)}") from exc
-        if not math.isfinite(out):
-            raise self.error(location, f"must be finite, got {out!r}")
-        return out
-
-    def _numbers(self, location: str, value: Any) -> list[float]:
-        if _is_number(value):
-            return [self._number(location, value)]
-        if not isinstance(value, list):
-            raise self.error(
-                location,
-                f"must be a number or an array of numbers, got {_type_name(value)} "
-                f"{_show(value)}",
-            )
-        if not value:
-            raise self.error(location, "must be a non-empty array of numbers, got []")
-        return [self._number(f"{location}[{j}]", v) for j, v in enumerate(value)]
-
-    def _int(self, location: str, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(
-                location, f"must be an integer, got {_type_name(value)} {_show(value)}"
-            )
-        return value
-
-    def _get(self, table: dict[str, Any], location: str, key: str, kind: str) -> Any:
-        schema = {
-            "[bridge]": _BRIDGE_KEYS,
-            "[motion]": _MOTION_KEYS,
-            "[measurement]": _MEASUREMENT_KEYS,
-            "[model]": _MODEL_KEYS,
-            "[measurement.filter]": _FILTER_KEYS,
-        }[location]
-        default = schema[key][1]
-        if key not in table:
-            return default
-        loc = f"{location} {key}"
-        value = table[key]
-        if kind == "number":
-            return self._number(loc, value)
-        if kind == "numbers":
-            return self._numbers(loc, value)
-        if kind == "string":
-            if not isinstance(value, str):
-                raise self.error(loc, f"must be a string, got {_type_name(value)} {_show(value)}")
-            return value
-        if kind == "bool":
-            if not isinstance(value, bool):
-                raise self.error(
-                    loc, f"must be true or false, got {_type_name(value)} {_show(value)}"
-                )
-            return value
-        out = self._int(loc, value)
-        if key not in _INT_LIMITS:
-            return out
-        if out > _INT_LIMITS[key]:
-            raise self.error(loc, f"must be <= {_INT_LIMITS[key]}, got {out}")
-        return out
+    def _get(self, table: dict[str, Any], location: str, key: str) -> Any:
+        """The value of ``key`` in the table at ``location``, read by its schema's kind (its
+        default when absent); the integer keys within :data:`_INT_LIMITS`."""
+        schema = _SCHEMAS[location]
+        if schema[key][0] == "int" and key in table:
+            return self.integer(f"{location} {key}", table[key], maximum=_INT_LIMITS.get(key))
+        return self.get(table, location, key, schema)
 
     # -------------------------------------------------------------- objects
     def _bridge(self, table: dict[str, Any]) -> Bridge:
-        values = {k: self._get(table, "[bridge]", k, kind) for k, (kind, _) in _BRIDGE_KEYS.items()}
+        values = {k: self._get(table, "[bridge]", k) for k in _BRIDGE_KEYS}
         try:
             return Bridge(**values)
         except ValueError as exc:
@@ -650,7 +520,7 @@ class _Loader:
             vehicles = []
             for i, ((_, table), model) in enumerate(zip(tables, models, strict=True)):
                 values = {
-                    p.key: self._number(self._veh_loc(i, p.key), table[p.key])
+                    p.key: self.number(self._veh_loc(i, p.key), table[p.key])
                     for p in model.parameters
                 }
                 try:
@@ -667,7 +537,7 @@ class _Loader:
                 loc = self._veh_loc(i, p.key)
                 value = table[p.key]
                 if isinstance(value, list):
-                    pairs.append(self._pair(loc, value))
+                    pairs.append(self.pair(loc, value))
                     free.append(True)
                     fixed.append(math.nan)
                 else:
@@ -685,7 +555,7 @@ class _Loader:
     def _model(self, i: int, mcls: type[VehicleModel], table: dict[str, Any]) -> VehicleModel:
         """The model of vehicle ``i`` with its settings (numbers only)."""
         settings = {
-            key: self._number(self._veh_loc(i, key), table[key])
+            key: self.number(self._veh_loc(i, key), table[key])
             for key in _settings_of(mcls)
             if key in table
         }
@@ -705,34 +575,23 @@ class _Loader:
                 value = table[key]
                 if isinstance(value, list):
                     found = True
-                elif not _is_number(value):
+                elif not is_number(value):
                     raise self.error(
                         self._veh_loc(i, key),
                         "must be a number (a known value) or a [low, high] pair (identified), "
-                        f"got {_type_name(value)} {_show(value)}",
+                        f"got {type_name(value)} {show(value)}",
                     )
         return found
 
     def _known(self, location: str, value: Any, spec: ParameterSpec) -> float:
         """A known value of an identification config: finite, > 0 for masses, inertias and
         forces, >= 0 otherwise."""
-        out = self._number(location, value)
+        out = self.number(location, value)
         if spec.positive and not out > 0.0:
             raise self.error(location, f"must be > 0 (a {spec.kind}, {spec.unit}), got {out:g}")
         if out < 0.0:
             raise self.error(location, f"must be >= 0 ({spec.unit}), got {out:g}")
         return out
-
-    def _pair(self, location: str, value: Any) -> tuple[float, float]:
-        if not (isinstance(value, list) and len(value) == 2):
-            raise self.error(location, f"must be a [low, high] pair, got {_show(value)}")
-        low = self._number(f"{location} low", value[0])
-        high = self._number(f"{location} high", value[1])
-        if low < 0.0:
-            raise self.error(location, f"low bound must be >= 0, got {low!r}")
-        if not high > low:
-            raise self.error(location, f"bounds must satisfy low < high, got [{low!r}, {high!r}]")
-        return low, high
 
     def _scenario(
         self,
@@ -742,12 +601,12 @@ class _Loader:
         measurement: dict[str, Any],
     ) -> Scenario:
         kw: dict[str, Any] = {}
-        for key, (kind, _) in _MOTION_KEYS.items():
-            kw[key] = self._get(motion, "[motion]", key, kind)
+        for key in _MOTION_KEYS:
+            kw[key] = self._get(motion, "[motion]", key)
         for key in ("stations", "n_steps", "n_modes"):
             table = "[model]" if key in self.data.get("model", {}) else "[measurement]"
             if key in measurement or table == "[measurement]":
-                kw[key] = self._get(measurement, table, key, _MEASUREMENT_KEYS[key][0])
+                kw[key] = self._get(measurement, table, key)
         if kw.get("n_modes") is None:
             kw.pop("n_modes", None)
         if kw.get("n_steps") is None:
@@ -762,19 +621,29 @@ class _Loader:
         try:
             return Scenario(bridge=bridge, vehicles=vehicles, **kw)
         except ValueError as exc:
-            loc = "[measurement]"
-            head = str(exc).split(" ", 1)[0].split("[", 1)[0]
-            if head in _MOTION_KEYS:
-                loc = "[motion]"
-            elif head == "vehicles":
-                loc = "[[vehicles]]"
-            raise self._attribute(exc, loc, {**_MOTION_KEYS, **_MEASUREMENT_KEYS}) from exc
+            field = exc.root if isinstance(exc, FieldError) else ""
+            if field in _MOTION_KEYS:
+                raise self._attribute(exc, "[motion]", _MOTION_KEYS) from exc
+            if field == "vehicles":
+                raise self.error("[[vehicles]]", str(exc)) from exc
+            table = "[model]" if field in self.data.get("model", {}) else "[measurement]"
+            raise self._attribute(exc, table, _MEASUREMENT_KEYS) from exc
 
     def _attribute(
-        self, exc: ValueError, table: str, schema: Mapping[str, Any]
-    ) -> ConfigError:
-        """Wrap a vehid ValueError, naming the key when its message starts with one."""
-        message = str(exc)
-        head = message.split(" ", 1)[0].split("[", 1)[0].split("(", 1)[0]
-        location = f"{table} {head}" if head in schema else table
-        return self.error(location, message)
+        self,
+        exc: ValueError,
+        table: str,
+        schema: Mapping[str, Any],
+        keys: Mapping[str, str] | None = None,
+    ) -> TomlError:
+        """Wrap a vehid ValueError of a constructor that the keys of ``table`` built.
+
+        A :class:`~vehid._validation.FieldError` names its field as data: the error is put on
+        the TOML key of that field (``keys`` maps the constructor's field names to the TOML
+        keys where they differ) when ``schema`` has it, else on the table.
+        """
+        if isinstance(exc, FieldError):
+            key = (keys or {}).get(exc.root, exc.root)
+            if key in schema:
+                return self.error(f"{table} {key}", str(exc), key=key)
+        return self.error(table, str(exc))

@@ -11,6 +11,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from ._validation import FieldError
+
 __all__ = [
     "MAX_N_MODES",
     "MAX_N_STEPS",
@@ -95,7 +97,9 @@ def check_size(n_steps: int, n_modes: int, n_vehicles: int, n_stations: int) -> 
     ):
         if value > limit:
             what = "number of vehicles" if name == "vehicles" else name
-            raise ValueError(f"{name} must be <= {limit} ({what} limit of vehid), got {value}")
+            raise FieldError(
+                name, f"{name} must be <= {limit} ({what} limit of vehid), got {value}"
+            )
     need = run_memory_bytes(n_steps, n_modes, n_vehicles, n_stations)
     have = available_memory_bytes()
     if have is not None and need > have:
