@@ -26,7 +26,8 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
     noise_levels = "paper"        # per-scenario override ("paper": the case's own levels)
     station_layouts = [2, 6]      # Table 6 layouts with 2 and 6 stations
     strategies = ["ls"]           # only these strategy labels on this scenario
-    overrides = { n_steps = 100 } # Scenario fields replaced
+    overrides = { n_steps = 100 } # Scenario fields replaced; damping = { ratios = 0.02 } damps
+                                  # the bridge (the keys of a config's [bridge.damping])
 
     [[strategies]]
     name = "least_squares"        # registry name
@@ -36,7 +37,9 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
     budget_option = "max_nfev"    # default "max_nfev"
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
-table and key, and the problem: an unknown key, strategy, case or option, a bad value.
+table and key, and the problem: an unknown key, strategy, case or option, a bad value; the
+error carries them as data (``location``, ``table``, ``key``). Specs are read by the same
+reader as configs (:mod:`vehid._toml`).
 Overrides are applied with ``Scenario.replace``, so they pass every check of
 :class:`vehid.Scenario` (stability of the integrator, size limits) exactly as a config file or
 the API does. ``root_seed`` is at most 2**63 - 1 (:data:`MAX_ROOT_SEED`, a 64-bit database
@@ -60,10 +63,9 @@ import numpy as np
 
 from vehid import ParameterSpace, Scenario, paper_case
 from vehid._toml import Reader, is_number, parse, show, suggest, type_name
-from vehid._validation import FieldError
-from vehid.bridge import Bridge
+from vehid.bridge import Bridge, BridgeDamping
 from vehid.cases import STATION_LAYOUTS
-from vehid.config import ConfigError
+from vehid.config import ConfigError, read_damping
 from vehid.measurement import Butterworth
 from vehid.record_model import RecordModel
 from vehid.strategy import strategy_class
@@ -102,6 +104,7 @@ _BOUNDS_KEYS = ("kind", "lower_factor", "upper_factor", "path")
 _BOUNDS_KINDS = ("paper", "around_truth", "config")
 _OVERRIDE_KEYS = (
     "speed", "spacing", "acceleration", "n_modes", "n_steps", "beta", "gamma", "gravity",
+    "damping",
 )
 _COST_FORMS = ("eq30", "sse")
 
@@ -321,7 +324,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
                 f"bridge property {name} is a function of x; a study needs constant properties"
             )
         props[name] = float(value)
-    return {
+    out = {
         "bridge": {"spans": [float(s) for s in bridge.spans], **props},
         "vehicles": [[float(v) for v in veh.as_array()] for veh in scenario.vehicles],  # type: ignore[union-attr]
         "speed": float(scenario.speed),
@@ -334,6 +337,12 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "gamma": float(scenario.gamma),
         "gravity": float(scenario.gravity),
     }
+    if scenario.damping is not None:  # only then: an undamped scenario keeps its run keys
+        d = scenario.damping
+        out["damping"] = {
+            "kind": d.kind, "ratios": list(d.ratios), "frequencies": list(d.frequencies)
+        }
+    return out
 
 
 def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
@@ -343,6 +352,10 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         spans=b["spans"], E=b["E"], density=b["density"], area=b["area"], inertia=b["inertia"]
     )
     vehicles = tuple(Vehicle.from_array(v) for v in data["vehicles"])
+    d = data.get("damping")
+    damping = (
+        None if d is None else BridgeDamping(d["kind"], tuple(d["ratios"]), tuple(d["frequencies"]))
+    )
     return Scenario(
         bridge=bridge,
         vehicles=vehicles,
@@ -355,6 +368,7 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         beta=data["beta"],
         gamma=data["gamma"],
         gravity=data["gravity"],
+        damping=damping,
     )
 
 
@@ -838,18 +852,16 @@ class _Loader(Reader):
         return scenario
 
     def _overrides(self, loc: str, scenario: Scenario, value: Any) -> Scenario:
-        table = self.check_keys(loc, value, _OVERRIDE_KEYS)
+        table = dict(self.check_keys(loc, value, _OVERRIDE_KEYS))
         for key, v in table.items():
-            if not is_number(v):
+            if key == "damping":
+                table[key] = read_damping(self, f"{loc} damping", v)
+            elif not is_number(v):
                 raise self.error(f"{loc} {key}", f"must be a number, got {type_name(v)}")
         try:
             return scenario.replace(**table) if table else scenario
-        except FieldError as exc:  # an overridden field is named as its key
-            if exc.root in table:
-                raise self.error(f"{loc} {exc.root}", str(exc), key=exc.root) from exc
-            raise self.error(loc, str(exc)) from exc
-        except ValueError as exc:
-            raise self.error(loc, str(exc)) from exc
+        except ValueError as exc:  # a FieldError of an overridden field names its key
+            raise self.attribute(exc, loc, table) from exc
 
     def _noise_levels(
         self, loc: str, value: Any, paper: tuple[float, ...] | None

@@ -628,3 +628,67 @@ def test_n_modes_error_of_the_model_table_names_it(tmp_path: Path) -> None:
     doc["model"] = {"n_modes": 0}
     err = config_error(write(tmp_path, doc))
     assert (err.table, err.key) == ("[model]", "n_modes") and "n_modes must be >= 1" in str(err)
+
+
+# ---------------------------------------------------------------------- [bridge.damping]
+@pytest.mark.parametrize(
+    ("table", "api"),
+    [
+        ({"ratios": 0.02}, lambda: vehid.BridgeDamping.modal(0.02)),
+        ({"kind": "modal", "ratios": [0.01, 0.02, 0.03]},
+         lambda: vehid.BridgeDamping.modal([0.01, 0.02, 0.03])),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, 10.0]},
+         lambda: vehid.BridgeDamping.rayleigh(2.0, 10.0, 0.02, 0.03)),
+    ],
+)
+def test_bridge_damping_is_the_api_damping(tmp_path: Path, table: dict[str, Any], api: Any) -> None:
+    doc = forward_doc(2)
+    doc["bridge"]["damping"] = table
+    scenario = load_scenario(write(tmp_path, doc))
+    assert scenario.damping == api()
+    undamped = load_scenario(write(tmp_path, forward_doc(2), "u.toml"))
+    assert undamped.damping is None
+    _assert_same_scenario(scenario, undamped)  # the rest of the scenario is unchanged
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "needle"),
+    [
+        ({"ratios": 1.5}, "ratios", "damping ratios[0] must be in [0, 1)"),
+        ({"ratios": [0.01, -0.01, 0.02]}, "ratios", "damping ratios[1] must be >= 0"),
+        ({"ratios": [0.01, 0.02]}, "ratios", "one value or one per mode (3)"),
+        ({"ratios": "0.02"}, "ratios", "must be a number or an array of numbers, got a string"),
+        ({"ratios": []}, "ratios", "non-empty"),
+        ({}, "ratios", "missing required key"),
+        ({"ratio": 0.02}, "ratio", "unknown key (did you mean 'ratios'?)"),
+        ({"kind": "raleigh", "ratios": 0.02}, "kind", "(did you mean 'rayleigh'?)"),
+        ({"kind": 1, "ratios": 0.02}, "kind", "must be a string"),
+        ({"ratios": 0.02, "frequencies": [1.0, 2.0]}, "frequencies", "for kind 'rayleigh' only"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, 2.0]},
+         "frequencies", "must be distinct"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, -1.0]},
+         "frequencies", "damping frequencies[1] must be > 0"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03, 0.04], "frequencies": [2.0, 10.0]},
+         "ratios", "two ratios and two frequencies"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03]}, "frequencies",
+         "two ratios and two frequencies"),
+        ({"kind": "rayleigh", "ratios": [0.3, 0.01], "frequencies": [1.0, 10.0]}, "ratios",
+         "both must be >= 0"),
+    ],
+)
+def test_bridge_damping_errors_name_the_key(
+    tmp_path: Path, table: dict[str, Any], key: str, needle: str
+) -> None:
+    doc = forward_doc()
+    doc["bridge"]["damping"] = table
+    err = config_error(write(tmp_path, doc))
+    assert (err.table, err.key) == ("[bridge.damping]", key), str(err)
+    assert err.location == f"[bridge.damping] {key}" and needle in err.problem, str(err)
+
+
+def test_bridge_damping_must_be_a_table(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["bridge"]["damping"] = 0.02
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[bridge.damping]" and "must be a table" in err.problem
+    assert "ratios = ..." in err.problem

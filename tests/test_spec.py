@@ -271,3 +271,60 @@ def test_spec_with_byte_order_mark_loads(tmp_path):
     path.write_bytes(b"\xff\xfe" + BASE.encode())
     with pytest.raises(SpecError, match="not UTF-8 text"):
         load_spec(path)
+
+
+# ---------------------------------------------------------------------- bridge damping
+def _damped_config(tmp_path, damping_lines):
+    text = (CONFIGS / "case1.toml").read_text()
+    path = tmp_path / "damped.toml"
+    path.write_text(text + "\n[bridge.damping]\n" + damping_lines + "\n")
+    return path
+
+
+def test_damped_config_scenario_is_damped_in_every_run(tmp_path):
+    import json
+
+    cfg = _damped_config(tmp_path, "ratios = 0.02")
+    spec = load_spec(_write(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"'), "d.toml"))
+    sc = spec.scenarios[0]
+    assert sc.scenario.damping == vehid.BridgeDamping.modal(0.02)
+    runs = plan_runs(spec)
+    again = scenario_from_dict(json.loads(runs[0]["scenario_json"]))  # what a worker builds
+    assert again.damping == vehid.BridgeDamping.modal(0.02)
+    undamped = plan_runs(load_spec(_write(tmp_path, BASE, "u.toml")))
+    assert {r["run_key"] for r in runs}.isdisjoint(r["run_key"] for r in undamped)
+
+
+def test_damping_override_is_a_scenario_condition(tmp_path):
+    text = BASE.replace(
+        "case = 1",
+        'case = 1\n[[scenarios]]\ncase = 1\nlabel = "damped"\n'
+        'overrides = { damping = { kind = "rayleigh", ratios = [0.02, 0.03], '
+        "frequencies = [2.0, 10.0] } }",
+    )
+    spec = load_spec(_write(tmp_path, text))
+    plain, damped = spec.scenarios
+    assert plain.scenario.damping is None
+    assert damped.scenario.damping == vehid.BridgeDamping.rayleigh(2.0, 10.0, 0.02, 0.03)
+    d = scenario_to_dict(damped.scenario)
+    assert d["damping"] == {"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, 10.0]}
+    assert scenario_from_dict(d).damping == damped.scenario.damping
+    assert "damping" not in scenario_to_dict(plain.scenario)  # run keys of undamped specs kept
+
+
+@pytest.mark.parametrize(
+    ("override", "location", "needle"),
+    [
+        ("{ ratios = 1.5 }", "overrides damping ratios", "damping ratios[0] must be in [0, 1)"),
+        ("{ ratio = 0.02 }", "overrides damping ratio", "did you mean 'ratios'?"),
+        ("0.02", "overrides damping", "must be a table"),
+        ("{ ratios = [0.01, 0.02] }", "overrides damping", "one value or one per mode"),
+    ],
+)
+def test_damping_override_errors_name_the_key(tmp_path, override, location, needle):
+    text = BASE.replace("case = 1", f"case = 1\noverrides = {{ damping = {override} }}")
+    with pytest.raises(SpecError) as info:
+        load_spec(_write(tmp_path, text))
+    err = info.value
+    assert err.location == f"[[scenarios]] #1 (case1) {location}", str(err)
+    assert needle in err.problem, str(err)

@@ -22,6 +22,8 @@ import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
+from ._validation import FieldError
+
 __all__ = [
     "REQUIRED",
     "Reader",
@@ -241,6 +243,25 @@ class Reader:
             "string": self.string, "bool": self.boolean, "pair": self.pair,
         }
         return read[kind](f"{location} {key}".strip(), value)
+
+    def attribute(
+        self,
+        exc: ValueError,
+        table: str,
+        schema: Iterable[str],
+        keys: Mapping[str, str] | None = None,
+    ) -> TomlError:
+        """Wrap a vehid ValueError of a constructor that the keys of ``table`` built.
+
+        A :class:`~vehid._validation.FieldError` names its field as data: the error is put on
+        the TOML key of that field (``keys`` maps the constructor's field names to the TOML
+        keys where they differ) when ``schema`` has it, else on the table.
+        """
+        if isinstance(exc, FieldError):
+            key = (keys or {}).get(exc.root, exc.root)
+            if key in schema:
+                return self.error(f"{table} {key}".strip(), str(exc), key=key)
+        return self.error(table, str(exc))
 
     # ------------------------------------------------------------------ values
     def number(self, location: str, value: Any, *, key: str | None = None) -> float:

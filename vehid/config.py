@@ -9,6 +9,11 @@ A configuration file describes one crossing::
     area = 3.46                  # m²
     inertia = 3.854              # m⁴
 
+    [bridge.damping]             # optional: viscous damping of the bridge (default none)
+    ratios = 0.02                # one damping ratio for every mode, or one per mode
+    # kind = "rayleigh"          # or Rayleigh damping: ratios = [ζ1, ζ2] at
+    # frequencies = [2.0, 10.0]  # these two frequencies, Hz
+
     [[vehicles]]                 # one table per vehicle, leading vehicle first
     model = "two_dof"            # optional (default "two_dof"): a name of vehid.VEHICLE_MODELS
     unsprung_mass = 4800.0       # kg
@@ -80,7 +85,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,7 +95,7 @@ from ._toml import REQUIRED as _REQUIRED
 from ._toml import Reader, TomlError, is_number, parse, show, suggest, type_name
 from ._validation import FieldError
 from ._validation import check_path as _path_name
-from .bridge import Bridge
+from .bridge import Bridge, BridgeDamping
 from .limits import MAX_N_MODES, MAX_N_STEPS
 from .measurement import FILTER_STAGES, UNITS, Butterworth, MeasurementChain, Sampling
 from .parameters import ConvoyLayout, ParameterSpace
@@ -100,6 +104,7 @@ from .scenario import Scenario
 from .vehicle import TWO_DOF, VEHICLE_MODELS, ParameterSpec, Vehicle, VehicleModel
 
 __all__ = [
+    "DAMPING_KINDS",
     "MAX_N_MODES",
     "MAX_N_STEPS",
     "ConfigError",
@@ -107,6 +112,7 @@ __all__ = [
     "load_config",
     "load_identification",
     "load_scenario",
+    "read_damping",
 ]
 
 #: Keys of each table: name -> (kind, default); ``default is _REQUIRED`` for required keys.
@@ -119,7 +125,16 @@ _BRIDGE_KEYS: dict[str, tuple[str, Any]] = {
     "density": ("number", _REQUIRED),
     "area": ("number", _REQUIRED),
     "inertia": ("number", _REQUIRED),
+    "damping": ("table", None),
 }
+#: Keys of ``[bridge.damping]`` (:class:`~vehid.bridge.BridgeDamping`).
+_DAMPING_KEYS: dict[str, tuple[str, Any]] = {
+    "kind": ("string", "modal"),
+    "ratios": ("numbers", _REQUIRED),
+    "frequencies": ("numbers", None),
+}
+#: Damping kinds of ``[bridge.damping]``.
+DAMPING_KINDS = ("modal", "rayleigh")
 #: Keys of a two_dof ``[[vehicles]]`` table (the default model); other models' keys come from
 #: their :class:`~vehid.vehicle.ParameterSpec` keys and settings (:func:`_vehicle_schema`).
 _VEHICLE_KEYS: dict[str, tuple[str, Any]] = {
@@ -330,6 +345,47 @@ def load_identification(path: str | os.PathLike[str]) -> tuple[Scenario, Paramet
     return cfg.scenario, cfg.space
 
 
+def read_damping(reader: Reader, location: str, value: Any) -> BridgeDamping:
+    """The :class:`~vehid.bridge.BridgeDamping` of a damping table (``[bridge.damping]``).
+
+    Parameters
+    ----------
+    reader : vehid._toml.Reader
+        The reader of the file (its error class is raised).
+    location : str
+        Where the table is, for messages (``"[bridge.damping]"``).
+    value : Any
+        The parsed table: ``kind`` ("modal", default, or "rayleigh"), ``ratios`` (modal: one
+        ratio for every mode or one per mode; rayleigh: ζ1, ζ2) and, for "rayleigh",
+        ``frequencies`` (f1, f2 in Hz).
+
+    Raises
+    ------
+    vehid._toml.TomlError
+        Naming the key: a bad table or value, or one that BridgeDamping rejects.
+    """
+    if not isinstance(value, dict):
+        raise reader.error(
+            location,
+            f"must be a table ({location} with ratios = ... and optional kind, frequencies), "
+            f"got {type_name(value)} {show(value)}",
+        )
+    table = reader.check_keys(location, value, _DAMPING_KEYS)
+    kind = reader.get(table, location, "kind", _DAMPING_KEYS)
+    if kind not in DAMPING_KINDS:
+        raise reader.error(
+            f"{location} kind",
+            f"must be one of {', '.join(DAMPING_KINDS)}, got {kind!r}"
+            f"{suggest(kind, DAMPING_KINDS)}",
+        )
+    ratios = reader.get(table, location, "ratios", _DAMPING_KEYS)
+    freqs = reader.get(table, location, "frequencies", _DAMPING_KEYS)
+    try:
+        return BridgeDamping(kind, tuple(ratios), tuple(freqs or ()))
+    except ValueError as exc:
+        raise reader.attribute(exc, location, _DAMPING_KEYS) from exc
+
+
 # ---------------------------------------------------------------------- the loader
 class _Loader(Reader):
     """Validate the parsed TOML document of one file and build the vehid objects."""
@@ -353,7 +409,12 @@ class _Loader(Reader):
                 raise self.error(
                     f"[model] {key}", f"also given in [measurement]; give {key} in one place"
                 )
-        scenario = self._scenario(bridge, vehicles, motion_t, {**meas_t, **model_t})
+        damping = (
+            read_damping(self, "[bridge.damping]", bridge_t["damping"])
+            if "damping" in bridge_t
+            else None
+        )
+        scenario = self._scenario(bridge, vehicles, motion_t, {**meas_t, **model_t}, damping)
         model = self._model_settings(model_t, meas_t)
         units = self._get(meas_t, "[measurement]", "units")
         if units not in UNITS:
@@ -385,7 +446,7 @@ class _Loader(Reader):
         try:
             return ModelSettings(**kw)
         except ValueError as exc:
-            raise self._attribute(exc, "[model]", _MODEL_KEYS) from exc
+            raise self.attribute(exc, "[model]", _MODEL_KEYS) from exc
 
     def _filter(self, value: Any) -> tuple[Butterworth | None, str]:
         if value is None:
@@ -409,7 +470,7 @@ class _Loader(Reader):
         try:
             return Butterworth(**kw), stage
         except ValueError as exc:
-            raise self._attribute(exc, loc, _FILTER_KEYS) from exc
+            raise self.attribute(exc, loc, _FILTER_KEYS) from exc
 
     def _check_top_level(self) -> None:
         for key, value in self.data.items():
@@ -501,11 +562,11 @@ class _Loader(Reader):
 
     # -------------------------------------------------------------- objects
     def _bridge(self, table: dict[str, Any]) -> Bridge:
-        values = {k: self._get(table, "[bridge]", k) for k in _BRIDGE_KEYS}
+        values = {k: self._get(table, "[bridge]", k) for k in _BRIDGE_KEYS if k != "damping"}
         try:
             return Bridge(**values)
         except ValueError as exc:
-            raise self._attribute(exc, "[bridge]", _BRIDGE_KEYS) from exc
+            raise self.attribute(exc, "[bridge]", _BRIDGE_KEYS) from exc
 
     def _vehicles(
         self, tables: list[tuple[type[VehicleModel], dict[str, Any]]]
@@ -527,7 +588,7 @@ class _Loader(Reader):
                     vehicles.append(Vehicle(model, **values))
                 except ValueError as exc:
                     schema = _vehicle_schema(type(model))
-                    raise self._attribute(exc, self._veh_loc(i), schema) from exc
+                    raise self.attribute(exc, self._veh_loc(i), schema) from exc
             return tuple(vehicles), None
         pairs: list[tuple[float, float]] = []
         free: list[bool] = []
@@ -562,7 +623,7 @@ class _Loader(Reader):
         try:
             return mcls(**settings)
         except ValueError as exc:
-            raise self._attribute(exc, self._veh_loc(i), _vehicle_schema(mcls)) from exc
+            raise self.attribute(exc, self._veh_loc(i), _vehicle_schema(mcls)) from exc
 
     def _has_pairs(
         self, tables: list[tuple[type[VehicleModel], dict[str, Any]]],
@@ -599,6 +660,7 @@ class _Loader(Reader):
         vehicles: tuple[Vehicle, ...] | tuple[VehicleModel, ...] | int,
         motion: dict[str, Any],
         measurement: dict[str, Any],
+        damping: BridgeDamping | None = None,
     ) -> Scenario:
         kw: dict[str, Any] = {}
         for key in _MOTION_KEYS:
@@ -619,31 +681,14 @@ class _Loader(Reader):
                 )
             seen.add(x)
         try:
-            return Scenario(bridge=bridge, vehicles=vehicles, **kw)
+            return Scenario(bridge=bridge, vehicles=vehicles, damping=damping, **kw)
         except ValueError as exc:
             field = exc.root if isinstance(exc, FieldError) else ""
+            if field == "damping":  # ratios that do not match n_modes
+                raise self.error("[bridge.damping] ratios", str(exc), key="ratios") from exc
             if field in _MOTION_KEYS:
-                raise self._attribute(exc, "[motion]", _MOTION_KEYS) from exc
+                raise self.attribute(exc, "[motion]", _MOTION_KEYS) from exc
             if field == "vehicles":
                 raise self.error("[[vehicles]]", str(exc)) from exc
             table = "[model]" if field in self.data.get("model", {}) else "[measurement]"
-            raise self._attribute(exc, table, _MEASUREMENT_KEYS) from exc
-
-    def _attribute(
-        self,
-        exc: ValueError,
-        table: str,
-        schema: Mapping[str, Any],
-        keys: Mapping[str, str] | None = None,
-    ) -> TomlError:
-        """Wrap a vehid ValueError of a constructor that the keys of ``table`` built.
-
-        A :class:`~vehid._validation.FieldError` names its field as data: the error is put on
-        the TOML key of that field (``keys`` maps the constructor's field names to the TOML
-        keys where they differ) when ``schema`` has it, else on the table.
-        """
-        if isinstance(exc, FieldError):
-            key = (keys or {}).get(exc.root, exc.root)
-            if key in schema:
-                return self.error(f"{table} {key}", str(exc), key=key)
-        return self.error(table, str(exc))
+            raise self.attribute(exc, table, _MEASUREMENT_KEYS) from exc
