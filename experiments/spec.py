@@ -69,7 +69,7 @@ from vehid.config import ConfigError, read_damping
 from vehid.measurement import Butterworth
 from vehid.record_model import RecordModel
 from vehid.strategy import strategy_class
-from vehid.vehicle import Vehicle
+from vehid.vehicle import TWO_DOF, Vehicle
 
 from .records import BRIDGE_FACTORS, DataSpec, ModelSpec, RecordSpec
 
@@ -311,10 +311,17 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     Raises
     ------
     ValueError
-        If the scenario has no vehicle parameters or a bridge property is a callable.
+        If the scenario has no vehicle parameters, a vehicle is not two_dof or a bridge
+        property is a callable.
     """
     if not isinstance(scenario, Scenario) or not scenario.has_vehicles:
         raise ValueError("scenario must be a vehid.Scenario with vehicle parameters")
+    for i, model in enumerate(scenario.models):
+        if model != TWO_DOF:  # the runner rebuilds vehicles from their values as two_dof
+            raise ValueError(
+                f"vehicle {i + 1} is a {model.name} vehicle; a study runs two_dof vehicles only "
+                "(other vehicle models are not in study specs yet)"
+            )
     bridge = scenario.bridge
     props: dict[str, float] = {}
     for name in _BRIDGE_PROPS:

@@ -328,3 +328,19 @@ def test_damping_override_errors_name_the_key(tmp_path, override, location, need
     err = info.value
     assert err.location == f"[[scenarios]] #1 (case1) {location}", str(err)
     assert needle in err.problem, str(err)
+
+
+def test_config_with_other_vehicle_models_is_refused_at_load(tmp_path):
+    text = (CONFIGS / "case1.toml").read_text()
+    assert "[[vehicles]]" in text and "model =" not in text
+    start = text.index("[[vehicles]]")
+    end = text.index("[", start + len("[[vehicles]]"))
+    quarter = (
+        '[[vehicles]]\nmodel = "quarter_car"\nunsprung_mass = 400.0\nsprung_mass = 1500.0\n'
+        "damping = 3000.0\nstiffness = 6.0e4\ntyre_stiffness = 4.0e5\ntyre_damping = 0.0\n\n"
+    )
+    cfg = tmp_path / "quarter.toml"
+    cfg.write_text(text[:start] + quarter + text[end:])
+    message = _error(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"'))
+    assert "[[scenarios]] #1 config" in message
+    assert "vehicle 1 is a quarter_car vehicle; a study runs two_dof vehicles only" in message
