@@ -163,6 +163,14 @@ class BoundsSpec:
                 f"bounds file {self.path} has {space.n_vehicles} vehicle(s) but the scenario "
                 f"has {scenario.n_vehicles}"
             )
+        if not space.layout.free.all():  # the runner rebuilds the space from its bounds
+            known = [n for n, f in zip(space.layout.all_names, space.layout.free, strict=True)
+                     if not f]
+            raise ValueError(
+                f"bounds file {self.path} gives known values ({', '.join(known)}); a study "
+                "identifies every vehicle parameter (known values are not in study specs yet): "
+                "give [low, high] for each"
+            )
         return space
 
 

@@ -344,3 +344,13 @@ def test_config_with_other_vehicle_models_is_refused_at_load(tmp_path):
     message = _error(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"'))
     assert "[[scenarios]] #1 config" in message
     assert "vehicle 1 is a quarter_car vehicle; a study runs two_dof vehicles only" in message
+
+
+def test_bounds_file_with_known_values_is_refused_at_load(tmp_path):
+    text = (CONFIGS / "case1_identify.toml").read_text()
+    known = tmp_path / "known.toml"
+    known.write_text(text.replace("unsprung_mass = [0.0, 10000.0]", "unsprung_mass = 4800.0"))
+    spec = BASE + f'\n[bounds]\nkind = "config"\npath = "{known}"\n'
+    message = _error(tmp_path, spec)
+    assert "[[scenarios]] #1 (case1) bounds" in message
+    assert "gives known values (M1_1)" in message
