@@ -545,11 +545,7 @@ class _Loader(Reader):
         if n_seeds > MAX_PLANNED_RUNS:
             raise self.error("n_seeds", f"must be at most {MAX_PLANNED_RUNS} (the limit of runs "
                              f"one spec plans), got {n_seeds}")
-        cost_form = top.get("cost_form", "eq30")
-        if cost_form not in _COST_FORMS:
-            raise self.error(
-                "cost_form", f"must be one of {', '.join(_COST_FORMS)}, got {show(cost_form)}"
-            )
+        cost_form = self.choice("cost_form", top.get("cost_form", "eq30"), _COST_FORMS)
         trace_points = self.integer("trace_points", top.get("trace_points", 100), 2)
         name = self._str("name", top.get("name", self.file.stem))
         description = top.get("description", "")

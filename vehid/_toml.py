@@ -324,10 +324,13 @@ class Reader:
         return value
 
     def choice(self, location: str, value: Any, choices: Iterable[str]) -> str:
-        """One of ``choices``."""
+        """One of ``choices`` (a misspelt string gets a "did you mean")."""
         allowed = list(choices)
         if value not in allowed:
-            raise self.error(location, f"must be one of {', '.join(allowed)}, got {value!r}")
+            hint = suggest(value, allowed) if isinstance(value, str) else ""
+            raise self.error(
+                location, f"must be one of {', '.join(allowed)}, got {show(value)}{hint}"
+            )
         return str(value)
 
     def pair(self, location: str, value: Any) -> tuple[float, float]:

@@ -371,13 +371,9 @@ def read_damping(reader: Reader, location: str, value: Any) -> BridgeDamping:
             f"got {type_name(value)} {show(value)}",
         )
     table = reader.check_keys(location, value, _DAMPING_KEYS)
-    kind = reader.get(table, location, "kind", _DAMPING_KEYS)
-    if kind not in DAMPING_KINDS:
-        raise reader.error(
-            f"{location} kind",
-            f"must be one of {', '.join(DAMPING_KINDS)}, got {kind!r}"
-            f"{suggest(kind, DAMPING_KINDS)}",
-        )
+    kind = reader.choice(
+        f"{location} kind", reader.get(table, location, "kind", _DAMPING_KEYS), DAMPING_KINDS
+    )
     ratios = reader.get(table, location, "ratios", _DAMPING_KEYS)
     freqs = reader.get(table, location, "frequencies", _DAMPING_KEYS)
     try:
@@ -416,11 +412,9 @@ class _Loader(Reader):
         )
         scenario = self._scenario(bridge, vehicles, motion_t, {**meas_t, **model_t}, damping)
         model = self._model_settings(model_t, meas_t)
-        units = self._get(meas_t, "[measurement]", "units")
-        if units not in UNITS:
-            raise self.error(
-                "[measurement] units", f"must be one of {', '.join(UNITS)}, got {units!r}"
-            )
+        units = self.choice(
+            "[measurement] units", self._get(meas_t, "[measurement]", "units"), UNITS
+        )
         filt, stage = self._filter(meas_t.get("filter"))
         return LoadedConfig(
             self.path,
@@ -455,18 +449,10 @@ class _Loader(Reader):
         if not isinstance(value, dict):
             raise self.error(loc, f"must be a table, got {type_name(value)} {show(value)}")
         self.check_keys(loc, value, _FILTER_KEYS)
-        kind = self._get(value, loc, "kind")
-        if kind not in FILTER_KINDS:
-            raise self.error(
-                f"{loc} kind", f"must be one of {', '.join(FILTER_KINDS)}, got {kind!r}"
-            )
+        self.choice(f"{loc} kind", self._get(value, loc, "kind"), FILTER_KINDS)
         kw = {k: self._get(value, loc, k) for k in _FILTER_KEYS}
         kw.pop("kind")
-        stage = kw.pop("stage")
-        if stage not in FILTER_STAGES:
-            raise self.error(
-                f"{loc} stage", f"must be one of {', '.join(FILTER_STAGES)}, got {stage!r}"
-            )
+        stage = self.choice(f"{loc} stage", kw.pop("stage"), FILTER_STAGES)
         try:
             return Butterworth(**kw), stage
         except ValueError as exc:
