@@ -692,3 +692,14 @@ def test_bridge_damping_must_be_a_table(tmp_path: Path) -> None:
     err = config_error(write(tmp_path, doc))
     assert err.location == "[bridge.damping]" and "must be a table" in err.problem
     assert "ratios = ..." in err.problem
+
+
+def test_config_error_pickles_with_its_key() -> None:
+    import pickle
+
+    err = ConfigError("c.toml", "[[vehicles]] #1 damping high", "must be finite", key="damping")
+    again = pickle.loads(pickle.dumps(err))
+    assert type(again) is ConfigError and str(again) == str(err)
+    assert (again.table, again.key, again.location) == (
+        "[[vehicles]] #1", "damping", "[[vehicles]] #1 damping high"
+    )
