@@ -538,3 +538,168 @@ def test_property_truncated_config(cut: int, length: int) -> None:
         path = Path(d) / "truncated.toml"
         path.write_text(broken, encoding="utf-8")
         _check_outcome(path, must_fail=False)
+
+
+# ---------------------------------------------------------- FieldError: the field as data
+def _field_error(build: Any) -> Any:
+    from vehid._validation import FieldError
+
+    with pytest.raises(FieldError) as info:
+        build()
+    assert isinstance(info.value, ValueError)
+    return info.value
+
+
+@pytest.mark.parametrize(
+    ("build", "field", "needle"),
+    [
+        (lambda: vehid.Bridge([36.0, -1.0], 3e10, 2400.0, 3.46, 3.854), "spans[1]",
+         "spans[1] must be > 0"),
+        (lambda: vehid.Bridge([36.0], 3e10, float("nan"), 3.46, 3.854), "density",
+         "density must be finite"),
+        (lambda: vehid.paper_case(1).scenario.replace(speed=-1.0), "speed", "speed must be > 0"),
+        (lambda: vehid.paper_case(1).scenario.replace(stations=(0.0,)), "stations[0]",
+         "must lie inside the bridge"),
+        (lambda: vehid.paper_case(1).scenario.replace(gamma=0.4), "gamma", "gamma must be >= 0.5"),
+        (lambda: vehid.paper_case(1).scenario.replace(damping=0.02), "damping",
+         "damping must be a vehid.BridgeDamping"),
+        (lambda: vehid.BridgeDamping.modal([0.01, 1.5]), "ratios[1]",
+         "damping ratios[1] must be in [0, 1)"),
+        (lambda: vehid.BridgeDamping.rayleigh(1.0, -2.0, 0.01, 0.02), "frequencies[1]",
+         "damping frequencies[1] must be > 0"),
+        (lambda: vehid.vehicle.HalfCar(axle_spacing=4.0, cg_from_front=5.0), "cg_from_front",
+         "cg_from_front must lie between the axles"),
+        (lambda: vehid.Vehicle(unsprung_mass=1.0, sprung_mass=1.0, damping=-1.0, stiffness=1.0),
+         "damping", "damping must be >= 0"),
+        (lambda: vehid.measurement.Butterworth(order=0), "order", "order must be >= 1"),
+        (lambda: vehid.record_model.ModelSettings(tolerance=2.0), "tolerance",
+         "tolerance must be in (0, 1)"),
+    ],
+)
+def test_core_errors_carry_the_field(build: Any, field: str, needle: str) -> None:
+    err = _field_error(build)
+    assert err.field == field and needle in str(err) and str(err) == err.message
+    assert err.root == field.split("[")[0]
+
+
+def test_field_error_pickles() -> None:
+    import pickle
+
+    from vehid._validation import FieldError
+
+    err = pickle.loads(pickle.dumps(FieldError("speed", "speed must be > 0, got -1.0")))
+    assert isinstance(err, FieldError) and err.field == "speed"
+    assert str(err) == "speed must be > 0, got -1.0"
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "value", "where"),
+    [
+        ("bridge", "E", -1.0, ("[bridge]", "E")),
+        ("bridge", "spans", [36.0, 0.0], ("[bridge]", "spans")),
+        ("measurement", "stations", [36.0], ("[measurement]", "stations")),
+        ("measurement", "n_steps", 1, ("[measurement]", "n_steps")),
+        ("motion", "speed", 0.0, ("[motion]", "speed")),
+        ("vehicles", "damping", [0.0, "1"], ("[[vehicles]] #1", "damping")),
+    ],
+)
+def test_config_errors_carry_the_key(
+    tmp_path: Path, table: str, key: str, value: Any, where: tuple[str, str]
+) -> None:
+    doc = identify_doc(1) if isinstance(value, list) and table == "vehicles" else forward_doc(2)
+    err = config_error(write(tmp_path, _edit(doc, table, key, value)))
+    assert (err.table, err.key) == where, str(err)
+
+
+def test_unknown_key_and_table_errors_carry_the_key(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["bridge"]["densty"] = 1.0
+    err = config_error(write(tmp_path, doc))
+    assert (err.table, err.key) == ("[bridge]", "densty")
+    doc = forward_doc()
+    doc["bridges"] = {"E": 1.0}
+    err = config_error(write(tmp_path, doc))
+    assert (err.location, err.key) == ("[bridges]", None)
+
+
+def test_n_modes_error_of_the_model_table_names_it(tmp_path: Path) -> None:
+    doc = forward_doc()
+    del doc["measurement"]["n_modes"]
+    doc["model"] = {"n_modes": 0}
+    err = config_error(write(tmp_path, doc))
+    assert (err.table, err.key) == ("[model]", "n_modes") and "n_modes must be >= 1" in str(err)
+
+
+# ---------------------------------------------------------------------- [bridge.damping]
+@pytest.mark.parametrize(
+    ("table", "api"),
+    [
+        ({"ratios": 0.02}, lambda: vehid.BridgeDamping.modal(0.02)),
+        ({"kind": "modal", "ratios": [0.01, 0.02, 0.03]},
+         lambda: vehid.BridgeDamping.modal([0.01, 0.02, 0.03])),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, 10.0]},
+         lambda: vehid.BridgeDamping.rayleigh(2.0, 10.0, 0.02, 0.03)),
+    ],
+)
+def test_bridge_damping_is_the_api_damping(tmp_path: Path, table: dict[str, Any], api: Any) -> None:
+    doc = forward_doc(2)
+    doc["bridge"]["damping"] = table
+    scenario = load_scenario(write(tmp_path, doc))
+    assert scenario.damping == api()
+    undamped = load_scenario(write(tmp_path, forward_doc(2), "u.toml"))
+    assert undamped.damping is None
+    _assert_same_scenario(scenario, undamped)  # the rest of the scenario is unchanged
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "needle"),
+    [
+        ({"ratios": 1.5}, "ratios", "damping ratios[0] must be in [0, 1)"),
+        ({"ratios": [0.01, -0.01, 0.02]}, "ratios", "damping ratios[1] must be >= 0"),
+        ({"ratios": [0.01, 0.02]}, "ratios", "one value or one per mode (3)"),
+        ({"ratios": "0.02"}, "ratios", "must be a number or an array of numbers, got a string"),
+        ({"ratios": []}, "ratios", "non-empty"),
+        ({}, "ratios", "missing required key"),
+        ({"ratio": 0.02}, "ratio", "unknown key (did you mean 'ratios'?)"),
+        ({"kind": "raleigh", "ratios": 0.02}, "kind", "(did you mean 'rayleigh'?)"),
+        ({"kind": 1, "ratios": 0.02}, "kind", "must be a string"),
+        ({"ratios": 0.02, "frequencies": [1.0, 2.0]}, "frequencies", "for kind 'rayleigh' only"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, 2.0]},
+         "frequencies", "must be distinct"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, -1.0]},
+         "frequencies", "damping frequencies[1] must be > 0"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03, 0.04], "frequencies": [2.0, 10.0]},
+         "ratios", "two ratios and two frequencies"),
+        ({"kind": "rayleigh", "ratios": [0.02, 0.03]}, "frequencies",
+         "two ratios and two frequencies"),
+        ({"kind": "rayleigh", "ratios": [0.3, 0.01], "frequencies": [1.0, 10.0]}, "ratios",
+         "both must be >= 0"),
+    ],
+)
+def test_bridge_damping_errors_name_the_key(
+    tmp_path: Path, table: dict[str, Any], key: str, needle: str
+) -> None:
+    doc = forward_doc()
+    doc["bridge"]["damping"] = table
+    err = config_error(write(tmp_path, doc))
+    assert (err.table, err.key) == ("[bridge.damping]", key), str(err)
+    assert err.location == f"[bridge.damping] {key}" and needle in err.problem, str(err)
+
+
+def test_bridge_damping_must_be_a_table(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["bridge"]["damping"] = 0.02
+    err = config_error(write(tmp_path, doc))
+    assert err.location == "[bridge.damping]" and "must be a table" in err.problem
+    assert "ratios = ..." in err.problem
+
+
+def test_config_error_pickles_with_its_key() -> None:
+    import pickle
+
+    err = ConfigError("c.toml", "[[vehicles]] #1 damping high", "must be finite", key="damping")
+    again = pickle.loads(pickle.dumps(err))
+    assert type(again) is ConfigError and str(again) == str(err)
+    assert (again.table, again.key, again.location) == (
+        "[[vehicles]] #1", "damping", "[[vehicles]] #1 damping high"
+    )

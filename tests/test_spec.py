@@ -238,3 +238,119 @@ def test_listed_labels_match_the_labels_the_loader_builds():
         assert scenarios == [s.label for s in spec.scenarios], spec_path.name
         assert strategies == [s.label for s in spec.strategies], spec_path.name
     assert listed_labels("not = [toml") == ([], [])
+
+
+@pytest.mark.parametrize(
+    ("edit", "table", "key"),
+    [
+        (("n_seeds = 2", "n_sedes = 2"), "", "n_sedes"),
+        (("n_seeds = 2", "n_seeds = 0"), "", "n_seeds"),
+        (("n_starts = 2", "n_strats = 2"), "[[strategies]] #1 options", "n_strats"),
+        (("case = 1", "case = 1\noverrides = { n_step = 10 }"),
+         "[[scenarios]] #1 (case1) overrides", "n_step"),
+        # a Scenario FieldError of an overridden field is put on its key
+        (("case = 1", "case = 1\noverrides = { gamma = 0.1 }"),
+         "[[scenarios]] #1 (case1) overrides", "gamma"),
+        (("case = 1", "case = 1\noverrides = { speed = -3.0 }"),
+         "[[scenarios]] #1 (case1) overrides", "speed"),
+    ],
+)
+def test_spec_errors_carry_the_key(tmp_path, edit, table, key):
+    old, new = edit
+    with pytest.raises(SpecError) as info:
+        load_spec(_write(tmp_path, BASE.replace(old, new, 1)))
+    err = info.value
+    assert (err.table, err.key) == (table, key), str(err)
+    assert err.location == f"{table} {key}".strip()
+
+
+def test_spec_with_byte_order_mark_loads(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + BASE.encode())
+    assert load_spec(path).root_seed == 1
+    path.write_bytes(b"\xff\xfe" + BASE.encode())
+    with pytest.raises(SpecError, match="not UTF-8 text"):
+        load_spec(path)
+
+
+# ---------------------------------------------------------------------- bridge damping
+def _damped_config(tmp_path, damping_lines):
+    text = (CONFIGS / "case1.toml").read_text()
+    path = tmp_path / "damped.toml"
+    path.write_text(text + "\n[bridge.damping]\n" + damping_lines + "\n")
+    return path
+
+
+def test_damped_config_scenario_is_damped_in_every_run(tmp_path):
+    import json
+
+    cfg = _damped_config(tmp_path, "ratios = 0.02")
+    spec = load_spec(_write(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"'), "d.toml"))
+    sc = spec.scenarios[0]
+    assert sc.scenario.damping == vehid.BridgeDamping.modal(0.02)
+    runs = plan_runs(spec)
+    again = scenario_from_dict(json.loads(runs[0]["scenario_json"]))  # what a worker builds
+    assert again.damping == vehid.BridgeDamping.modal(0.02)
+    undamped = plan_runs(load_spec(_write(tmp_path, BASE, "u.toml")))
+    assert {r["run_key"] for r in runs}.isdisjoint(r["run_key"] for r in undamped)
+
+
+def test_damping_override_is_a_scenario_condition(tmp_path):
+    text = BASE.replace(
+        "case = 1",
+        'case = 1\n[[scenarios]]\ncase = 1\nlabel = "damped"\n'
+        'overrides = { damping = { kind = "rayleigh", ratios = [0.02, 0.03], '
+        "frequencies = [2.0, 10.0] } }",
+    )
+    spec = load_spec(_write(tmp_path, text))
+    plain, damped = spec.scenarios
+    assert plain.scenario.damping is None
+    assert damped.scenario.damping == vehid.BridgeDamping.rayleigh(2.0, 10.0, 0.02, 0.03)
+    d = scenario_to_dict(damped.scenario)
+    assert d["damping"] == {"kind": "rayleigh", "ratios": [0.02, 0.03], "frequencies": [2.0, 10.0]}
+    assert scenario_from_dict(d).damping == damped.scenario.damping
+    assert "damping" not in scenario_to_dict(plain.scenario)  # run keys of undamped specs kept
+
+
+@pytest.mark.parametrize(
+    ("override", "location", "needle"),
+    [
+        ("{ ratios = 1.5 }", "overrides damping ratios", "damping ratios[0] must be in [0, 1)"),
+        ("{ ratio = 0.02 }", "overrides damping ratio", "did you mean 'ratios'?"),
+        ("0.02", "overrides damping", "must be a table"),
+        ("{ ratios = [0.01, 0.02] }", "overrides damping", "one value or one per mode"),
+    ],
+)
+def test_damping_override_errors_name_the_key(tmp_path, override, location, needle):
+    text = BASE.replace("case = 1", f"case = 1\noverrides = {{ damping = {override} }}")
+    with pytest.raises(SpecError) as info:
+        load_spec(_write(tmp_path, text))
+    err = info.value
+    assert err.location == f"[[scenarios]] #1 (case1) {location}", str(err)
+    assert needle in err.problem, str(err)
+
+
+def test_config_with_other_vehicle_models_is_refused_at_load(tmp_path):
+    text = (CONFIGS / "case1.toml").read_text()
+    assert "[[vehicles]]" in text and "model =" not in text
+    start = text.index("[[vehicles]]")
+    end = text.index("[", start + len("[[vehicles]]"))
+    quarter = (
+        '[[vehicles]]\nmodel = "quarter_car"\nunsprung_mass = 400.0\nsprung_mass = 1500.0\n'
+        "damping = 3000.0\nstiffness = 6.0e4\ntyre_stiffness = 4.0e5\ntyre_damping = 0.0\n\n"
+    )
+    cfg = tmp_path / "quarter.toml"
+    cfg.write_text(text[:start] + quarter + text[end:])
+    message = _error(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"'))
+    assert "[[scenarios]] #1 config" in message
+    assert "vehicle 1 is a quarter_car vehicle; a study runs two_dof vehicles only" in message
+
+
+def test_bounds_file_with_known_values_is_refused_at_load(tmp_path):
+    text = (CONFIGS / "case1_identify.toml").read_text()
+    known = tmp_path / "known.toml"
+    known.write_text(text.replace("unsprung_mass = [0.0, 10000.0]", "unsprung_mass = 4800.0"))
+    spec = BASE + f'\n[bounds]\nkind = "config"\npath = "{known}"\n'
+    message = _error(tmp_path, spec)
+    assert "[[scenarios]] #1 (case1) bounds" in message
+    assert "gives known values (M1_1)" in message
