@@ -703,3 +703,63 @@ def test_config_error_pickles_with_its_key() -> None:
     assert (again.table, again.key, again.location) == (
         "[[vehicles]] #1", "damping", "[[vehicles]] #1 damping high"
     )
+
+
+# ---------------------------------------------------------------------- [road]
+def test_road_table_is_the_api_road(tmp_path: Path) -> None:
+    doc = forward_doc()
+    doc["road"] = {"class": "C", "seed": 3, "approach": 25.0, "band": [0.02, 2.0]}
+    cfg = load_config(write(tmp_path, doc))
+    smooth = load_config(write(tmp_path, forward_doc(), "smooth.toml"))
+    api = vehid.RoadSettings(road_class="C", seed=3, approach=25.0, band=(0.02, 2.0))
+    assert cfg.road == api and smooth.road is None and smooth.scenario.road is None
+    expected = api.apply(smooth.scenario)
+    assert cfg.scenario.approach == 25.0 and cfg.scenario.road is not None
+    assert expected.road is not None
+    np.testing.assert_array_equal(cfg.scenario.road.elevation, expected.road.elevation)
+    # G_d(n0) as a number is the class's value
+    doc["road"]["class"] = 256e-6
+    by_number = load_config(write(tmp_path, doc, "number.toml")).scenario.road
+    assert by_number is not None
+    np.testing.assert_array_equal(by_number.elevation, expected.road.elevation)
+
+
+def test_road_csv_is_relative_to_the_config(tmp_path: Path) -> None:
+    from vehid.road import write_profile_csv
+
+    (tmp_path / "roads").mkdir()
+    x = np.arange(-80.0, 200.0, 0.1)
+    write_profile_csv(tmp_path / "roads" / "r.csv", vehid.RoadProfile(x, 0.002 * np.cos(x)))
+    doc = forward_doc()
+    doc["road"] = {"csv": "roads/r.csv", "contact_length": 0.0}
+    road = load_config(write(tmp_path, doc)).scenario.road
+    assert road is not None
+    np.testing.assert_allclose(road.elevation, 0.002 * np.cos(x))
+    doc["road"]["approach"] = 500.0  # beyond the profile's start
+    err = config_error(write(tmp_path, doc, "far.toml"))
+    assert err.location == "[road] csv" and "road must cover" in str(err), str(err)
+
+
+@pytest.mark.parametrize(
+    ("table", "location", "needle"),
+    [
+        ({}, "[road] class", "exactly one of road_class"),
+        ({"class": "Z"}, "[road] class", "road_class"),
+        ({"class": ["C"]}, "[road] class", "an ISO 8608 class"),
+        ({"class": "C", "csv": "a.csv"}, "[road] class", "exactly one"),
+        ({"class": "C", "seed": -1}, "[road] seed", "seed"),
+        ({"class": "C", "seed": 1.5}, "[road] seed", "integer"),
+        ({"class": "C", "approach": -1.0}, "[road] approach", ">= 0"),
+        ({"class": "C", "band": [2.0, 1.0]}, "[road] band", ""),
+        ({"class": "C", "method": "fft"}, "[road] method", "did you mean 'ifft'"),
+        ({"class": "C", "contact_length": -0.2}, "[road] contact_length", ">= 0"),
+        ({"class": "C", "clas": "C"}, "[road] clas", "did you mean 'class'"),
+        ({"csv": "missing.csv"}, "[road] csv", "missing.csv"),
+    ],
+)
+def test_road_errors_name_the_key(tmp_path: Path, table: dict[str, Any], location: str,
+                                  needle: str) -> None:
+    doc = forward_doc()
+    doc["road"] = table
+    err = config_error(write(tmp_path, doc))
+    assert err.location == location and needle in str(err), str(err)

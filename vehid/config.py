@@ -41,6 +41,13 @@ A configuration file describes one crossing::
     zero_phase = true            # false = causal
     stage = "continuous"         # or "sampled": applied to the record at its own rate
 
+    [road]                       # optional: a rough road (default the smooth road)
+    class = "C"                  # ISO 8608 class A-H (geometric mean), or G_d(n0) in m³; or
+    # csv = "road.csv"           # a measured profile (x, elevation), relative to this file
+    seed = 0                     # optional: seed of the generated profile's phases
+    approach = 40.0              # optional: m driven on the road before the grid starts
+    contact_length = 0.2         # optional: tyre smoothing (moving average), m; 0 for none
+    # dx = 0.05, band = [0.011, 2.83], waviness = 2.0, method = "spectral": generation
     [model]                      # optional: the identification model's own discretisation
     n_modes = 32
     steps_per_sample = 8         # or dt = 0.0005, or n_steps = 12800, or auto = true
@@ -100,6 +107,8 @@ from .limits import MAX_N_MODES, MAX_N_STEPS
 from .measurement import FILTER_STAGES, UNITS, Butterworth, MeasurementChain, Sampling
 from .parameters import ConvoyLayout, ParameterSpace
 from .record_model import ModelSettings, RecordModel
+from .road import DEFAULT_BAND, DEFAULT_DX
+from .road_settings import DEFAULT_CONTACT_LENGTH, DEFAULT_ROAD_APPROACH, RoadSettings
 from .scenario import Scenario
 from .vehicle import TWO_DOF, VEHICLE_MODELS, ParameterSpec, Vehicle, VehicleModel
 
@@ -170,15 +179,28 @@ _MODEL_KEYS: dict[str, tuple[str, Any]] = {
     "tolerance": ("number", 0.002),
     "extrapolate": ("bool", False),
 }
+#: Keys of ``[road]`` (:class:`~vehid.road_settings.RoadSettings`; ``class`` is its road_class).
+_ROAD_KEYS: dict[str, tuple[str, Any]] = {
+    "class": ("value", None),
+    "csv": ("string", None),
+    "seed": ("int", 0),
+    "approach": ("number", DEFAULT_ROAD_APPROACH),
+    "contact_length": ("number", DEFAULT_CONTACT_LENGTH),
+    "dx": ("number", DEFAULT_DX),
+    "band": ("pair", DEFAULT_BAND),
+    "waviness": ("number", 2.0),
+    "method": ("string", "spectral"),
+}
 _TABLES: dict[str, dict[str, tuple[str, Any]]] = {
     "bridge": _BRIDGE_KEYS,
     "vehicles": _VEHICLE_KEYS,
     "motion": _MOTION_KEYS,
     "measurement": _MEASUREMENT_KEYS,
     "model": _MODEL_KEYS,
+    "road": _ROAD_KEYS,
 }
 #: Tables a config may leave out.
-_OPTIONAL_TABLES = ("model",)
+_OPTIONAL_TABLES = ("model", "road")
 #: The schema of each table location that :meth:`_Loader._get` reads.
 _SCHEMAS: dict[str, dict[str, tuple[str, Any]]] = {
     "[bridge]": _BRIDGE_KEYS,
@@ -186,6 +208,7 @@ _SCHEMAS: dict[str, dict[str, tuple[str, Any]]] = {
     "[measurement]": _MEASUREMENT_KEYS,
     "[model]": _MODEL_KEYS,
     "[measurement.filter]": _FILTER_KEYS,
+    "[road]": _ROAD_KEYS,
 }
 #: Filter kinds of ``[measurement.filter]``.
 FILTER_KINDS = ("butterworth",)
@@ -236,6 +259,8 @@ class LoadedConfig:
         Search bounds of the identified parameters (x order: θ order, the known values left
         out; the layout holds the models and known values) of an identification
         configuration; None for a forward configuration.
+    road : RoadSettings or None
+        The ``[road]`` table; the scenario already carries its profile (None: smooth road).
     """
 
     path: str
@@ -246,6 +271,7 @@ class LoadedConfig:
     filter: Butterworth | None = None
     filter_stage: str = "continuous"
     model: ModelSettings = field(default_factory=ModelSettings)
+    road: RoadSettings | None = None
 
     @property
     def is_identification(self) -> bool:
@@ -411,6 +437,9 @@ class _Loader(Reader):
             else None
         )
         scenario = self._scenario(bridge, vehicles, motion_t, {**meas_t, **model_t}, damping)
+        road = self._road(self._table("road")) if "road" in self.data else None
+        if road is not None:
+            scenario = self._on_road(road, scenario)
         model = self._model_settings(model_t, meas_t)
         units = self.choice(
             "[measurement] units", self._get(meas_t, "[measurement]", "units"), UNITS
@@ -425,7 +454,35 @@ class _Loader(Reader):
             filter=filt,
             filter_stage=stage,
             model=model,
+            road=road,
         )
+
+    def _road(self, table: dict[str, Any]) -> RoadSettings:
+        loc = "[road]"
+        kw = {key: self._get(table, loc, key) for key in _ROAD_KEYS}
+        road_class = kw.pop("class")
+        if road_class is not None and not (isinstance(road_class, str) or is_number(road_class)):
+            raise self.error(
+                f"{loc} class",
+                "must be an ISO 8608 class (a string A-H) or G_d(n0) in m³ (a number), got "
+                f"{type_name(road_class)} {show(road_class)}",
+            )
+        if kw["csv"] is not None:  # relative to the config file
+            kw["csv"] = os.fspath(Path(self.path).parent / kw["csv"])
+        self.choice(f"{loc} method", kw["method"], ("spectral", "ifft"))
+        try:
+            return RoadSettings(road_class=road_class, **kw)
+        except ValueError as exc:
+            raise self.attribute(exc, loc, _ROAD_KEYS, {"road_class": "class"}) from exc
+
+    def _on_road(self, road: RoadSettings, scenario: Scenario) -> Scenario:
+        try:
+            return road.apply(scenario)
+        except OSError as exc:
+            raise self.error("[road] csv", f"cannot read the profile: {exc}") from exc
+        except ValueError as exc:
+            where = "[road] csv" if road.csv is not None else "[road] approach"
+            raise self.error(where, str(exc)) from exc
 
     def _model_settings(
         self, model_t: dict[str, Any], meas_t: dict[str, Any]

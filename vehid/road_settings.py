@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_int, check_number, show
+from ._validation import FieldError, check_int, check_number, show
 from .road import (
     DEFAULT_BAND,
     DEFAULT_DX,
@@ -84,18 +84,22 @@ class RoadSettings:
 
     def __post_init__(self) -> None:
         if (self.road_class is None) == (self.csv is None):
-            raise ValueError(
+            raise FieldError(
+                "road_class",
                 "road needs exactly one of road_class (an ISO 8608 class A-H or G_d(n0) in m³) "
                 f"and csv (a measured profile), got road_class={show(self.road_class)}, "
                 f"csv={show(self.csv)}"
             )
         if self.road_class is not None:
-            class_gd_n0(self.road_class)  # validates
+            try:
+                class_gd_n0(self.road_class)
+            except ValueError as exc:
+                raise FieldError("road_class", str(exc)) from None
             if not isinstance(self.road_class, str):
                 object.__setattr__(self, "road_class", float(self.road_class))
         if self.csv is not None:
             if not isinstance(self.csv, (str, os.PathLike)):
-                raise ValueError(f"csv must be a file path, got {show(self.csv)}")
+                raise FieldError("csv", f"csv must be a file path, got {show(self.csv)}")
             object.__setattr__(self, "csv", os.fspath(self.csv))
         object.__setattr__(self, "seed", check_int("seed", self.seed, minimum=0))
         object.__setattr__(
@@ -105,16 +109,17 @@ class RoadSettings:
         try:
             lo, hi = (float(v) for v in self.band)
         except (TypeError, ValueError):
-            raise ValueError(
-                f"band must be two numbers (n_min, n_max) in cycle/m, got {show(self.band)}"
+            raise FieldError(
+                "band", f"band must be two numbers (n_min, n_max) in cycle/m, got {show(self.band)}"
             ) from None
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
-            raise ValueError(f"band must satisfy 0 < n_min < n_max, got ({lo:g}, {hi:g})")
+            raise FieldError("band", f"band must satisfy 0 < n_min < n_max, got ({lo:g}, {hi:g})")
         object.__setattr__(self, "band", (lo, hi))
         object.__setattr__(self, "waviness", check_number("waviness", self.waviness,
                                                           positive=True))
         if self.method not in ("spectral", "ifft"):
-            raise ValueError(f"method must be 'spectral' or 'ifft', got {show(self.method)}")
+            raise FieldError("method",
+                             f"method must be 'spectral' or 'ifft', got {show(self.method)}")
         object.__setattr__(self, "contact_length", check_number(
             "contact_length", self.contact_length, nonnegative=True))
 
