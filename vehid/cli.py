@@ -405,6 +405,36 @@ def _crlb_args(p: argparse.ArgumentParser) -> None:
                    help="noise level of eq. 27 as a fraction, 0.05 = 5 %%")
     p.add_argument("--no-correlation", action="store_true",
                    help="omit the correlation matrix")
+    p.add_argument("--known", action="append", default=[], metavar="NAME=VALUE[,...]",
+                   help="a parameter known exactly, by full name (M1_1, k_2, kt_1; SI units), "
+                        "repeatable or comma-separated; the bound is that of the others")
+
+
+def _known(items: Sequence[str]) -> dict[str, float]:
+    """``--known NAME=VALUE[,NAME=VALUE...]`` (repeatable) as a dict of full names to values.
+
+    Raises
+    ------
+    ValueError
+        One line naming the bad item: no ``=``, an empty name, a value that is not a finite
+        number, or a name given twice.
+    """
+    out: dict[str, float] = {}
+    for item in items:
+        for part in item.split(","):
+            name, sep, text = (x.strip() for x in part.partition("="))
+            if not sep or not name:
+                raise ValueError(f"--known must be NAME=VALUE (e.g. M1_1=4800), got {part!r}")
+            try:
+                value = float(text)
+            except ValueError:
+                value = math.nan
+            if not math.isfinite(value):
+                raise ValueError(f"--known {name}: expected a finite number, got {text!r}")
+            if name in out:
+                raise ValueError(f"--known {name} given twice")
+            out[name] = value
+    return out
 
 
 def _crlb_run(args: argparse.Namespace) -> int:
@@ -413,8 +443,10 @@ def _crlb_run(args: argparse.Namespace) -> int:
 
     if args.noise <= 0.0:
         raise ValueError(f"--noise must be > 0 for a Cramer-Rao bound, got {args.noise:g}")
+    known = _known(args.known)  # before the config is read and simulated
     scenario = load_scenario(args.config)
-    print(crlb_report(scenario, args.noise, correlation=not args.no_correlation))
+    print(crlb_report(scenario, args.noise, correlation=not args.no_correlation,
+                      known=known or None))
     return 0
 
 

@@ -38,6 +38,7 @@ between ``h = 1e-4`` and ``h = 1e-5``. ``richardson=True`` also evaluates ``±2h
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -64,6 +65,7 @@ __all__ = [
     "crlb_from_fisher",
     "crlb_report",
     "fisher_information",
+    "known_layout",
     "sensitivities",
 ]
 
@@ -102,8 +104,12 @@ def _scenario_of(model: Scenario | RecordModel) -> Scenario:
     return model.simulation if isinstance(model, RecordModel) else model
 
 
-def _resolve_theta(model: Scenario | RecordModel, theta: Any) -> Array:
-    """Full theta as a positive vector of shape (P,); the scenario's truth when None."""
+def _resolve_theta(
+    model: Scenario | RecordModel, theta: Any, layout: ConvoyLayout | None = None
+) -> Array:
+    """Full theta of shape (P,), > 0 where it is differentiated; the scenario's truth when
+    None. With a ``layout``, its known values replace those of theta and only its free
+    parameters must be > 0."""
     scenario = _scenario_of(model)
     p = scenario.n_params
     what = (
@@ -125,13 +131,62 @@ def _resolve_theta(model: Scenario | RecordModel, theta: Any) -> Array:
                 f"theta must have shape ({p},) ({what} for "
                 f"{scenario.n_vehicles} vehicle(s)), got {arr.shape}"
             )
-    if np.any(arr <= 0.0):
-        i = int(np.flatnonzero(arr <= 0.0)[0])
+    arr = np.array(arr, dtype=np.float64)
+    free = np.ones(p, dtype=bool)
+    if layout is not None:
+        free = np.asarray(layout.free, dtype=bool)
+        arr[~free] = layout.fixed[~free]
+    if np.any(free & (arr <= 0.0)):
+        i = int(np.flatnonzero(free & (arr <= 0.0))[0])
         raise ValueError(
             f"theta[{i}] ({ConvoyLayout.all_names_of(scenario.models)[i]}) must be > 0 for "
             f"log-parameter sensitivities (make a zero parameter known), got {float(arr[i])!r}"
         )
-    return np.array(arr, dtype=np.float64)
+    return arr
+
+
+def known_layout(scenario: Scenario | RecordModel, known: Any) -> ConvoyLayout | None:
+    """The convoy layout with the parameters of ``known`` fixed (None when nothing is known).
+
+    Parameters
+    ----------
+    scenario : Scenario or RecordModel
+        The crossing; its vehicle models give the parameter names.
+    known : mapping of str to float, or None
+        Full parameter names (``"M1_1"``, ``"kt_2"``; see
+        :meth:`vehid.ConvoyLayout.all_names_of`) to known values, SI units.
+
+    Raises
+    ------
+    ValueError
+        For a name that is not a parameter of the convoy (listing the names), a value that is
+        not a finite number (>= 0, > 0 for masses, inertias and forces) or every parameter
+        known.
+    """
+    if known is None:
+        return None
+    if not isinstance(known, Mapping):
+        raise ValueError(f"known must be a mapping of parameter names to values, got {show(known)}")
+    sc = _scenario_of(_check_model(scenario))
+    names = ConvoyLayout.all_names_of(sc.models)
+    for name in known:
+        if name not in names:
+            raise ValueError(
+                f"known parameter {show(name)} is not a parameter of the convoy; expected one of "
+                f"{', '.join(names)}"
+            )
+    if not known:
+        return None
+    fixed = np.full(len(names), np.nan)
+    for i, name in enumerate(names):
+        if name in known:
+            fixed[i] = check_number(f"known {name}", known[name])
+    free = np.isnan(fixed)
+    if not free.any():
+        raise ValueError(
+            f"every parameter ({', '.join(names)}) is known: at least one must be free for a bound"
+        )
+    return ConvoyLayout(sc.models, free, fixed)
 
 
 def _check_step(step: Any) -> float:
@@ -186,28 +241,42 @@ def _fisher(flat: Array, s: float) -> Array:
 
 # ---------------------------------------------------------------------------------- sensitivities
 def _station_records(
-    scenario: Scenario | RecordModel, theta: Array, step: float, richardson: bool
+    scenario: Scenario | RecordModel,
+    theta: Array,
+    step: float,
+    richardson: bool,
+    free: NDArray[np.bool_] | None = None,
 ) -> tuple[Array, Array]:
     """Noise-free record and per-station sensitivities from one batched simulation.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (P,)
+        Full parameter vector; > 0 where it is differentiated.
+    free : ndarray of bool, shape (P,), optional
+        Differentiate only these columns (default all); the others stay at their values.
 
     Returns
     -------
     record : ndarray, shape (Q, K+1)
         Station accelerations at ``theta``, m/s².
     sens : ndarray, shape (Q, K+1, p)
-        ``∂a / ∂ ln θ_j``, m/s² per unit log-parameter.
+        ``∂a / ∂ ln θ_j`` for the p differentiated columns, m/s² per unit log-parameter.
     """
-    p = theta.size
-    z = np.log(theta)
+    cols = np.arange(theta.size) if free is None else np.flatnonzero(free)
+    p = cols.size
+    z = np.log(theta[cols])
     eye = np.eye(p)
     shifts = [step * eye, -step * eye]
     if richardson:
         shifts += [2.0 * step * eye, -2.0 * step * eye]
-    rows = np.vstack([z[None, :], *(z[None, :] + s for s in shifts)])
+    zrows = np.vstack([z[None, :], *(z[None, :] + s for s in shifts)])
+    rows = np.repeat(theta[None, :], zrows.shape[0], axis=0)
+    rows[:, cols] = np.exp(zrows)
     if isinstance(scenario, RecordModel):
-        out = scenario.predict_batch(np.exp(rows))
+        out = scenario.predict_batch(rows)
     else:
-        out = simulate_batch(scenario, np.exp(rows))
+        out = simulate_batch(scenario, rows)
     record = out[0]
     d1 = (out[1 : 1 + p] - out[1 + p : 1 + 2 * p]) / (2.0 * step)
     if richardson:
@@ -515,6 +584,7 @@ def crlb(
     *,
     step: float = DEFAULT_STEP,
     richardson: bool = False,
+    known: Mapping[str, float] | None = None,
 ) -> CRLBResult:
     """Cramér–Rao lower bound of the vehicle parameters for one configuration.
 
@@ -529,12 +599,18 @@ def crlb(
         Exactly one: eq. (27) noise level (fraction) or absolute noise std (m/s²).
     step, richardson
         See :func:`sensitivities`.
+    known : mapping of str to float, optional
+        Parameters known exactly, by full name (``{"M1_1": 4800.0}``), SI units. Their values
+        replace those of ``theta``, and the bound is that of the other (free) parameters:
+        ``inv(F_ff)`` of the free block of F, not the free block of ``inv(F)`` (knowing a
+        parameter can only tighten the others' bounds).
 
     Returns
     -------
     CRLBResult
         Bounds in absolute and relative terms, correlations, conditioning and the weakest
-        parameter combination. ``relative_std = sqrt(diag(F⁻¹))`` with F in log-parameters.
+        parameter combination, of the free parameters. ``relative_std = sqrt(diag(F⁻¹))``
+        with F in log-parameters.
 
     Examples
     --------
@@ -544,19 +620,24 @@ def crlb(
     """
     scenario = _check_model(scenario)
     level, sig = _check_noise(noise_level, sigma)
-    th = _resolve_theta(scenario, theta)
-    record, sens = _station_records(scenario, th, _check_step(step), bool(richardson))
+    layout = known_layout(scenario, known)
+    th = _resolve_theta(scenario, theta, layout)
+    free = None if layout is None else np.asarray(layout.free, dtype=bool)
+    record, sens = _station_records(scenario, th, _check_step(step), bool(richardson), free)
     s = _sigma_of(record, level, sig)
-    flat = sens.reshape(-1, th.size)
+    flat = sens.reshape(record.size, -1)
     sc = _scenario_of(scenario)
+    names = ConvoyLayout.all_names_of(sc.models)
+    if free is not None:
+        names = [n for n, f in zip(names, free, strict=True) if f]
     return crlb_from_fisher(
         _fisher(flat, s),
-        th,
+        th if free is None else th[free],
         s,
         noise_level=level,
         stations=sc.stations,
         n_data=flat.shape[0],
-        names=None if sc.all_two_dof else ConvoyLayout.all_names_of(sc.models),
+        names=None if sc.all_two_dof and free is None else names,
     )
 
 
@@ -568,6 +649,7 @@ def crlb_report(
     theta: Any = None,
     step: float = DEFAULT_STEP,
     correlation: bool = True,
+    known: Mapping[str, float] | None = None,
 ) -> str:
     """The text the ``vehid crlb`` command prints for one configuration.
 
@@ -585,16 +667,20 @@ def crlb_report(
         Central-difference step in log-parameters.
     correlation : bool
         Include the correlation matrix.
+    known : mapping of str to float, optional
+        Parameters known exactly (see :func:`crlb`); the report names them.
 
     Returns
     -------
     str
         Multi-line report without a trailing newline.
     """
-    res = crlb(scenario, theta, noise_level, sigma, step=step)
+    res = crlb(scenario, theta, noise_level, sigma, step=step, known=known)
     head = (
         f"{scenario.n_vehicles} vehicle(s), speed {scenario.speed:g} m/s, "
         f"{scenario.n_stations} station(s), {scenario.n_steps} steps, {scenario.n_modes} modes, "
         f"{res.n_data} data"
     )
+    if known:
+        head += "; known: " + ", ".join(f"{n} = {float(v):g}" for n, v in known.items())
     return head + "\n" + res.to_text(correlation=correlation)
