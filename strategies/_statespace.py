@@ -14,12 +14,15 @@ for the augmented state
 
     s = (\eta,\ \dot\eta,\ \ddot\eta,\ z,\ \dot z,\ \ddot z,\ \log\theta)
 
-of length ``3 n + 3 D + P`` (``n`` Ritz modal coordinates of the bare beam, ``D`` internal
-vehicle DOFs — the sprung masses y2 for two_dof —, ``P`` parameters of the convoy, for two_dof
-``theta = (M1, M2, c, k)`` per vehicle). Step ``k`` advances the Newmark state from
-:math:`t_{k-1}` to :math:`t_k` with step :math:`h_k` and the matrices of :math:`t_k`; the
-vehicle parameters are read from the state and carried over unchanged (the filters add their
-random walk). Step 0 has :math:`h_0 = 0`: from the rest state (all zeros, vehicles before the
+of length ``3 n + 3 D + p`` (``n`` Ritz modal coordinates of the bare beam, ``D`` internal
+vehicle DOFs — the sprung masses y2 for two_dof —, ``p`` identified parameters of the convoy,
+for two_dof ``theta = (M1, M2, c, k)`` per vehicle). With a :class:`vehid.ConvoyLayout` that
+makes some parameters known, only the free ones are in the state (``p < P``) and the known
+values are filled in at every step (:meth:`vehid.ConvoyLayout.expand`).
+Step ``k`` advances the Newmark state from :math:`t_{k-1}` to :math:`t_k` with step
+:math:`h_k` and the matrices of :math:`t_k`; the vehicle parameters are read from the state and
+carried over unchanged (the filters add their random walk). Step 0 has :math:`h_0 = 0`: from
+the rest state (all zeros, vehicles before the
 bridge) it solves the equations of motion at :math:`t_0` for the initial accelerations, exactly
 as the kernel does. The measurement is linear in the state: station accelerations
 :math:`z_k = \Phi_{st}\,\ddot\eta_k` (eq. 26).
@@ -48,6 +51,7 @@ from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int
 from vehid.kernel import step_states, vehicle_coefficients
+from vehid.parameters import ConvoyLayout
 from vehid.scenario import Scenario
 from vehid.solver import RESPONSE_BOUND_FACTOR, Geometry
 from vehid.vehicle import TWO_DOF, VehicleModel
@@ -70,8 +74,9 @@ class CoupledStateSpace:
         N two_dof vehicles).
     models : tuple of VehicleModel, optional
         The convoy's models (default N two_dof).
-    dt : float, optional
-        Time step of the grid, s (default from the geometry).
+    layout : vehid.ConvoyLayout, optional
+        Which of the convoy's parameters are in the state (free) and the values of the known
+        ones; its models must be ``models``. Default: every parameter free.
 
     Attributes
     ----------
@@ -80,7 +85,8 @@ class CoupledStateSpace:
     n_dynamic : int
         Length of the Newmark part of the state, ``3 n + 3 D``.
     n_params : int
-        ``P`` log vehicle parameters (``4 N`` for two_dof).
+        ``p`` log vehicle parameters in the state: the layout's free ones (``4 N`` for two_dof
+        with every parameter free).
     n_state : int
         ``n_dynamic + n_params``.
     n_times : int
@@ -92,6 +98,7 @@ class CoupledStateSpace:
     geometry: Geometry
     n_vehicles: int
     models: tuple[VehicleModel, ...] | None = None
+    layout: ConvoyLayout | None = None
     H: Array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -110,6 +117,20 @@ class CoupledStateSpace:
                 f"{what} must match the geometry ({self.geometry.on.shape[1]}), got {n_axles}"
             )
         object.__setattr__(self, "models", models)
+        if self.layout is None:
+            object.__setattr__(self, "layout", ConvoyLayout(models))
+        elif not isinstance(self.layout, ConvoyLayout):
+            raise ValueError(
+                f"layout must be a vehid.ConvoyLayout, got {type(self.layout).__name__}"
+            )
+        elif self.layout.models != models:
+            raise ValueError(
+                "layout's models ("
+                + ", ".join(m.describe() for m in self.layout.models)
+                + ") differ from the convoy's ("
+                + ", ".join(m.describe() for m in models)
+                + ")"
+            )
         g = self.geometry
         H = np.zeros((g.station_phi.shape[0], self.n_state))
         H[:, self._slice("ddeta")] = g.station_phi
@@ -118,11 +139,14 @@ class CoupledStateSpace:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> CoupledStateSpace:
-        """Build from ``scenario.geometry``."""
+    def from_scenario(
+        cls, scenario: Scenario, layout: ConvoyLayout | None = None
+    ) -> CoupledStateSpace:
+        """Build from ``scenario.geometry``; ``layout`` says which parameters are in the state
+        (default all)."""
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
-        return cls(scenario.geometry, scenario.n_vehicles, scenario.models)
+        return cls(scenario.geometry, scenario.n_vehicles, scenario.models, layout)
 
     # ------------------------------------------------------------------ sizes and layout
     @property
@@ -147,9 +171,19 @@ class CoupledStateSpace:
     def n_dynamic(self) -> int:
         return 3 * self.n_modes + 3 * self.n_dofs
 
+    @property
+    def _layout(self) -> ConvoyLayout:
+        assert self.layout is not None
+        return self.layout
+
     @cached_property
     def n_params(self) -> int:
-        return sum(m.n_params for m in self._models)
+        return int(np.count_nonzero(self._layout.free))
+
+    def full_theta(self, theta: Any) -> Array:
+        """The convoy's full parameters (known values filled in) from the state's, shape
+        (..., p) -> (..., P)."""
+        return self._layout.expand(np.asarray(theta, dtype=np.float64))
 
     @property
     def n_state(self) -> int:
@@ -198,8 +232,9 @@ class CoupledStateSpace:
 
         Parameters
         ----------
-        theta : array_like, shape (P,)
-            Physical parameters (two_dof: M1 kg, M2 kg, c N·s/m, k N/m per vehicle), all > 0.
+        theta : array_like, shape (p,)
+            Physical values of the state's (free) parameters (two_dof: M1 kg, M2 kg,
+            c N·s/m, k N/m per vehicle), all > 0.
 
         Returns
         -------
@@ -254,7 +289,7 @@ class CoupledStateSpace:
     def _step(self, s: Array, k: int) -> Array:
         g = self.geometry
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            theta = np.exp(s[:, self.params])
+            theta = self.full_theta(np.exp(s[:, self.params]))
             coef = _coefficients(self._models, theta, self._dt, g, 0 if g.h[k] == 0.0 else 1)
         out = np.empty_like(s)
         out[:, : self.n_dynamic] = step_states(s[:, : self.n_dynamic], k, coef, g)
@@ -286,7 +321,7 @@ class CoupledStateSpace:
         if not np.all(np.isfinite(s[self.dynamic])):
             return "non-finite state estimate"
         with np.errstate(over="ignore", invalid="ignore"):
-            theta = np.exp(s[self.params])
+            theta = self.full_theta(np.exp(s[self.params]))
             weight, start = 0.0, 0
             for model in self._models:  # the convoy's static loads, N
                 part = theta[start : start + model.n_params]
@@ -333,8 +368,8 @@ class CoupledStateSpace:
 
         Parameters
         ----------
-        theta : array_like, shape (m, 4 N) or (4 N,)
-            Physical parameters, > 0.
+        theta : array_like, shape (m, p) or (p,)
+            Physical values of the state's (free) parameters, > 0.
 
         Returns
         -------

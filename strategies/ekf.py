@@ -3,8 +3,10 @@ r"""Kalman-filter identification of the vehicles: the shared driver and the EKF 
 Method
 ------
 The state of the discretised coupled model (:mod:`vehid.strategies._statespace`) is augmented
-with the log vehicle parameters :math:`\ell = \log\theta`; a filter runs over the measured
-record, one predict/update per time point :math:`t_0 .. t_K`, with
+with the log vehicle parameters :math:`\ell = \log\theta` of the identified parameters (those
+of the objective's :class:`vehid.ConvoyLayout`; known parameters are not in the state, their
+values enter every step); a filter runs over the measured record, one predict/update per time
+point :math:`t_0 .. t_K`, with
 
 * the transition of the Newmark march, the parameters read from the state (plus an optional
   random walk ``param_walk`` on :math:`\ell`, std per step, log units);
@@ -367,7 +369,8 @@ class KalmanIdentifier(Strategy):
     # ------------------------------------------------------------------ driver
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
         space = objective.space
-        ss = CoupledStateSpace.from_scenario(objective.scenario)
+        # only the identified parameters are in the state; the known ones are filled in
+        ss = CoupledStateSpace.from_scenario(objective.scenario, space.layout)
         sample_at = _sample_map(objective, ss.n_times)
         theta0, std0 = self._initial(space)
         meas = np.asarray(objective.measured)

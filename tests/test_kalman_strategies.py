@@ -232,3 +232,63 @@ def test_three_vehicles_noise_free_both_filters(layout):
     # 6-station layout a relative change of 1e-12 in x0 moved the final error from 72 % to
     # 3.5 % (and -1e-12 to 43 %), always with success False
     assert not ekf.success and ekf.message.startswith("EKF: ")
+
+
+@pytest.fixture(scope="module")
+def quarter_car_masses_known():
+    """A quarter car on Case 1's bridge with its masses and tyre damping known: the filters
+    identify c, k and kt (3 of the 6 parameters) from the noise-free record."""
+    car = vehid.Vehicle(vehid.QuarterCar(), M1=4800, M2=27000, c=86000, k=9.12e6, kt=3e7,
+                        ct=2e4)
+    sc = vehid.paper_case(1).scenario.replace(vehicles=[car])
+    truth = sc.theta()
+    names = vehid.ConvoyLayout.all_names_of(sc.models)
+    free = np.array([not n.startswith(("M", "ct")) for n in names])
+    layout = vehid.ConvoyLayout(sc.models, free, np.where(free, np.nan, truth))
+    return sc, truth, layout
+
+
+def test_state_space_holds_only_the_free_parameters(quarter_car_masses_known):
+    from vehid.strategies._statespace import CoupledStateSpace
+
+    sc, truth, layout = quarter_car_masses_known
+    ss = CoupledStateSpace.from_scenario(sc, layout)
+    full = CoupledStateSpace.from_scenario(sc)
+    assert ss.n_params == 3 and full.n_params == 6
+    assert ss.n_state == full.n_state - 3
+    # the known values are the ones marched: a known M2 20 % heavier changes the record
+    # exactly as the full model with that M2 does (independent: the batch kernel)
+    heavier = truth.copy()
+    heavier[1] *= 1.2
+    moved = vehid.ConvoyLayout(sc.models, layout.free, np.where(layout.free, np.nan, heavier))
+    for lay, theta in ((layout, truth), (moved, heavier)):
+        got = CoupledStateSpace.from_scenario(sc, lay).simulate(theta[lay.free])
+        want = vehid.simulate_batch(sc, theta[None])[0]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+    assert np.abs(vehid.simulate_batch(sc, heavier[None])[0]
+                  - vehid.simulate_batch(sc, truth[None])[0]).max() > 1e-2 * np.abs(want).max()
+    other = vehid.ConvoyLayout((vehid.TwoDof(),))
+    with pytest.raises(ValueError, match="layout's models"):
+        CoupledStateSpace.from_scenario(sc, other)
+
+
+@pytest.mark.parametrize(("name", "limit"), [("ekf", 1e-3), ("ukf", 0.05)])
+def test_filters_identify_the_free_parameters_with_the_others_known(
+    quarter_car_masses_known, name, limit
+):
+    # measured: EKF < 1e-4 %, UKF 0.002-0.007 % (c, k, kt), from the centre and 20-30 % off
+    sc, truth, layout = quarter_car_masses_known
+    x = truth[layout.free]
+    clean = vehid.simulate(sc).acceleration
+    space = vehid.ParameterSpace(0.6 * x, 1.7 * x, layout)
+    for x0 in (None, tuple(x * START[:3])):
+        obj = vehid.Objective(sc, clean, space)
+        res = vehid.get_strategy(name, noise_level=0.01, x0=x0).identify(obj, rng=0)
+        assert res.success, res.message
+        assert res.names == ["c_1", "k_1", "kt_1"] and res.x.shape == (3,)
+        assert res.errors(x).max() < limit, (name, x0, res.errors(x))
+        assert res.covariance.shape == (3, 3) and np.all(np.isfinite(res.covariance))
+        assert res.extras["parameter_trace"].shape == (8, sc.n_steps + 1, 3)
+        # the vehicle the result reports carries the known values
+        np.testing.assert_allclose(res.vehicles[0].as_array()[~layout.free],
+                                   truth[~layout.free])
