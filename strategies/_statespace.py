@@ -19,13 +19,13 @@ vehicle DOFs — the sprung masses y2 for two_dof —, ``p`` identified paramete
 for two_dof ``theta = (M1, M2, c, k)`` per vehicle). With a :class:`vehid.ConvoyLayout` that
 makes some parameters known, only the free ones are in the state (``p < P``) and the known
 values are filled in at every step (:meth:`vehid.ConvoyLayout.expand`).
+
 Step ``k`` advances the Newmark state from :math:`t_{k-1}` to :math:`t_k` with step
 :math:`h_k` and the matrices of :math:`t_k`; the vehicle parameters are read from the state and
 carried over unchanged (the filters add their random walk). Step 0 has :math:`h_0 = 0`: from
-the rest state (all zeros, vehicles before the
-bridge) it solves the equations of motion at :math:`t_0` for the initial accelerations, exactly
-as the kernel does. The measurement is linear in the state: station accelerations
-:math:`z_k = \Phi_{st}\,\ddot\eta_k` (eq. 26).
+the rest state (all zeros, vehicles before the bridge) it solves the equations of motion at
+:math:`t_0` for the initial accelerations, exactly as the kernel does. The measurement is
+linear in the state: station accelerations :math:`z_k = \Phi_{st}\,\ddot\eta_k` (eq. 26).
 
 For fixed parameters the transition is affine in the dynamic part of the state (Newmark is a
 linear scheme; gravity gives the constant term); it is nonlinear only through
