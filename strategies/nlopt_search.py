@@ -95,9 +95,10 @@ _LOCAL_OPTIMIZER = "LN_BOBYQA"
 #: Largest population accepted (NLopt allocates (n + 1)(population + 1) doubles or more).
 MAX_POPULATION = 1_000_000
 
-#: Parameters of one paper (two_dof) vehicle: the floor of the static population check (a
-#: space with fewer identified parameters is checked again at run time, on its own size).
-_PARAMS_PER_VEHICLE = 4
+#: Fewest identified parameters of any problem: the floor of the static population check (the
+#: number of parameters is known only at run time, where the population is checked again on
+#: the objective's own size).
+_MIN_PARAMS = 1
 
 
 def min_population(name: str, n_params: int) -> int:
@@ -140,8 +141,9 @@ class NloptSearch(Strategy):
     population : int or None
         Population size for CRS2-LM, ISRES and ESCH (None: NLopt's default, 10 (n + 1) for
         CRS2-LM, 20 (n + 1) for ISRES and ESCH, n parameters). ISRES and ESCH take any
-        population >= 1; CRS2-LM needs >= n + 1 (a simplex), so >= 5 is checked when the
-        strategy is made (one vehicle, 4 parameters) and >= n + 1 before a search runs (see
+        population >= 1; CRS2-LM needs >= n + 1 (a simplex), so >= 2 is checked when the
+        strategy is made (the smallest problem, one parameter) and >= n + 1, with n the
+        objective's identified parameters, before a search runs (see
         :func:`min_population`). Not accepted by DIRECT-L or MLSL.
     local_xtol_rel : float
         MLSL only: relative x tolerance of each BOBYQA local search, in (0, 1).
@@ -199,11 +201,11 @@ class NloptSearch(Strategy):
                     "leave it None"
                 )
             pop = check_int("population", self.population, minimum=1)
-            least = min_population(self.name, _PARAMS_PER_VEHICLE)
+            least = min_population(self.name, _MIN_PARAMS)
             if pop < least:
                 raise ValueError(
                     f"population must be >= {least} for {self.name} (CRS2-LM needs n_params + 1 "
-                    f"points for a simplex; one vehicle has {_PARAMS_PER_VEHICLE} parameters), "
+                    f"points for a simplex, and a problem has at least {_MIN_PARAMS} parameter), "
                     f"got {pop}"
                 )
             if pop > MAX_POPULATION:
@@ -269,7 +271,7 @@ class NloptSearch(Strategy):
         if self.population is not None and self.population < min_population(self.name, p):
             raise ValueError(
                 f"population must be >= {min_population(self.name, p)} (n_params + 1, a "
-                f"simplex) for {self.name} on {p} parameters ({space.n_vehicles} "
+                f"simplex) for {self.name} on {p} identified parameters ({space.n_vehicles} "
                 f"vehicle(s)), got {self.population!r}"
             )
         opt = self._build(nlopt, p)

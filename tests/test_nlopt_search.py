@@ -159,3 +159,37 @@ def test_table_covers_every_registered_name() -> None:
     nlopt = pytest.importorskip("nlopt")
     for info in ALGORITHMS.values():
         assert hasattr(nlopt, info.constant)
+
+
+def _two_free_objective() -> vehid.Objective:
+    """Case 1 with M1 and c known: 2 identified parameters (M2, k), noise-free."""
+    layout = vehid.ConvoyLayout(CASE.scenario.models, [False, True, False, True],
+                                [TRUTH[0], np.nan, TRUTH[2], np.nan])
+    x = TRUTH[[1, 3]]
+    space = vehid.ParameterSpace(0.6 * x, 1.7 * x, layout)
+    return vehid.Objective(CASE.scenario, CLEAN, space)
+
+
+@requires_nlopt
+def test_crs2_population_is_checked_on_the_objectives_free_parameters() -> None:
+    # a simplex in n dimensions needs n + 1 points: 3 for 2 free parameters, 5 for 4
+    assert NloptCRS2LM(population=3).population == 3  # accepted when made (no problem yet)
+    with pytest.raises(ValueError, match=r"population must be >= 2 .* got 1"):
+        NloptCRS2LM(population=1)
+    with pytest.raises(ValueError, match=r"population must be >= 5 .* on 4 identified"):
+        NloptCRS2LM(population=4, max_nfev=50).identify(_objective(NARROW_SPACE), rng=0)
+
+
+@requires_nlopt
+def test_crs2_with_the_smallest_population_on_two_free_parameters() -> None:
+    obj = _two_free_objective()
+    with pytest.raises(ValueError, match=r"population must be >= 3 .* on 2 identified"):
+        NloptCRS2LM(population=2, max_nfev=50).identify(obj, rng=0)
+    # NLopt accepts the smallest simplex and searches with it. Its accuracy with 3 points is
+    # seed-dependent (measured: max error 0 to 16 % over seeds 0-7 at 1500 evaluations), so
+    # only acceptance and progress are claimed.
+    res = NloptCRS2LM(population=3, max_nfev=300).identify(obj, rng=0)
+    assert res.names == ["M2_1", "k_1"] and res.nfev == obj.nfev
+    assert 300 <= res.nfev <= 315 and res.extras["nlopt_result"] == "MAXEVAL_REACHED"
+    assert obj.space.contains(res.x)
+    assert res.fun < 0.5 * res.trace[0, 1]  # below its first point (seeds 0-7: 1e-7 to 0.38)
