@@ -154,7 +154,7 @@ class Scenario:
                 f"unconditional stability of Newmark's method (gamma = {self.gamma:g}), "
                 f"got {self.beta:g}"
             )
-        limits.check_size(self.n_steps, self.n_modes, self.n_vehicles, self.n_stations)
+        limits.check_size(self.n_steps, self.n_modes, self.models, self.n_stations)
         if self.acceleration < 0.0:
             v2 = self.speed**2 + 2.0 * self.acceleration * self.travel
             if v2 <= 0.0:
