@@ -458,8 +458,9 @@ def test_identify_crs2_population_below_a_simplex_is_one_line(
         assert_one_line_error(
             *run(capsys, "identify", CASE1_ID, "--measurements", str(csv_path), "--strategy",
                  "nlopt_crs2_lm", "--option", f"population={pop}"),
-            needle=f"population must be >= 5 for nlopt_crs2_lm (CRS2-LM needs n_params + 1 "
-                   f"points for a simplex; one vehicle has 4 parameters), got {pop}",
+            # checked on the objective's 4 identified parameters, before any simulation
+            needle=f"population must be >= 5 (n_params + 1, a simplex) for nlopt_crs2_lm on 4 "
+                   f"identified parameters (1 vehicle(s)), got {pop}",
         )
     code, _out, err = run(capsys, "identify", CASE1_ID, "--measurements", str(csv_path),
                          "--strategy", "nlopt_crs2_lm", "--option", "population=5",
@@ -478,8 +479,8 @@ def test_nlopt_population_minimum_per_algorithm() -> None:
 
     NloptISRES(population=1)
     NloptESCH(population=1)
-    NloptCRS2LM(population=5)
-    for bad in (0, 4):
+    NloptCRS2LM(population=2)  # a simplex of one parameter; checked again at run time
+    for bad in (0, 1):
         with pytest.raises(ValueError, match="population must be >="):
             NloptCRS2LM(population=bad)
     with pytest.raises(ValueError, match=f"population must be <= {MAX_POPULATION}"):

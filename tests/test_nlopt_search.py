@@ -176,8 +176,10 @@ def test_crs2_population_is_checked_on_the_objectives_free_parameters() -> None:
     assert NloptCRS2LM(population=3).population == 3  # accepted when made (no problem yet)
     with pytest.raises(ValueError, match=r"population must be >= 2 .* got 1"):
         NloptCRS2LM(population=1)
+    obj = _objective(NARROW_SPACE)
     with pytest.raises(ValueError, match=r"population must be >= 5 .* on 4 identified"):
-        NloptCRS2LM(population=4, max_nfev=50).identify(_objective(NARROW_SPACE), rng=0)
+        NloptCRS2LM(population=4, max_nfev=50).identify(obj, rng=0)
+    assert obj.nfev == 0  # refused before any simulation
 
 
 @requires_nlopt
