@@ -3,7 +3,7 @@
 Run: python benchmarks/bench_forward.py [--repeat R] [--no-records] [--no-models] [--no-roads]
 
 Absolute times drift on shared machines, so every figure is also given as the ratio to the
-plain per-time-step NumPy reference (vehid.reference), which solves the same equations. The
+plain per-time-step NumPy reference (vehid.model.reference), which solves the same equations. The
 one-off numba compile cost is measured in a fresh process with an empty cache directory, and
 the warm start (cache hit) in a second fresh process.
 
@@ -30,9 +30,9 @@ import time
 import numpy as np
 
 import vehid
-from vehid.measurement import Butterworth, MeasurementChain, Sampling
-from vehid.record_model import RecordModel
-from vehid.reference import reference_simulate
+from vehid.model.measurement import Butterworth, MeasurementChain, Sampling
+from vehid.model.record_model import RecordModel
+from vehid.model.reference import reference_simulate
 
 #: (case, stations, cutoff Hz, modes, steps per sample, Richardson): the recommendations of
 #: vehid converge for a 200 Hz record at the case's noise (Case 1: 5 %, Case 5: 10 %).
@@ -86,7 +86,7 @@ def _record_model(case: int, layout: int | None, cutoff: float, n: int, r: int,
                   ext: bool) -> RecordModel:
     sc = vehid.paper_case(case).scenario
     if layout is not None:
-        sc = sc.replace(stations=vehid.cases.STATION_LAYOUTS[layout])
+        sc = sc.replace(stations=vehid.problem.cases.STATION_LAYOUTS[layout])
     n_samples = int((0.5 + sc.duration + 0.5) * 200.0) + 1
     chain = MeasurementChain(Sampling(200.0, n_samples), t_enter=0.5,
                              filter=Butterworth(4, cutoff))
@@ -119,7 +119,7 @@ def records_table(repeat: int) -> None:
     for case, layout, cutoff, n, r, ext in RECORD_SETTINGS:
         paper = vehid.paper_case(case).scenario
         if layout is not None:
-            paper = paper.replace(stations=vehid.cases.STATION_LAYOUTS[layout])
+            paper = paper.replace(stations=vehid.problem.cases.STATION_LAYOUTS[layout])
         model = _record_model(case, layout, cutoff, n, r, ext)
         label = (f"Case {case}, {cutoff:g} Hz: {n} modes, {r}/sample"
                  + (", Richardson" if ext else ""))
@@ -131,7 +131,7 @@ def records_table(repeat: int) -> None:
 
 def _model_scenarios() -> list[tuple[str, vehid.Scenario]]:
     """Case 1's bridge, station and grid carrying one vehicle of each generic-path model."""
-    from vehid.vehicle import HalfCar, QuarterCar
+    from vehid.model.vehicle import HalfCar, QuarterCar
 
     base = vehid.paper_case(1).scenario
     car = vehid.Vehicle(QuarterCar(), M1=4800, M2=27000, c=86000, k=9.12e6, kt=3e7, ct=1e3)
@@ -147,7 +147,7 @@ def _model_scenarios() -> list[tuple[str, vehid.Scenario]]:
 
 def models_table(repeat: int) -> None:
     """Print the generic kernel's cost per model as a ratio to the two_dof fast path."""
-    from vehid.solver import _run_batch
+    from vehid.model.solver import _run_batch
 
     print()
     print(f"{'vehicle model (Case 1 grid)':<34}{'batch':>7}{'us/eval':>12}{'x two_dof fast':>16}")
@@ -173,7 +173,7 @@ def _road_scenarios() -> list[tuple[str, vehid.Scenario]]:
 
 
 def _generic_us(sc: vehid.Scenario, batch: int, repeat: int) -> float:
-    from vehid.solver import _run_batch
+    from vehid.model.solver import _run_batch
 
     theta = np.ascontiguousarray(np.repeat(sc.theta()[None], batch, axis=0))
     _run_batch(sc, theta, path="generic")
@@ -228,7 +228,7 @@ def main() -> None:
     for case, label in cases:
         sc = vehid.paper_case(case).scenario
         if case == 5:
-            sc = sc.replace(stations=vehid.cases.STATION_LAYOUTS[6])
+            sc = sc.replace(stations=vehid.problem.cases.STATION_LAYOUTS[6])
         ref = _reference_us(sc, max(1, args.repeat // 2))
         for batch in (1, 30, 1000):
             us = _per_eval_us(sc, batch, args.repeat)

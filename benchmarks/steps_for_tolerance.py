@@ -6,7 +6,7 @@ Run: python benchmarks/steps_for_tolerance.py [--case K] [--cutoff HZ ...]
 For a 200 Hz record of the case (0.5 s lead and tail, 4th-order zero-phase Butterworth
 low-pass), every setting's prediction is compared with a converged truth (128 modes, 64 steps
 per sample, Richardson-extrapolated); the table gives the true relative RMS error, the estimate
-of :func:`vehid.convergence.estimate_error` and their ratio, and the cost in simulated
+of :func:`vehid.model.convergence.estimate_error` and their ratio, and the cost in simulated
 mode-steps relative to the paper's 3 modes at one step per sample. Machine-independent: no
 timing is involved.
 """
@@ -18,9 +18,9 @@ import argparse
 import numpy as np
 
 import vehid
-from vehid.convergence import estimate_error
-from vehid.measurement import Butterworth, MeasurementChain, Sampling
-from vehid.record_model import RecordModel
+from vehid.model.convergence import estimate_error
+from vehid.model.measurement import Butterworth, MeasurementChain, Sampling
+from vehid.model.record_model import RecordModel
 
 SETTINGS = (
     (3, 1, False), (8, 4, False), (16, 8, False), (32, 8, False), (32, 16, False),

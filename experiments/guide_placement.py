@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 import vehid
-from vehid.placement import candidate_grid
+from vehid.uncertainty.placement import candidate_grid
 
 from .figures import _pd, _plt, _save
 from .guide_paper import DPI

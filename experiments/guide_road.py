@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 import vehid
-from vehid.vehicle import QuarterCar
+from vehid.model.vehicle import QuarterCar
 
 from .figures import _plt, _save
 from .guide_paper import DPI
@@ -35,7 +35,7 @@ def road_crossings(
     Parameters
     ----------
     road_class : str
-        ISO 8608 class A–H (geometric-mean convention, :mod:`vehid.road`).
+        ISO 8608 class A–H (geometric-mean convention, :mod:`vehid.model.road`).
     seed : int
         Seed of the profile's phases.
     approach : float

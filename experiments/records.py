@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vehid.bridge import Bridge
-from vehid.measurement import Butterworth, MeasurementChain, Sampling
-from vehid.record_model import RecordModel
-from vehid.scenario import Scenario
+from vehid.model.bridge import Bridge
+from vehid.model.measurement import Butterworth, MeasurementChain, Sampling
+from vehid.model.record_model import RecordModel
+from vehid.model.scenario import Scenario
 
 __all__ = [
     "BRIDGE_FACTORS",
@@ -244,11 +244,11 @@ def bound_model(data: DataSpec, scenario: Scenario, tolerance: float = 0.01) -> 
     """A model of the data's record fine enough for its Cramér–Rao bound.
 
     The bound belongs to the process that made the data: the truth's physics (its bridge
-    factors) seen through the record's chain, discretised by :func:`vehid.convergence.
+    factors) seen through the record's chain, discretised by :func:`vehid.model.convergence.
     choose_settings` for a relative error of at most ``tolerance`` (sensitivities converge with
     the prediction, so the bound is that close too).
     """
-    from vehid.convergence import choose_settings
+    from vehid.model.convergence import choose_settings
 
     base = data.truth.scenario(scenario) if data.truth is not None else scenario
     base = base.replace(n_modes=scenario.n_modes)  # the search starts low and refines
@@ -279,7 +279,7 @@ def clean_record(model: Scenario | RecordModel, scenario: Scenario, key: str) ->
     if isinstance(model, RecordModel):
         out = model.predict_batch(scenario.theta()[None, :])[0]
     else:
-        from vehid.solver import simulate
+        from vehid.model.solver import simulate
 
         out = simulate(model).acceleration
     _cache[key] = out
@@ -291,7 +291,7 @@ def clean_record(model: Scenario | RecordModel, scenario: Scenario, key: str) ->
 def truth_contact_lost(model: Scenario | RecordModel, scenario: Scenario) -> bool:
     """Whether a wheel loses contact in the crossing the data model makes of ``scenario``'s
     vehicles (:meth:`vehid.Response.contact_losses`)."""
-    from vehid.solver import simulate
+    from vehid.model.solver import simulate
 
     sim = model.simulation if isinstance(model, RecordModel) else model
     return simulate(sim, scenario.theta()).contact_lost

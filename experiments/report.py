@@ -91,7 +91,7 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     the noise level is the eq. (27) level of the condition. A noise-free condition has no
     bound (NaN).
     """
-    from vehid.fisher import crlb as _crlb
+    from vehid.uncertainty.fisher import crlb as _crlb
 
     from .records import DataSpec, bound_model
     from .spec import scenario_from_dict
@@ -621,7 +621,7 @@ def ert_table(
 def _paper_label(case: int, noise: float, stations: Sequence[float], options: Mapping[str, Any]
                  ) -> str | None:
     """The PAPER_RESULTS condition label matching a run, or None."""
-    from vehid.cases import STATION_LAYOUTS
+    from vehid.problem.cases import STATION_LAYOUTS
 
     n = len(stations)
     if tuple(stations) != STATION_LAYOUTS.get(n):

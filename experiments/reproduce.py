@@ -23,7 +23,7 @@ import numpy as np
 
 import vehid
 from vehid._output import atomic_path, atomic_write_text
-from vehid.cases import STATION_LAYOUTS
+from vehid.problem.cases import STATION_LAYOUTS
 
 from .paper_tables import PAPER_RESULTS, PaperResult
 from .runner import run_seeds

@@ -18,7 +18,7 @@ resume runs them), and :func:`run_study` raises
 
 Before anything runs, the plan is checked: at most
 :data:`~vehid.experiments.spec.MAX_PLANNED_RUNS` runs, and the estimated memory of one run
-(:func:`vehid.limits.run_memory_bytes`) within the machine's memory divided by the number of
+(:func:`vehid.model.limits.run_memory_bytes`) within the machine's memory divided by the number of
 runs in parallel (:func:`check_memory`).
 
 Workers only compute: :func:`execute_run` returns a flat row and never raises for a failing
@@ -65,9 +65,9 @@ import numpy as np
 
 import vehid
 from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance
-from vehid.parameters import ConvoyLayout
-from vehid.record_model import RecordModel
-from vehid.result import IdentificationResult
+from vehid.model.record_model import RecordModel
+from vehid.problem.parameters import ConvoyLayout
+from vehid.problem.result import IdentificationResult
 
 from ._faults import InfrastructureError, PlanError, worker_initializer
 from .records import DataSpec, clean_record, truth_contact_lost
@@ -250,7 +250,7 @@ def _load_class(target: str, name: str) -> type[vehid.Strategy]:
         for part in qualname.split("."):
             obj = getattr(obj, part)
     except (ImportError, AttributeError):
-        from vehid.strategy import strategy_class
+        from vehid.problem.strategy import strategy_class
 
         return strategy_class(name)
     return obj
@@ -725,9 +725,10 @@ def _bytes(n: float) -> str:
 
 
 def run_memory(spec: StudySpec) -> list[tuple[str, int]]:
-    """Estimated peak memory of one run of each scenario (:func:`vehid.limits.run_memory_bytes`
+    """Estimated peak memory of one run of each scenario
+    (:func:`vehid.model.limits.run_memory_bytes`
     with its largest station layout and a batch of :data:`PLAN_BATCH` candidates), bytes."""
-    from vehid.limits import run_memory_bytes
+    from vehid.model.limits import run_memory_bytes
 
     out = []
     for sc in spec.scenarios:
@@ -845,7 +846,7 @@ def run_study(
     )
     tasks = plan_runs(spec)
     if scheduler is None:
-        from vehid.limits import available_memory_bytes
+        from vehid.model.limits import available_memory_bytes
 
         parallel = max(1, min(n_workers, len(tasks)))
         memory = available_memory_bytes()

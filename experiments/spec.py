@@ -21,7 +21,7 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
     [[scenarios]]
     case = 1                      # a paper case (1..5) ...
     [[scenarios]]
-    config = "my_bridge.toml"     # ... or a forward configuration file (vehid.config)
+    config = "my_bridge.toml"     # ... or a forward configuration file (vehid.interfaces.config)
     label = "mine"
     noise_levels = "paper"        # per-scenario override ("paper": the case's own levels)
     station_layouts = [2, 6]      # Table 6 layouts with 2 and 6 stations
@@ -63,13 +63,13 @@ import numpy as np
 
 from vehid import ParameterSpace, Scenario, paper_case
 from vehid._toml import Reader, is_number, parse, show, suggest, type_name
-from vehid.bridge import Bridge, BridgeDamping
-from vehid.cases import STATION_LAYOUTS
-from vehid.config import ConfigError, read_damping
-from vehid.measurement import Butterworth
-from vehid.record_model import RecordModel
-from vehid.strategy import strategy_class
-from vehid.vehicle import TWO_DOF, Vehicle
+from vehid.interfaces.config import ConfigError, read_damping
+from vehid.model.bridge import Bridge, BridgeDamping
+from vehid.model.measurement import Butterworth
+from vehid.model.record_model import RecordModel
+from vehid.model.vehicle import TWO_DOF, Vehicle
+from vehid.problem.cases import STATION_LAYOUTS
+from vehid.problem.strategy import strategy_class
 
 from .records import BRIDGE_FACTORS, DataSpec, ModelSpec, RecordSpec
 
@@ -120,7 +120,7 @@ _BRIDGE_PROPS = ("E", "density", "area", "inertia")
 class SpecError(ConfigError):
     """An experiment spec that cannot be run; the message is one line.
 
-    Same fields as :class:`vehid.config.ConfigError` (``path``, ``location`` such as
+    Same fields as :class:`vehid.interfaces.config.ConfigError` (``path``, ``location`` such as
     ``"[[strategies]] #2 options"``, ``problem``); a ValueError.
     """
 
@@ -154,7 +154,7 @@ class BoundsSpec:
         if self.kind == "around_truth":
             assert isinstance(scenario.vehicles, tuple)
             return ParameterSpace.around(scenario.vehicles, self.lower_factor, self.upper_factor)
-        from vehid.config import load_identification
+        from vehid.interfaces.config import load_identification
 
         assert self.path is not None
         _, space = load_identification(self.path)
@@ -849,9 +849,11 @@ class _Loader(Reader):
 
     def _load_config(self, loc: str, path: str) -> Scenario:
         try:
-            from vehid.config import load_scenario
+            from vehid.interfaces.config import load_scenario
         except ImportError as exc:  # pragma: no cover - config module missing
-            raise self.error(loc, f"configuration files need vehid.config ({exc})") from exc
+            raise self.error(
+                loc, f"configuration files need vehid.interfaces.config ({exc})"
+            ) from exc
         try:
             scenario = load_scenario(path)
         except ValueError as exc:
@@ -973,7 +975,7 @@ class _Loader(Reader):
             if "path" not in table:
                 raise self.error(f"{loc} path", "missing: kind = \"config\" needs path = FILE")
             path = self._resolve(f"{loc} path", table["path"])
-            from vehid.config import load_identification
+            from vehid.interfaces.config import load_identification
 
             try:
                 load_identification(path)

@@ -1,7 +1,7 @@
 r"""The discretised coupled vehicle–bridge model as a state-space system for the Kalman filters.
 
 The filters need the model one time step at a time, with the vehicle parameters as part of the
-state. This module writes the Newmark march of :mod:`vehid.kernel` (see its docstring for the
+state. This module writes the Newmark march of :mod:`vehid.model.kernel` (see its docstring for the
 derivation and the symbols; any convoy of vehicle models) as
 
 .. math::
@@ -31,9 +31,9 @@ For fixed parameters the transition is affine in the dynamic part of the state (
 linear scheme; gravity gives the constant term); it is nonlinear only through
 :math:`\theta = \exp(\log\theta)`.
 
-Implementation: the step *is* the generic kernel's step (:func:`vehid.kernel.step_states`,
+Implementation: the step *is* the generic kernel's step (:func:`vehid.model.kernel.step_states`,
 numba), applied to a batch of states (sigma points, finite-difference perturbations) with the
-per-state coefficients of :func:`vehid.kernel.vehicle_coefficients` at the states' parameters:
+per-state coefficients of :func:`vehid.model.kernel.vehicle_coefficients` at the states' parameters:
 there is no third copy of the equations, and the station accelerations agree with
 :func:`vehid.simulate_batch` to rounding. The bridge's damping (``Scenario.damping``, known, not
 a state) is part of the geometry (``Geometry.cdamp`` and ``dg``), so the step carries it too
@@ -50,11 +50,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int
-from vehid.kernel import step_states, vehicle_coefficients
-from vehid.parameters import ConvoyLayout
-from vehid.scenario import Scenario
-from vehid.solver import RESPONSE_BOUND_FACTOR, Geometry
-from vehid.vehicle import TWO_DOF, VehicleModel
+from vehid.model.kernel import step_states, vehicle_coefficients
+from vehid.model.scenario import Scenario
+from vehid.model.solver import RESPONSE_BOUND_FACTOR, Geometry
+from vehid.model.vehicle import TWO_DOF, VehicleModel
+from vehid.problem.parameters import ConvoyLayout
 
 __all__ = ["CoupledStateSpace"]
 
@@ -67,7 +67,7 @@ class CoupledStateSpace:
 
     Parameters
     ----------
-    geometry : vehid.solver.Geometry
+    geometry : vehid.model.solver.Geometry
         Theta-independent arrays of the scenario (``scenario.geometry``).
     n_vehicles : int
         Number of vehicles N (must match the geometry's axles when ``models`` is not given:
@@ -104,7 +104,8 @@ class CoupledStateSpace:
     def __post_init__(self) -> None:
         if not isinstance(self.geometry, Geometry):
             raise ValueError(
-                f"geometry must be a vehid.solver.Geometry, got {type(self.geometry).__name__}"
+                "geometry must be a vehid.model.solver.Geometry, got "
+                f"{type(self.geometry).__name__}"
             )
         N = check_int("n_vehicles", self.n_vehicles, minimum=1)
         models = (TWO_DOF,) * N if self.models is None else tuple(self.models)
@@ -302,7 +303,7 @@ class CoupledStateSpace:
         The Kalman filters step the model themselves, so the sanity bound of
         :func:`vehid.simulate_batch` (:class:`vehid.NonFiniteResponse`) is applied here to the
         filter's state after every step: its Newmark part and parameters must be finite, and
-        its station accelerations within :data:`vehid.solver.RESPONSE_BOUND_FACTOR` times the
+        its station accelerations within :data:`vehid.model.solver.RESPONSE_BOUND_FACTOR` times the
         load scale of the state's own vehicles (``Geometry.accel_scale`` times their weight).
 
         Parameters

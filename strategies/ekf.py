@@ -80,11 +80,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int, check_number
-from vehid.diagnostics import optimum_distance
-from vehid.objective import Objective
-from vehid.parameters import ParameterSpace
-from vehid.result import IdentificationResult
-from vehid.strategy import Strategy
+from vehid.problem.objective import Objective
+from vehid.problem.parameters import ParameterSpace
+from vehid.problem.result import IdentificationResult
+from vehid.problem.strategy import Strategy
+from vehid.uncertainty.diagnostics import optimum_distance
 
 from ._filters import EKF, finite_difference_jacobian
 from ._statespace import CoupledStateSpace

@@ -22,10 +22,10 @@ from scipy.optimize import OptimizeResult, least_squares
 from scipy.stats import qmc
 
 from vehid._validation import check_int, check_number
-from vehid.objective import Objective
-from vehid.parameters import ParameterSpace
-from vehid.result import IdentificationResult
-from vehid.strategy import Strategy
+from vehid.problem.objective import Objective
+from vehid.problem.parameters import ParameterSpace
+from vehid.problem.result import IdentificationResult
+from vehid.problem.strategy import Strategy
 
 __all__ = ["LeastSquares"]
 

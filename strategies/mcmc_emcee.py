@@ -66,9 +66,9 @@ from numpy.typing import NDArray
 
 from vehid._optional import require
 from vehid._validation import as_finite_array, check_int, check_number
-from vehid.objective import Objective
-from vehid.result import IdentificationResult
-from vehid.strategy import Strategy
+from vehid.problem.objective import Objective
+from vehid.problem.result import IdentificationResult
+from vehid.problem.strategy import Strategy
 
 __all__ = ["EmceeMCMC", "ensemble_ess", "ensemble_rhat", "gelman_rubin"]
 

@@ -96,11 +96,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import check_int, check_number
-from vehid.cases import STRING_LENGTHS
-from vehid.objective import Objective
-from vehid.parameters import ParameterSpace
-from vehid.result import IdentificationResult
-from vehid.strategy import Strategy
+from vehid.problem.cases import STRING_LENGTHS
+from vehid.problem.objective import Objective
+from vehid.problem.parameters import ParameterSpace
+from vehid.problem.result import IdentificationResult
+from vehid.problem.strategy import Strategy
 
 from . import ga_operators as ops
 

@@ -27,9 +27,9 @@ from numpy.typing import NDArray
 
 from vehid._optional import require
 from vehid._validation import check_int, check_number
-from vehid.objective import Objective
-from vehid.result import IdentificationResult
-from vehid.strategy import Strategy
+from vehid.problem.objective import Objective
+from vehid.problem.result import IdentificationResult
+from vehid.problem.strategy import Strategy
 
 __all__ = [
     "ALGORITHMS",

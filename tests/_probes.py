@@ -12,7 +12,8 @@ Probes marked ``expect="no_traceback"`` are inputs whose right answer is a polic
 (e.g. a 23-digit ``root_seed``): they may succeed or be refused, but never with a traceback.
 
 Outcomes (:func:`classify`): ``clean`` (the contract holds), ``traceback`` (an exception
-escaped :func:`vehid.cli.main` or stderr holds a traceback), ``hang`` (over the time limit),
+escaped :func:`vehid.interfaces.cli.main` or stderr holds a traceback), ``hang`` (over the time
+limit),
 ``silent`` (exit 0 on an input that must be refused), ``messy`` (refused, but the contract is
 broken otherwise: several stderr lines, output written, wrong exit code).
 
@@ -277,7 +278,7 @@ class Inputs:
 
 def build_inputs(workdir: Path) -> Inputs:
     """Simulate Case 1 and run a one-run study in ``workdir``; return the file contents."""
-    from vehid.cli import main
+    from vehid.interfaces.cli import main
 
     sink = io.StringIO()
     with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
@@ -563,7 +564,7 @@ def _bad_option_values(default: Any, annotation: str = "") -> list[str]:
 def option_probe(rng: random.Random, inputs: Inputs) -> Probe:
     """A bad `--option KEY=VALUE` for a registered strategy, on identify or reproduce."""
     import vehid
-    from vehid.strategy import strategy_class
+    from vehid.problem.strategy import strategy_class
 
     names = sorted(vehid.available_strategies())
     name = rng.choice(names)
@@ -736,8 +737,9 @@ def memory_guard(headroom: int = MEMORY_HEADROOM) -> Iterator[None]:
 
 
 def run_in_process(probe: Probe, workdir: Path, timeout: float = 60.0) -> Outcome:
-    """Run ``vehid.cli.main`` on the probe in this process, stdout and stderr captured."""
-    from vehid.cli import main
+    """Run ``vehid.interfaces.cli.main`` on the probe in this process, stdout and stderr
+    captured."""
+    from vehid.interfaces.cli import main
 
     argv = prepare(probe, workdir)
     out, err = io.StringIO(), io.StringIO()
@@ -769,7 +771,7 @@ def run_in_process(probe: Probe, workdir: Path, timeout: float = 60.0) -> Outcom
 
 def run_forked(probe: Probe, workdir: Path, timeout: float) -> Outcome:
     """Run the probe in a forked child (stdout/stderr to files), killed after ``timeout`` s."""
-    from vehid.cli import main
+    from vehid.interfaces.cli import main
 
     argv = prepare(probe, workdir)
     out_path, err_path = workdir / ".probe.out", workdir / ".probe.err"

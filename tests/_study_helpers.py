@@ -18,7 +18,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 import vehid
-from vehid.result import IdentificationResult
+from vehid.problem.result import IdentificationResult
 
 TEST_STRATEGY = "test_slow_search"
 
@@ -81,7 +81,7 @@ def registered() -> Iterator[None]:
         yield
     finally:
         if added:
-            vehid.strategy.unregister_strategy(TEST_STRATEGY)
+            vehid.problem.strategy.unregister_strategy(TEST_STRATEGY)
 
 
 def write_spec(

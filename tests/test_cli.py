@@ -24,9 +24,9 @@ import pytest
 from scipy.optimize import least_squares
 
 import vehid
-import vehid.strategy as registry
-from vehid.cli import COMMANDS, main, parse_option
-from vehid.io import read_measurements, write_measurements
+import vehid.problem.strategy as registry
+from vehid.interfaces.cli import COMMANDS, main, parse_option
+from vehid.interfaces.io import read_measurements, write_measurements
 
 CONFIGS = Path(str(files("vehid.experiments") / "configs"))
 CASE1 = str(CONFIGS / "case1.toml")
@@ -406,12 +406,12 @@ def test_simulate_refuses_special_out_before_simulating(
     else:
         target = Path("/dev/null")
     before = os.lstat(target)
-    import vehid.solver
+    import vehid.model.solver
 
     def no_simulation(*args: Any, **kwargs: Any) -> None:
         raise AssertionError("simulated before checking --out")
 
-    monkeypatch.setattr(vehid.solver, "simulate", no_simulation)
+    monkeypatch.setattr(vehid.model.solver, "simulate", no_simulation)
     assert_one_line_error(*run(capsys, "simulate", CASE1, "--out", str(target)),
                           needle="not a regular file")
     after = os.lstat(target)
@@ -521,7 +521,7 @@ def test_strategies_into_head_is_quiet() -> None:
 def test_a_broken_pipe_that_is_not_stdout_is_an_error(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import vehid.cli as cli
+    import vehid.interfaces.cli as cli
 
     def broken(args: Any) -> int:
         raise BrokenPipeError(32, "Broken pipe")
@@ -540,7 +540,7 @@ def _with_run(parser: Any, fn: Any) -> Any:
 def test_keyboard_interrupt_in_a_command_is_one_line(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import vehid.cli as cli
+    import vehid.interfaces.cli as cli
 
     def interrupted(args: Any) -> int:
         raise KeyboardInterrupt

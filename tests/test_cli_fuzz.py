@@ -2,8 +2,8 @@
 
 Each test draws probes from ``tests/_probes.py`` — mutated shipped configs, measurement CSVs,
 the smoke spec, ``--option`` values, databases, flags and output paths — and runs
-``vehid.cli.main`` in-process with stdout and stderr captured. The contract, for every probe:
-exit code 2, exactly one line ``vehid...: error: ...`` on stderr, nothing on stdout, no
+``vehid.interfaces.cli.main`` in-process with stdout and stderr captured. The contract, for every
+probe: exit code 2, exactly one line ``vehid...: error: ...`` on stderr, nothing on stdout, no
 traceback, no output file written and no input file changed (probes whose answer is a policy
 choice only must not give a traceback). A few probes also go through the installed console
 script in a subprocess.

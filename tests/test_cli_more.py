@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 import vehid
-from vehid.cli import main
+from vehid.interfaces.cli import main
 
 CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
 
@@ -79,7 +79,7 @@ def test_simulate_csv_then_identify_with_the_paper_ga(tmp_path, capsys):
 def test_third_party_strategy_through_entry_points(monkeypatch):
     from importlib.metadata import EntryPoint
 
-    import vehid.strategy as registry
+    import vehid.problem.strategy as registry
 
     ep = EntryPoint("plugin_lsq", "vehid.strategies.least_squares:LeastSquares",
                     registry.ENTRY_POINT_GROUP)

@@ -20,8 +20,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import vehid
-from vehid.cases import INITIAL_BOUNDS
-from vehid.config import ConfigError, load_config, load_identification, load_scenario
+from vehid.interfaces.config import ConfigError, load_config, load_identification, load_scenario
+from vehid.problem.cases import INITIAL_BOUNDS
 
 CONFIGS = Path(str(files("vehid.experiments") / "configs"))
 
@@ -276,8 +276,8 @@ def test_vehicle_models_forward(tmp_path: Path) -> None:
     cfg = load_config(write(tmp_path, doc))
     assert cfg.space is None
     car, truck = cfg.scenario.vehicles  # type: ignore[misc]
-    assert car.model == vehid.vehicle.QuarterCar() and car.tyre_stiffness == 4.0e5
-    assert truck.model == vehid.vehicle.HalfCar(axle_spacing=4.5, cg_from_front=2.0)
+    assert car.model == vehid.model.vehicle.QuarterCar() and car.tyre_stiffness == 4.0e5
+    assert truck.model == vehid.model.vehicle.HalfCar(axle_spacing=4.5, cg_from_front=2.0)
     assert truck.body_mass == 12000.0 and truck.rear_tyre_stiffness == 2.4e6
     # an explicit two_dof is the default model
     doc = forward_doc(1)
@@ -297,7 +297,7 @@ def test_vehicle_models_identification(tmp_path: Path) -> None:
     assert space.names == ["c_1", "k_1", "cr_2", "kf_2"]
     assert space.bounds == [(0.0, 1e4), (1e4, 2e5), (0.0, 5e4), (1e5, 1e6)]
     assert cfg.scenario.models == space.models
-    assert space.models[1] == vehid.vehicle.HalfCar(axle_spacing=4.5, cg_from_front=2.0)
+    assert space.models[1] == vehid.model.vehicle.HalfCar(axle_spacing=4.5, cg_from_front=2.0)
     full = space.expand(np.array([1.0, 2.0, 3.0, 4.0]))
     assert full.shape == (18,) and full[0] == 400.0 and full[6 + 5] == 3.0
     assert full[6 + 6] == 4.0 and full[6 + 8] == 1.8e6
@@ -567,12 +567,12 @@ def _field_error(build: Any) -> Any:
          "damping ratios[1] must be in [0, 1)"),
         (lambda: vehid.BridgeDamping.rayleigh(1.0, -2.0, 0.01, 0.02), "frequencies[1]",
          "damping frequencies[1] must be > 0"),
-        (lambda: vehid.vehicle.HalfCar(axle_spacing=4.0, cg_from_front=5.0), "cg_from_front",
+        (lambda: vehid.model.vehicle.HalfCar(axle_spacing=4.0, cg_from_front=5.0), "cg_from_front",
          "cg_from_front must lie between the axles"),
         (lambda: vehid.Vehicle(unsprung_mass=1.0, sprung_mass=1.0, damping=-1.0, stiffness=1.0),
          "damping", "damping must be >= 0"),
-        (lambda: vehid.measurement.Butterworth(order=0), "order", "order must be >= 1"),
-        (lambda: vehid.record_model.ModelSettings(tolerance=2.0), "tolerance",
+        (lambda: vehid.model.measurement.Butterworth(order=0), "order", "order must be >= 1"),
+        (lambda: vehid.model.record_model.ModelSettings(tolerance=2.0), "tolerance",
          "tolerance must be in (0, 1)"),
     ],
 )
@@ -725,7 +725,7 @@ def test_road_table_is_the_api_road(tmp_path: Path) -> None:
 
 
 def test_road_csv_is_relative_to_the_config(tmp_path: Path) -> None:
-    from vehid.road import write_profile_csv
+    from vehid.model.road import write_profile_csv
 
     (tmp_path / "roads").mkdir()
     x = np.arange(-80.0, 200.0, 0.1)

@@ -16,7 +16,7 @@ import pytest
 
 import vehid
 from vehid import QuarterCar, Vehicle
-from vehid.cli import main
+from vehid.interfaces.cli import main
 
 CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
 NAMES = ("M1_1", "M2_1", "c_1", "k_1")

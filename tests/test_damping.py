@@ -10,8 +10,8 @@ import pytest
 
 import vehid
 from vehid import BridgeDamping
-from vehid.reference import bridge_damping_matrix, reference_simulate
-from vehid.solver import _run_batch
+from vehid.model.reference import bridge_damping_matrix, reference_simulate
+from vehid.model.solver import _run_batch
 from vehid.strategies._statespace import CoupledStateSpace
 
 MODAL = BridgeDamping.modal([0.02, 0.05, 0.1])

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import vehid
+from vehid.model.vehicle import vehicles_to_vector
 from vehid.strategies.differential_evolution import DifferentialEvolution
-from vehid.vehicle import vehicles_to_vector
 
 CASE = vehid.paper_case(1)
 TRUTH = vehicles_to_vector(CASE.vehicles)

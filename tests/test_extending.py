@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 import vehid
-from vehid import vehicle
+from vehid.model import vehicle
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "extending.md"
 BLOCKS = re.findall(r"^```python\n(.*?)^```$", DOC.read_text(encoding="utf-8"), re.M | re.S)
@@ -31,11 +31,11 @@ def test_the_page_holds_three_examples_each_with_asserts():
 
 @pytest.fixture
 def clean_registries():
-    strategies = set(vehid.strategy._REGISTERED)
+    strategies = set(vehid.problem.strategy._REGISTERED)
     models = set(vehicle.VEHICLE_MODELS)
     yield
-    for name in set(vehid.strategy._REGISTERED) - strategies:
-        vehid.strategy.unregister_strategy(name)
+    for name in set(vehid.problem.strategy._REGISTERED) - strategies:
+        vehid.problem.strategy.unregister_strategy(name)
     for name in set(vehicle.VEHICLE_MODELS) - models:
         del vehicle.VEHICLE_MODELS[name]
 

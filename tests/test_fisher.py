@@ -1,6 +1,6 @@
 """Fisher information and the Cramér–Rao bound.
 
-Sensitivities are checked against an independent forward code (vehid.reference) with an
+Sensitivities are checked against an independent forward code (vehid.model.reference) with an
 independent difference scheme, F against the Gauss–Newton matrix of the Objective, the bound
 against the Monte Carlo spread of least-squares estimates, and the algebra on known matrices.
 """
@@ -10,7 +10,8 @@ import pytest
 from scipy.optimize import approx_fprime
 
 import vehid
-from vehid.fisher import (
+from vehid.model.reference import reference_simulate
+from vehid.uncertainty.fisher import (
     CRLBResult,
     crlb,
     crlb_from_fisher,
@@ -18,7 +19,6 @@ from vehid.fisher import (
     fisher_information,
     sensitivities,
 )
-from vehid.reference import reference_simulate
 
 
 @pytest.fixture(scope="module")

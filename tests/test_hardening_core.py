@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid import limits
-from vehid.config import ConfigError, load_config, load_scenario
+from vehid.interfaces.config import ConfigError, load_config, load_scenario
+from vehid.model import limits
 
 GOOD_TOML = """
 [bridge]
@@ -115,7 +115,7 @@ def test_overflowing_response_fails_with_reason(case1):
 
 
 def test_absurdly_large_response_fails(case1, monkeypatch):
-    from vehid import solver
+    from vehid.model import solver
 
     sc = case1.scenario.replace(n_steps=100)
     theta = sc.theta()[None]
@@ -145,7 +145,7 @@ def test_scenario_enforces_the_size_limits(case1, changes, field):
 
 
 def test_config_uses_the_same_limits(tmp_path):
-    from vehid import config
+    from vehid.interfaces import config
 
     assert config.MAX_N_MODES == limits.MAX_N_MODES <= 200
     assert config.MAX_N_STEPS == limits.MAX_N_STEPS
@@ -266,7 +266,7 @@ def test_toml_with_a_byte_order_mark_loads(tmp_path):
         lambda: vehid.paper_case(np.int64(7)),
         lambda: vehid.crlb(vehid.paper_case(1).scenario, np.array([-1.0, 1, 1, 1]), 0.05),
         lambda: vehid.ParameterSpace.paper_initial(1).physical(np.array([1.0, 1, -3.0, 1])),
-        lambda: vehid.noise.as_generator(np.float64(1.5)),
+        lambda: vehid.model.noise.as_generator(np.float64(1.5)),
     ],
 )
 def test_messages_never_print_numpy_reprs(call):
@@ -295,7 +295,7 @@ def test_absolute_sigma_that_overflows_is_refused(case1):
 @pytest.mark.parametrize("E", [1e3, 3e10, 1e20])
 def test_modes_prints_soft_and_stiff_frequencies_to_seven_digits(tmp_path, capsys, E):
     """`vehid modes` printed %f: a soft bridge showed 0.000000 Hz (or 2 significant digits)."""
-    from vehid.cli import main
+    from vehid.interfaces.cli import main
 
     path = _toml(tmp_path, _good().replace("E = 30e9", f"E = {E!r}"))
     with warnings.catch_warnings():

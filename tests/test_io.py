@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import vehid
-from vehid.io import (
+from vehid.interfaces.io import (
     GRID_RTOL,
     MeasurementError,
     match_measurements,

@@ -1,5 +1,6 @@
-"""The layers of ``vehid/`` (docs/architecture.md), checked on the source: a module imports only
-from its own layer or a lower one, and the core never imports the plugins at module level."""
+"""The layers of ``vehid/`` (docs/architecture.md), checked on the source: every module sits in
+the package of its layer, imports only from its own layer or a lower one, and the core never
+imports the plugins at module level."""
 
 from __future__ import annotations
 
@@ -8,67 +9,90 @@ from pathlib import Path
 
 VEHID = Path(__file__).resolve().parents[1] / "vehid"
 
-#: Layer of every core module (docs/architecture.md, "Layers").
-LAYERS: dict[str, int] = {
-    "_validation": 0, "_optional": 0, "_output": 0, "_toml": 0,
-    "bridge": 1, "vehicle": 1, "scenario": 1, "solver": 1, "kernel": 1, "reference": 1,
-    "measurement": 1, "noise": 1, "record_model": 1, "convergence": 1, "limits": 1,
-    "plausibility": 1, "road": 1, "road_settings": 1,
-    "parameters": 2, "cases": 2, "objective": 2, "result": 2, "strategy": 2,
-    "fisher": 3, "placement": 3, "diagnostics": 3,
-    "config": 4, "io": 4, "cli": 4, "cli_records": 4, "cli_road": 4,
-}
+#: Layer of every package of ``vehid/`` (docs/architecture.md, "Layers"); "" is the top level,
+#: whose private helpers (``_validation``, ``_toml``, ...) are layer 0.
+LAYERS: dict[str, int] = {"": 0, "model": 1, "problem": 2, "uncertainty": 3, "interfaces": 4}
 PLUGINS = ("strategies", "experiments")
 
 
-def _imports(tree: ast.Module) -> list[tuple[str, bool]]:
-    """(imported vehid submodule, at module level?) for every import of ``tree``."""
+def _modules() -> dict[str, Path]:
+    """Dotted name (below ``vehid``) of every core module: ``model.solver``, ``_toml``, ..."""
+    out = {}
+    for path in sorted(VEHID.rglob("*.py")):
+        rel = path.relative_to(VEHID).with_suffix("")
+        out[".".join(rel.parts)] = path
+    return out
+
+
+def _layer(module: str) -> int:
+    head = module.split(".")[0]
+    return LAYERS[head] if head in LAYERS and "." in module else LAYERS[""]
+
+
+def _imports(tree: ast.Module, module: str) -> list[tuple[str, bool]]:
+    """(imported name below ``vehid``, at module level?) for every import in ``tree``."""
     top = {id(node) for node in tree.body}
+    package = module.split(".")[:-1]
     out: list[tuple[str, bool]] = []
     for node in ast.walk(tree):
         names: list[str] = []
         if isinstance(node, ast.ImportFrom):
-            if node.level == 1:
-                names = [node.module or ""] if node.module else [a.name for a in node.names]
+            if node.level:
+                base = package[: len(package) - (node.level - 1)]
+                if node.module:
+                    names = [".".join([*base, node.module])]
+                else:
+                    names = [".".join([*base, a.name]) for a in node.names]
             elif node.module and node.module.startswith("vehid."):
-                names = [node.module.split(".")[1]]
+                names = [node.module[len("vehid."):]]
         elif isinstance(node, ast.Import):
-            names = [a.name.split(".")[1] for a in node.names if a.name.startswith("vehid.")]
-        out.extend((n.split(".")[0], id(node) in top) for n in names if n)
+            names = [a.name[len("vehid."):] for a in node.names if a.name.startswith("vehid.")]
+        out.extend((n, id(node) in top) for n in names if n)
     return out
 
 
-def test_every_core_module_has_a_layer() -> None:
-    modules = {p.stem for p in VEHID.glob("*.py")} - {"__init__"}
-    assert modules == set(LAYERS), f"give these a layer: {sorted(modules ^ set(LAYERS))}"
+def test_every_module_is_in_a_layer_package() -> None:
+    stray = [m for m in _modules() if "." not in m and not m.startswith("_")]
+    assert not stray, f"put these in a layer package ({', '.join(LAYERS)}): {stray}"
+    unknown = sorted({m.split(".")[0] for m in _modules() if "." in m} - set(LAYERS))
+    assert not unknown, f"give these packages a layer: {unknown}"
 
 
 def test_no_module_imports_a_higher_layer_or_the_plugins_at_module_level() -> None:
     problems = []
-    for path in sorted(VEHID.glob("*.py")):
-        if path.stem == "__init__":
+    for module, path in _modules().items():
+        if module == "__init__":  # the lazy public API: it names every layer
             continue
-        own = LAYERS[path.stem]
-        for target, module_level in _imports(ast.parse(path.read_text(encoding="utf-8"))):
-            if target in PLUGINS:
+        own = _layer(module)
+        for target, module_level in _imports(ast.parse(path.read_text(encoding="utf-8")), module):
+            head = target.split(".")[0]
+            if head in PLUGINS:
                 if module_level:
-                    problems.append(f"{path.stem} imports vehid.{target} at module level")
+                    problems.append(f"{module} imports vehid.{target} at module level")
                 continue
-            if target in LAYERS and LAYERS[target] > own:
-                problems.append(
-                    f"{path.stem} (layer {own}) imports {target} (layer {LAYERS[target]})"
-                )
+            if head in LAYERS and "." in target and _layer(target) > own:
+                problems.append(f"{module} (layer {own}) imports {target} "
+                                f"(layer {_layer(target)})")
     assert not problems, "; ".join(problems)
 
 
-def test_the_import_reader_sees_relative_absolute_and_nested_imports() -> None:
+def test_the_import_reader_resolves_relative_absolute_and_nested_imports() -> None:
     src = (
-        "from .fisher import crlb\n"
-        "import vehid.objective\n"
+        "from ..uncertainty.fisher import crlb\n"
+        "from .objective import Objective\n"
+        "import vehid.model.solver\n"
         "def f():\n"
         "    from vehid.experiments import runner\n"
-        "    from . import cli\n"
+        "    from .. import __version__\n"
     )
-    assert _imports(ast.parse(src)) == [
-        ("fisher", True), ("objective", True), ("experiments", False), ("cli", False)
+    assert _imports(ast.parse(src), "problem.strategy") == [
+        ("uncertainty.fisher", True), ("problem.objective", True), ("model.solver", True),
+        ("experiments", False), ("__version__", False),
     ]
+
+
+def test_the_checker_fails_on_an_upward_import(tmp_path: Path) -> None:
+    # the rule itself, on a made-up module: model (1) importing interfaces (4) is refused
+    tree = ast.parse("from ..interfaces.config import load_config\n")
+    [(target, _)] = _imports(tree, "model.solver")
+    assert _layer(target) > _layer("model.solver")

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid import HalfCar, QuarterCar, TwoDof, Vehicle, limits
-from vehid.vehicle import ParameterSpec, VehicleModel
+from vehid import HalfCar, QuarterCar, TwoDof, Vehicle
+from vehid.model import limits
+from vehid.model.vehicle import ParameterSpec, VehicleModel
 
 TRUCK = Vehicle(HalfCar(axle_spacing=4.5, cg_from_front=2.0), Mb=20000, Jb=1.2e5, Mf=1500,
                 Mr=2500, cf=30e3, cr=40e3, kf=1.2e6, kr=2.0e6, ktf=3e6, ktr=5e6, ctf=2e3,

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from vehid.cli import main
-from vehid.config import load_config
+from vehid.interfaces.cli import main
+from vehid.interfaces.config import load_config
 
 #: Largest relative error allowed on an identified parameter: the issue asks for 0.1 %; the
 #: measured worst is 1e-11 (noise-free, the record's own grid), so 1e-6 leaves room for

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.reference import reference_simulate
+from vehid.model.reference import reference_simulate
 from vehid.strategies._statespace import CoupledStateSpace
 
 
@@ -117,9 +117,9 @@ def test_state_space_validates_inputs():
 # ---------------------------------------------------------------------- generic vs fast path
 @pytest.mark.parametrize("case", [1, 5])
 def test_generic_kernel_matches_two_dof_fast_path(case):
-    # the generic step of vehid.kernel, reduced to two_dof, is the fast path's step: this pins
+    # the generic step of vehid.model.kernel, reduced to two_dof, is the fast path's step: this pins
     # the derivation of the generalised equations to the paper's model
-    from vehid.solver import _run_batch
+    from vehid.model.solver import _run_batch
 
     sc = vehid.paper_case(case).scenario
     if case == 5:
@@ -139,7 +139,7 @@ def test_generic_kernel_matches_two_dof_fast_path(case):
 def test_state_space_reproduces_the_generic_kernel_for_a_mixed_convoy():
     import warnings
 
-    from vehid.vehicle import HalfCar, MovingForce, QuarterCar, Vehicle
+    from vehid.model.vehicle import HalfCar, MovingForce, QuarterCar, Vehicle
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", vehid.PlausibilityWarning)
@@ -189,7 +189,7 @@ def test_damped_kernel_matches_reference(case, kind):
 @pytest.mark.parametrize(("case", "kind"), [(1, "rayleigh"), (5, "modal")])
 def test_damped_generic_kernel_matches_fast_path(case, kind):
     # measured <= 3.8e-14
-    from vehid.solver import _run_batch
+    from vehid.model.solver import _run_batch
 
     sc = _damped(case, kind)
     rng = np.random.default_rng(7)
@@ -215,7 +215,7 @@ def test_damped_mixed_convoy_matches_reference():
     # acceleration 5.2e-14, contact force 5.6e-16, z 1.6e-15 (damping changes it by 86 %)
     import warnings
 
-    from vehid.vehicle import HalfCar, MovingForce, QuarterCar, Vehicle
+    from vehid.model.vehicle import HalfCar, MovingForce, QuarterCar, Vehicle
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", vehid.PlausibilityWarning)

@@ -7,8 +7,8 @@ import pytest
 from scipy.optimize import least_squares
 
 import vehid
-from vehid.cases import INITIAL_BOUNDS
 from vehid.experiments import reproduce
+from vehid.problem.cases import INITIAL_BOUNDS
 from vehid.strategies.multistage_ga import DEFAULT_STAGE_COEFFICIENTS, MultiStageGA
 
 #: A cheap configuration for behaviour tests (not for accuracy).

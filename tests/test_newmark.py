@@ -1,4 +1,4 @@
-"""Newmark-β (vehid.reference.newmark_linear) on a single degree of freedom, against exact
+"""Newmark-β (vehid.model.reference.newmark_linear) on a single degree of freedom, against exact
 solutions.
 
 m ü + c u̇ + k u = F(t) with m = 1 kg, ω = 2π rad/s (1 Hz). Checks: damped free vibration and
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from vehid.reference import newmark_linear
+from vehid.model.reference import newmark_linear
 
 MASS = 1.0  # kg
 OMEGA = 2.0 * np.pi  # rad/s

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import vehid
+from vehid.model.vehicle import vehicles_to_vector
 from vehid.strategies.nlopt_search import (
     ALGORITHMS,
     NloptCRS2LM,
@@ -19,7 +20,6 @@ from vehid.strategies.nlopt_search import (
     NloptMLSL,
     NloptSearch,
 )
-from vehid.vehicle import vehicles_to_vector
 
 requires_nlopt = pytest.mark.skipif(
     importlib.util.find_spec("nlopt") is None, reason="nlopt is not installed"

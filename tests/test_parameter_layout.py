@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.parameters import ConvoyLayout, ParameterSpace
-from vehid.vehicle import TWO_DOF, HalfCar, MovingForce, QuarterCar, Vehicle
+from vehid.model.vehicle import TWO_DOF, HalfCar, MovingForce, QuarterCar, Vehicle
+from vehid.problem.parameters import ConvoyLayout, ParameterSpace
 
 QC = (500.0, 2000.0, 3.0e3, 5.0e4, 2.0e5, 100.0)
 HC = (12000.0, 4.0e4, 800.0, 900.0, 6e4, 5e4, 6e6, 5e6, 3e6, 3.5e6, 1500.0, 1200.0)

@@ -22,8 +22,8 @@ from scipy.integrate import solve_ivp
 from test_physics_vehicle_models import QC, SPEED, STATIONS
 
 import vehid
-from vehid.reference import reference_simulate
-from vehid.vehicle import HalfCar, MovingMass, QuarterCar, Vehicle
+from vehid.model.reference import reference_simulate
+from vehid.model.vehicle import HalfCar, MovingMass, QuarterCar, Vehicle
 
 G = 9.81
 APPROACH = 20.0
@@ -144,7 +144,7 @@ def test_quarter_car_on_a_road_matches_direct_integration(name: str) -> None:
 
 
 def test_kernel_matches_literal_assembly_on_a_road_for_every_model() -> None:
-    # same discrete equations, assembled per step (vehid.reference) vs the generic kernel,
+    # same discrete equations, assembled per step (vehid.model.reference) vs the generic kernel,
     # with a road, an approach, bridge damping and an accelerating convoy
     road = _profile(_class_c(5), -80.0, 200.0)
     vehicles = [Vehicle(QuarterCar(), *QC),

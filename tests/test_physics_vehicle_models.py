@@ -30,8 +30,8 @@ from test_physics_moving_loads import (
 )
 
 import vehid
-from vehid.reference import reference_simulate
-from vehid.vehicle import HalfCar, MovingForce, MovingMass, QuarterCar, Vehicle
+from vehid.model.reference import reference_simulate
+from vehid.model.vehicle import HalfCar, MovingForce, MovingMass, QuarterCar, Vehicle
 
 G = 9.81
 SPEED = 17.0
@@ -309,7 +309,7 @@ def test_massless_vehicle_is_a_moving_force() -> None:
     ids=["quarter_car", "half_car", "moving_mass", "mixed"],
 )
 def test_kernel_matches_reference_for_every_model(vehicles: list[Vehicle]) -> None:
-    # same discrete equations, assembled literally (vehid.reference) vs the generic kernel
+    # same discrete equations, assembled literally (vehid.model.reference) vs the generic kernel
     sc = _scenario(vehicles, n_steps=300, acceleration=0.3)
     r = vehid.simulate(sc)
     ref = reference_simulate(sc, sc.theta())

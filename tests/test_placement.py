@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.cases import STATION_LAYOUTS
-from vehid.fisher import crlb, fisher_information
-from vehid.placement import (
+from vehid.problem.cases import STATION_LAYOUTS
+from vehid.uncertainty.fisher import crlb, fisher_information
+from vehid.uncertainty.placement import (
     LayoutScore,
     PlacementResult,
     candidate_grid,

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.convergence import choose_settings, estimate_error
-from vehid.measurement import Butterworth, MeasurementChain, Sampling
-from vehid.record_model import ModelSettings, RecordModel
+from vehid.model.convergence import choose_settings, estimate_error
+from vehid.model.measurement import Butterworth, MeasurementChain, Sampling
+from vehid.model.record_model import ModelSettings, RecordModel
 
 CASE1 = vehid.paper_case(1).scenario
 
@@ -236,7 +236,7 @@ def test_recommended_settings_meet_the_bias_tolerance_on_a_finer_truth() -> None
     rec = report.recommended
     truth = RecordModel(CASE1.replace(n_modes=4 * rec.n_modes), chain,
                         4 * rec.steps_per_sample * (2 if rec.extrapolate else 1))
-    from vehid.convergence import _Bias
+    from vehid.model.convergence import _Bias
 
     err = report.model.predict_batch(CASE1.theta()[None])[0] - truth.predict_batch(
         CASE1.theta()[None])[0]

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.cli import main
-from vehid.config import ConfigError, load_config
-from vehid.io import read_record
+from vehid.interfaces.cli import main
+from vehid.interfaces.config import ConfigError, load_config
+from vehid.interfaces.io import read_record
 
 CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
 FILTER = '\n[measurement.filter]\nkind = "butterworth"\norder = 4\ncutoff_hz = 10.0\n'
@@ -137,7 +137,7 @@ def test_prepare_then_identify_with_the_filter_on_the_samples(
     cfg = load_config(truth)
     sampling, _, _ = read_record(raw)
     model = cfg.record_model(sampling)
-    again = vehid.measurement.Butterworth(4, 5.0).apply(
+    again = vehid.model.measurement.Butterworth(4, 5.0).apply(
         model.predict_batch(cfg.scenario.theta()[None])[0], 40.0
     )
     np.testing.assert_allclose(again, a_prep, rtol=0, atol=1e-12 * np.max(np.abs(a_prep)))
@@ -183,7 +183,7 @@ def test_config_settings_build_the_record_model(tmp_path: Path) -> None:
     path = _config(tmp_path, "case1_identify.toml", "m.toml", "t_enter = 0.25\n",
                    "n_modes = 12\ndt = 0.001\nextrapolate = true\n")
     cfg = load_config(path)
-    sampling = vehid.measurement.Sampling(rate_hz=90.0, n_samples=700)
+    sampling = vehid.model.measurement.Sampling(rate_hz=90.0, n_samples=700)
     model = cfg.record_model(sampling)
     assert model.simulation.n_modes == 12 and model.extrapolate
     assert model.steps_per_sample == 12  # ceil((1/90) / 0.001)
@@ -194,7 +194,7 @@ def test_auto_settings_meet_their_tolerance(tmp_path: Path) -> None:
     path = _config(tmp_path, "case1_identify.toml", "auto.toml", "t_enter = 0.25\n",
                    "auto = true\ntolerance = 0.02\n")
     cfg = load_config(path)
-    model = cfg.record_model(vehid.measurement.Sampling(rate_hz=60.0, n_samples=460))
+    model = cfg.record_model(vehid.model.measurement.Sampling(rate_hz=60.0, n_samples=460))
     theta = 0.5 * (cfg.space.lower + cfg.space.upper)  # type: ignore[union-attr]
-    est = vehid.convergence.estimate_error(model, theta)
+    est = vehid.model.convergence.estimate_error(model, theta)
     assert est.relative_error <= 0.02 and model.steps_per_sample >= 2

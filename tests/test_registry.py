@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 import vehid
+import vehid.problem.strategy as registry
 import vehid.strategies
-import vehid.strategy as registry
 
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
 

@@ -310,8 +310,8 @@ def test_at_optimum_is_nan_without_stored_distances(fake_db):
 
 # ------------------------------------------------------------------------------ which runs
 def test_report_covers_one_spec_after_an_edit_and_says_which(tmp_path, capsys):
-    from vehid.cli import main
     from vehid.experiments.report import select_runs
+    from vehid.interfaces.cli import main
 
     first = helpers.write_spec(tmp_path / "s.toml", n_seeds=2, noise_levels=(0.0,))
     db = tmp_path / "r.db"

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.cli import main
 from vehid.experiments import reproduce as rep
 from vehid.experiments.paper_tables import PAPER_RESULTS
 from vehid.experiments.runner import execute_run, plan_runs
 from vehid.experiments.spec import load_spec
+from vehid.interfaces.cli import main
 
 
 def test_every_condition_has_a_paper_row_and_the_right_setup():

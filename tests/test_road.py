@@ -1,4 +1,4 @@
-"""ISO 8608 road profiles (vehid.road, issue 12 item 1) and ``vehid road``.
+"""ISO 8608 road profiles (vehid.model.road, issue 12 item 1) and ``vehid road``.
 
 Fixed seeds; tolerances stated beside each check with the values measured when the test was
 written (``pytest -q -rP tests/test_road.py`` prints the must-show figures).
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from vehid.cli import main
-from vehid.road import (
+from vehid.interfaces.cli import main
+from vehid.model.road import (
     DEFAULT_BAND,
     ISO8608_GD_N0,
     ProfileError,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.road import band_variance, write_profile_csv
-from vehid.vehicle import HalfCar, QuarterCar, Vehicle
+from vehid.model.road import band_variance, write_profile_csv
+from vehid.model.vehicle import HalfCar, QuarterCar, Vehicle
 
 QC = (4800.0, 27000.0, 86000.0, 9.12e6, 5e6, 1e3)
 HC = (20000.0, 6.0e4, 1500.0, 1800.0, 9e4, 8e4, 8e6, 7e6, 4e6, 4.5e6, 3000.0, 2500.0)

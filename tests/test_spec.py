@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 import vehid
-from vehid.cases import STATION_LAYOUTS
 from vehid.experiments.runner import plan_runs
 from vehid.experiments.spec import SpecError, load_spec, scenario_from_dict, scenario_to_dict
+from vehid.problem.cases import STATION_LAYOUTS
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _study_helpers as helpers

@@ -303,7 +303,7 @@ def _bad_databases(tmp: Path) -> dict[str, tuple[Path, str]]:
 
 
 def test_database_problems_are_one_line_errors_for_run_and_report(tmp_path, capsys):
-    from vehid.cli import main
+    from vehid.interfaces.cli import main
 
     spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.0,))
     for name, (db, words) in _bad_databases(tmp_path).items():
@@ -371,13 +371,13 @@ def test_root_seed_beyond_64_bits_is_a_spec_error_and_the_plan_has_a_cap(tmp_pat
 
 
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_anything_runs(tmp_path, monkeypatch):
-    import vehid.limits
+    import vehid.model.limits
     from vehid.experiments.runner import PlanError, run_memory
 
     spec = load_spec(helpers.write_spec(tmp_path / "s.toml", n_seeds=1))
     ((label, need),) = run_memory(spec)
-    assert label == "case1" and need == vehid.limits.run_memory_bytes(100, 3, 1, 1, 100)
-    monkeypatch.setattr(vehid.limits, "available_memory_bytes", lambda: int(3 * need))
+    assert label == "case1" and need == vehid.model.limits.run_memory_bytes(100, 3, 1, 1, 100)
+    monkeypatch.setattr(vehid.model.limits, "available_memory_bytes", lambda: int(3 * need))
     db = tmp_path / "r.db"
     assert run_study(spec, db_path=db, workers=2, progress=False)["ran"] == 4  # 1.5x each
     with pytest.raises(PlanError, match=r"scenario case1: one run needs about .* shared by "

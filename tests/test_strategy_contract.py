@@ -103,7 +103,7 @@ def test_registry_rejects_collisions_and_unregisters():
         vehid.register_strategy("least_squares", "x:y")
     vehid.register_strategy("contract_tmp", "vehid.strategies.least_squares:LeastSquares")
     assert "contract_tmp" in vehid.available_strategies()
-    vehid.strategy.unregister_strategy("contract_tmp")
+    vehid.problem.strategy.unregister_strategy("contract_tmp")
     assert "contract_tmp" not in vehid.available_strategies()
 
 
@@ -117,8 +117,8 @@ def _option_text(key, value):
 def test_cli_identify_runs_every_strategy(name, problem, tmp_path, capsys):
     import json
 
-    from vehid.cli import main
-    from vehid.io import write_measurements
+    from vehid.interfaces.cli import main
+    from vehid.interfaces.io import write_measurements
 
     scenario, measured, space = problem
     csv = tmp_path / "m.csv"
@@ -143,7 +143,7 @@ def test_cli_identify_runs_every_strategy(name, problem, tmp_path, capsys):
 @pytest.fixture(scope="module")
 def record_problem():
     """Case 1 seen as a 40 Hz record from 0.2 s before entry, two model steps per sample."""
-    from vehid.measurement import MeasurementChain, Sampling
+    from vehid.model.measurement import MeasurementChain, Sampling
 
     case = vehid.paper_case(1)
     truth = case.scenario.theta()

@@ -33,7 +33,7 @@ HERE = Path(__file__).parent
 CLI = (
     "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
     f"sys.path.insert(0, {str(HERE)!r}); import _study_helpers as h; h.register(); "
-    "from vehid.cli import main; sys.exit(main(sys.argv[1:]))"
+    "from vehid.interfaces.cli import main; sys.exit(main(sys.argv[1:]))"
 )
 
 
@@ -301,8 +301,8 @@ def test_a_dask_study_without_workers_says_so_and_stops(tmp_path):
 def test_a_database_with_a_truncated_tail_is_refused(tmp_path, cut, capsys):
     """A copy cut short is damaged even where SQLite reads it (the lost tail held unused page
     space, found by the fuzz suite): the report refuses it in one line, writing nothing."""
-    from vehid.cli import main
     from vehid.experiments.store import ResultStore
+    from vehid.interfaces.cli import main
 
     spec = helpers.write_spec(tmp_path / "s.toml", n_seeds=1, noise_levels=(0.0,))
     db = tmp_path / "r.db"

@@ -18,7 +18,7 @@ from vehid.experiments.records import DataSpec, ModelSpec, RecordSpec, clean_rec
 from vehid.experiments.report import data_table, fisher_crlb, load_runs
 from vehid.experiments.runner import run_study
 from vehid.experiments.spec import SpecError, load_spec
-from vehid.measurement import Butterworth
+from vehid.model.measurement import Butterworth
 
 CASE1 = vehid.paper_case(1).scenario
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import vehid
-from vehid.vehicle import (
+from vehid.model.vehicle import (
     TWO_DOF,
     VEHICLE_MODELS,
     HalfCar,

@@ -5,25 +5,20 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from ._compat import install as _install_compat
+from ._lazy import submodules as _submodules
+
 if TYPE_CHECKING:
-    from .bridge import Bridge, BridgeDamping, ModalBasis, modal_frequencies
-    from .cases import PaperCase, paper_bridge, paper_case
-    from .diagnostics import OptimumDistance, optimum_distance
-    from .fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
-    from .measurement import Butterworth, MeasurementChain, Sampling
-    from .noise import add_noise, noise_sigma
-    from .objective import Objective
-    from .parameters import ConvoyLayout, ParameterSpace
-    from .placement import LayoutScore, PlacementResult, compare_layouts, optimal_stations
-    from .plausibility import PlausibilityWarning
-    from .record_model import ModelSettings, RecordModel
-    from .result import IdentificationResult
-    from .road import RoadProfile, iso8608_profile, iso8608_psd
-    from .road_settings import RoadSettings
-    from .scenario import Scenario
-    from .solver import ContactLoss, NonFiniteResponse, Response, simulate, simulate_batch
-    from .strategy import Strategy, available_strategies, get_strategy, identify, register_strategy
-    from .vehicle import (
+    from .model.bridge import Bridge, BridgeDamping, ModalBasis, modal_frequencies
+    from .model.measurement import Butterworth, MeasurementChain, Sampling
+    from .model.noise import add_noise, noise_sigma
+    from .model.plausibility import PlausibilityWarning
+    from .model.record_model import ModelSettings, RecordModel
+    from .model.road import RoadProfile, iso8608_profile, iso8608_psd
+    from .model.road_settings import RoadSettings
+    from .model.scenario import Scenario
+    from .model.solver import ContactLoss, NonFiniteResponse, Response, simulate, simulate_batch
+    from .model.vehicle import (
         HalfCar,
         MovingForce,
         MovingMass,
@@ -33,63 +28,82 @@ if TYPE_CHECKING:
         VehicleModel,
         register_vehicle_model,
     )
+    from .problem.cases import PaperCase, paper_bridge, paper_case
+    from .problem.objective import Objective
+    from .problem.parameters import ConvoyLayout, ParameterSpace
+    from .problem.result import IdentificationResult
+    from .problem.strategy import (
+        Strategy,
+        available_strategies,
+        get_strategy,
+        identify,
+        register_strategy,
+    )
+    from .uncertainty.diagnostics import OptimumDistance, optimum_distance
+    from .uncertainty.fisher import CRLBResult, crlb, crlb_report, fisher_information, sensitivities
+    from .uncertainty.placement import (
+        LayoutScore,
+        PlacementResult,
+        compare_layouts,
+        optimal_stations,
+    )
 
 #: Public name -> submodule that defines it; imported on first use (PEP 562), so that
 #: ``import vehid`` (and the command line's start-up) does not load numba or scipy.
 _EXPORTS: dict[str, str] = {
-    "Bridge": "bridge",
-    "ModalBasis": "bridge",
-    "modal_frequencies": "bridge",
-    "PaperCase": "cases",
-    "paper_bridge": "cases",
-    "paper_case": "cases",
-    "BridgeDamping": "bridge",
-    "OptimumDistance": "diagnostics",
-    "optimum_distance": "diagnostics",
-    "CRLBResult": "fisher",
-    "crlb": "fisher",
-    "crlb_report": "fisher",
-    "fisher_information": "fisher",
-    "sensitivities": "fisher",
-    "Butterworth": "measurement",
-    "MeasurementChain": "measurement",
-    "Sampling": "measurement",
-    "add_noise": "noise",
-    "noise_sigma": "noise",
-    "Objective": "objective",
-    "ParameterSpace": "parameters",
-    "LayoutScore": "placement",
-    "PlacementResult": "placement",
-    "compare_layouts": "placement",
-    "optimal_stations": "placement",
-    "PlausibilityWarning": "plausibility",
-    "ModelSettings": "record_model",
-    "RecordModel": "record_model",
-    "IdentificationResult": "result",
-    "Scenario": "scenario",
-    "NonFiniteResponse": "solver",
-    "ContactLoss": "solver",
-    "Response": "solver",
-    "simulate": "solver",
-    "simulate_batch": "solver",
-    "Strategy": "strategy",
-    "available_strategies": "strategy",
-    "get_strategy": "strategy",
-    "identify": "strategy",
-    "register_strategy": "strategy",
-    "Vehicle": "vehicle",
-    "RoadProfile": "road",
-    "RoadSettings": "road_settings",
-    "iso8608_profile": "road",
-    "iso8608_psd": "road",
-    "VehicleModel": "vehicle",
-    "TwoDof": "vehicle",
-    "QuarterCar": "vehicle",
-    "HalfCar": "vehicle",
-    "MovingMass": "vehicle",
-    "MovingForce": "vehicle",
-    "register_vehicle_model": "vehicle",
-    "ConvoyLayout": "parameters",
+    "Bridge": "model.bridge",
+    "ModalBasis": "model.bridge",
+    "modal_frequencies": "model.bridge",
+    "PaperCase": "problem.cases",
+    "paper_bridge": "problem.cases",
+    "paper_case": "problem.cases",
+    "BridgeDamping": "model.bridge",
+    "OptimumDistance": "uncertainty.diagnostics",
+    "optimum_distance": "uncertainty.diagnostics",
+    "CRLBResult": "uncertainty.fisher",
+    "crlb": "uncertainty.fisher",
+    "crlb_report": "uncertainty.fisher",
+    "fisher_information": "uncertainty.fisher",
+    "sensitivities": "uncertainty.fisher",
+    "Butterworth": "model.measurement",
+    "MeasurementChain": "model.measurement",
+    "Sampling": "model.measurement",
+    "add_noise": "model.noise",
+    "noise_sigma": "model.noise",
+    "Objective": "problem.objective",
+    "ParameterSpace": "problem.parameters",
+    "LayoutScore": "uncertainty.placement",
+    "PlacementResult": "uncertainty.placement",
+    "compare_layouts": "uncertainty.placement",
+    "optimal_stations": "uncertainty.placement",
+    "PlausibilityWarning": "model.plausibility",
+    "ModelSettings": "model.record_model",
+    "RecordModel": "model.record_model",
+    "IdentificationResult": "problem.result",
+    "Scenario": "model.scenario",
+    "NonFiniteResponse": "model.solver",
+    "ContactLoss": "model.solver",
+    "Response": "model.solver",
+    "simulate": "model.solver",
+    "simulate_batch": "model.solver",
+    "Strategy": "problem.strategy",
+    "available_strategies": "problem.strategy",
+    "get_strategy": "problem.strategy",
+    "identify": "problem.strategy",
+    "register_strategy": "problem.strategy",
+    "Vehicle": "model.vehicle",
+    "RoadProfile": "model.road",
+    "RoadSettings": "model.road_settings",
+    "iso8608_profile": "model.road",
+    "iso8608_psd": "model.road",
+    "VehicleModel": "model.vehicle",
+    "TwoDof": "model.vehicle",
+    "QuarterCar": "model.vehicle",
+    "HalfCar": "model.vehicle",
+    "MovingMass": "model.vehicle",
+    "MovingForce": "model.vehicle",
+    "register_vehicle_model": "model.vehicle",
+    "ConvoyLayout": "problem.parameters",
 }
 
 __version__ = "0.1.0"
@@ -152,17 +166,50 @@ __all__ = [
 ]
 
 
+#: Modules that moved into the layer packages (vehid 0.2): old name -> new dotted path. The old
+#: ``vehid.<module>`` still imports, with a DeprecationWarning (:mod:`vehid._compat`).
+_MOVED: dict[str, str] = {
+    "bridge": "model.bridge",
+    "cases": "problem.cases",
+    "cli": "interfaces.cli",
+    "cli_records": "interfaces.cli_records",
+    "cli_road": "interfaces.cli_road",
+    "config": "interfaces.config",
+    "convergence": "model.convergence",
+    "diagnostics": "uncertainty.diagnostics",
+    "fisher": "uncertainty.fisher",
+    "io": "interfaces.io",
+    "kernel": "model.kernel",
+    "limits": "model.limits",
+    "measurement": "model.measurement",
+    "noise": "model.noise",
+    "objective": "problem.objective",
+    "parameters": "problem.parameters",
+    "placement": "uncertainty.placement",
+    "plausibility": "model.plausibility",
+    "record_model": "model.record_model",
+    "reference": "model.reference",
+    "result": "problem.result",
+    "road": "model.road",
+    "road_settings": "model.road_settings",
+    "scenario": "model.scenario",
+    "solver": "model.solver",
+    "strategy": "problem.strategy",
+    "vehicle": "model.vehicle",
+}
+
+
+_submodule = _submodules(__name__)
+
+
 def __getattr__(name: str) -> Any:
     module = _EXPORTS.get(name)
-    if module is None:
-        if name.startswith("_"):
-            raise AttributeError(f"module 'vehid' has no attribute {name!r}")
-        try:  # a submodule, e.g. vehid.measurement
-            return importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module 'vehid' has no attribute {name!r}") from None
+    if module is None and name in _MOVED:
+        from ._compat import moved_module
+
+        return moved_module(name)
+    if module is None:  # a subpackage or helper module, e.g. vehid.model
+        return _submodule(name)
     value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value
     return value
@@ -170,3 +217,6 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
+
+
+_install_compat(_MOVED)

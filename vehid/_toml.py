@@ -1,7 +1,7 @@
 """One TOML reader for vehid's input files: forward/identification configs and study specs.
 
-:mod:`vehid.config` and :mod:`vehid.experiments.spec` validate their documents with the same
-pieces: :func:`parse` (bytes to a dict, one-line errors), :func:`type_name` and :func:`show`
+:mod:`vehid.interfaces.config` and :mod:`vehid.experiments.spec` validate their documents with the
+same pieces: :func:`parse` (bytes to a dict, one-line errors), :func:`type_name` and :func:`show`
 (how a value is named in a message), :func:`suggest` ("did you mean"), the predicates
 :func:`is_number` and :func:`is_pair`, and a :class:`Reader` that checks a table's keys
 against a schema and reads values by kind. Every error is a :class:`TomlError`, a ValueError
@@ -188,7 +188,7 @@ class Reader:
     path : str
         The file, for messages.
     error : type of TomlError
-        The class of the errors raised (e.g. :class:`vehid.config.ConfigError`).
+        The class of the errors raised (e.g. :class:`vehid.interfaces.config.ConfigError`).
     """
 
     def __init__(self, path: str, error: type[TomlError] = TomlError) -> None:

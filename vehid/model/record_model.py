@@ -1,0 +1,349 @@
+"""A scenario seen through a measurement chain, on a model time step of its own.
+
+:class:`RecordModel` is the forward model of a *record*: it simulates the crossing on a step
+``h = Δ / r`` finer than the record's sample interval ``Δ`` (``r`` = ``steps_per_sample``),
+aligned so that the record's samples are grid points, and passes the fine prediction through the
+chain of :mod:`vehid.model.measurement` (pad, filter, sample). Its :meth:`RecordModel.predict_batch`
+is what an :class:`~vehid.Objective` built on it calls.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import FieldError, check_int, check_number
+from .measurement import MeasurementChain
+from .scenario import Scenario
+
+__all__ = ["ModelSettings", "RecordModel", "steps_for_dt"]
+
+Array = NDArray[np.float64]
+#: Relative slack when deciding on which grid index a time falls.
+_GRID_EPS = 1e-9
+
+
+def steps_for_dt(chain: MeasurementChain, dt: float) -> int:
+    """Steps per sample that give a model step no longer than ``dt`` (s): ``ceil(Δ / dt)``."""
+    step = check_number("dt", dt, positive=True)
+    return max(1, math.ceil(chain.sampling.interval / step - _GRID_EPS))
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """The identification model's own discretisation, as a config's ``[model]`` gives it.
+
+    At most one of ``steps_per_sample``, ``dt``, ``n_steps`` and ``auto`` sets the step; with
+    none, the model takes one step per record sample.
+
+    Parameters
+    ----------
+    n_modes : int, optional
+        Modified beam vibration functions (default: the scenario's).
+    steps_per_sample : int, optional
+        Model steps per record sample interval.
+    dt : float, optional
+        Longest model step, s (rounded down to a whole fraction of the sample interval).
+    n_steps : int, optional
+        Steps over the crossing time T (the paper's convention); the model step is at most
+        ``T / n_steps``.
+    auto : bool
+        Choose steps per sample (and modes, when ``n_modes`` is not given) by self-convergence
+        for ``tolerance`` (:func:`vehid.model.convergence.choose_settings`).
+    tolerance : float
+        With ``auto``: the largest estimated relative RMS error of the filtered prediction over
+        the record, in (0, 1).
+    extrapolate : bool
+        Richardson-extrapolate from the step and half the step (see :class:`RecordModel`).
+    """
+
+    n_modes: int | None = None
+    steps_per_sample: int | None = None
+    dt: float | None = None
+    n_steps: int | None = None
+    auto: bool = False
+    tolerance: float = 0.002
+    extrapolate: bool = False
+
+    def __post_init__(self) -> None:
+        if self.n_modes is not None:
+            object.__setattr__(self, "n_modes", check_int("n_modes", self.n_modes, minimum=1))
+        if self.steps_per_sample is not None:
+            object.__setattr__(
+                self,
+                "steps_per_sample",
+                check_int("steps_per_sample", self.steps_per_sample, minimum=1),
+            )
+        if self.dt is not None:
+            object.__setattr__(self, "dt", check_number("dt", self.dt, positive=True))
+        if self.n_steps is not None:
+            object.__setattr__(self, "n_steps", check_int("n_steps", self.n_steps, minimum=2))
+        for name in ("auto", "extrapolate"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise FieldError(
+                    name, f"{name} must be true or false, got {getattr(self, name)!r}"
+                )
+        tol = check_number("tolerance", self.tolerance, positive=True)
+        if not tol < 1.0:
+            raise FieldError("tolerance", f"tolerance must be in (0, 1), got {tol:g}")
+        object.__setattr__(self, "tolerance", tol)
+        given = [
+            name
+            for name in ("steps_per_sample", "dt", "n_steps")
+            if getattr(self, name) is not None
+        ] + (["auto"] if self.auto else [])
+        if len(given) > 1:
+            raise ValueError(
+                f"give at most one of steps_per_sample, dt, n_steps and auto, got {given}"
+            )
+
+    def steps_per_sample_for(self, scenario: Scenario, chain: MeasurementChain) -> int:
+        """Steps per sample these settings ask for (``auto`` is resolved elsewhere)."""
+        if self.auto:
+            raise ValueError(
+                "auto settings are resolved by vehid.model.convergence.choose_settings"
+            )
+        if self.steps_per_sample is not None:
+            return self.steps_per_sample
+        if self.dt is not None:
+            return steps_for_dt(chain, self.dt)
+        if self.n_steps is not None:
+            return steps_for_dt(chain, scenario.duration / self.n_steps)
+        return 1
+
+    def build(
+        self, scenario: Scenario, chain: MeasurementChain, theta: Any = None
+    ) -> RecordModel:
+        """The record model of ``scenario`` seen through ``chain`` with these settings.
+
+        ``theta`` (shape (4 N,)) is where ``auto`` judges the error; default the scenario's
+        vehicles.
+        """
+        if self.auto:
+            from .convergence import choose_settings
+
+            return choose_settings(
+                RecordModel(self._modes(scenario), chain), theta, tolerance=self.tolerance
+            ).model
+        return RecordModel(
+            self._modes(scenario),
+            chain,
+            self.steps_per_sample_for(scenario, chain),
+            extrapolate=self.extrapolate,
+        )
+
+    def _modes(self, scenario: Scenario) -> Scenario:
+        return scenario if self.n_modes is None else scenario.replace(n_modes=self.n_modes)
+
+
+class RecordModel:
+    """The forward model of a record: a fine simulation seen through a measurement chain.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The crossing (bridge, convoy or vehicle count, motion, stations, ``n_modes``, Newmark
+        parameters). Its own time grid (``n_steps``, ``t_start``, ``t_end``) is replaced by the
+        one this model derives from the chain.
+    chain : MeasurementChain
+        The record's sampling, entry time and filter.
+    steps_per_sample : int
+        Model steps per record sample interval, r >= 1; the model step is ``Δ / r``.
+    extrapolate : bool
+        Richardson-extrapolate the prediction from steps ``Δ / r`` and ``Δ / 2r``:
+        ``(4 P(2r) - P(r)) / 3`` removes Newmark's second-order error (its period error), at
+        three times the cost of step ``Δ / r``.
+
+    Attributes
+    ----------
+    simulation : Scenario
+        The scenario actually simulated: from the last grid point at or before the first
+        vehicle enters to the record's end plus the filter's margin.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        chain: MeasurementChain,
+        steps_per_sample: int = 1,
+        *,
+        extrapolate: bool = False,
+    ) -> None:
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+        if not isinstance(chain, MeasurementChain):
+            raise ValueError(
+                f"chain must be a vehid.MeasurementChain, got {type(chain).__name__}"
+            )
+        r = check_int("steps_per_sample", steps_per_sample, minimum=1)
+        if not isinstance(extrapolate, (bool, np.bool_)):
+            raise ValueError(f"extrapolate must be true or false, got {extrapolate!r}")
+        self.extrapolate = bool(extrapolate)
+        self.chain = chain
+        self.steps_per_sample = r
+        samp = chain.sampling
+        self.h = samp.interval / r
+        self.rate_hz = samp.rate_hz * r
+        if chain.filter is not None and chain.filter_stage == "continuous":
+            chain.filter.sos(self.rate_hz)
+        # fine grid index j: vehicle-clock time tau_j = tau0 + j h; sample k sits at j = k r
+        tau0 = samp.t_first - chain.t_enter
+        j_last = (samp.n_samples - 1) * r
+        margin = chain.margin()
+        pad = math.ceil(margin / self.h - _GRID_EPS) if margin > 0.0 else 0
+        j_start = math.floor(-tau0 / self.h + _GRID_EPS)  # last grid point at or before entry
+        j_end = j_last + pad
+        if j_start >= j_end:
+            raise ValueError(
+                f"the record ends at {samp.t_last:g} s on its clock, before the leading vehicle "
+                f"enters at t_enter = {chain.t_enter:g} s: there is nothing to identify"
+            )
+        self._j_first = min(j_start, -pad)  # first index of the assembled (padded) signal
+        self._offset = j_start - self._j_first  # zeros before the simulation starts
+        self._sample_index = -self._j_first + r * np.arange(samp.n_samples)
+        self.simulation = scenario.replace(
+            t_start=tau0 + j_start * self.h,
+            t_end=tau0 + j_end * self.h,
+            n_steps=j_end - j_start,
+        )
+        self._finer = RecordModel(self.simulation, chain, 2 * r) if self.extrapolate else None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n_stations(self) -> int:
+        """Number of stations Q."""
+        return self.simulation.n_stations
+
+    @property
+    def n_samples(self) -> int:
+        """Number of record samples K."""
+        return self.chain.sampling.n_samples
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape of one predicted record, (Q, K)."""
+        return (self.n_stations, self.n_samples)
+
+    @property
+    def is_plain(self) -> bool:
+        """True when the prediction is the simulation itself (one step per sample, no filter,
+        the record starting at the entry and ending at the simulation's end)."""
+        return (
+            self.steps_per_sample == 1
+            and not self.extrapolate
+            and self.chain.filter is None
+            and self._offset == 0
+            and self._j_first == 0
+            and self.simulation.n_steps + 1 == self.n_samples
+        )
+
+    def with_settings(
+        self,
+        *,
+        steps_per_sample: int | None = None,
+        n_modes: int | None = None,
+        extrapolate: bool | None = None,
+        scenario: Scenario | None = None,
+    ) -> RecordModel:
+        """The same record seen by a model of other settings (or of another scenario)."""
+        scen = self.simulation if scenario is None else scenario
+        if n_modes is not None:
+            scen = scen.replace(n_modes=n_modes)
+        r = self.steps_per_sample if steps_per_sample is None else steps_per_sample
+        ext = self.extrapolate if extrapolate is None else extrapolate
+        return RecordModel(scen, self.chain, r, extrapolate=ext)
+
+    def for_vehicle_count(self) -> RecordModel:
+        """The same model with the scenario's vehicles replaced by their number."""
+        sim = self.simulation
+        if not sim.has_vehicles:
+            return self
+        return self.with_settings(scenario=sim.with_vehicles(sim.n_vehicles))
+
+    @property
+    def cost_factor(self) -> float:
+        """Simulated steps per prediction relative to one step per sample, no extrapolation."""
+        base = self.steps_per_sample * (3.0 if self.extrapolate else 1.0)
+        return base * self.simulation.n_modes
+
+    # ------------------------------------------------------------------ the chain
+    def observe(self, fine: Any) -> Array:
+        """Pass fine predictions through the chain.
+
+        Parameters
+        ----------
+        fine : array_like, shape (m, Q, simulation.n_steps + 1)
+            Station accelerations on the simulation's grid, m/s².
+
+        Returns
+        -------
+        ndarray, shape (m, Q, K)
+            The record the chain makes of them, m/s².
+        """
+        arr = np.asarray(fine, dtype=np.float64)
+        want = (self.n_stations, self.simulation.n_steps + 1)
+        if arr.ndim != 3 or arr.shape[1:] != want:
+            raise ValueError(f"fine must have shape (m, {want[0]}, {want[1]}), got {arr.shape}")
+        if self._offset:
+            full = np.zeros((*arr.shape[:2], arr.shape[2] + self._offset))
+            full[..., self._offset :] = arr
+        else:
+            full = arr
+        filt = self.chain.filter
+        if filt is not None and self.chain.filter_stage == "continuous":
+            full = filt.apply(full, self.rate_hz, axis=-1)
+        out = full[..., self._sample_index]
+        if filt is not None and self.chain.filter_stage == "sampled":
+            out = filt.apply(out, self.chain.sampling.rate_hz, axis=-1)
+        return np.ascontiguousarray(out)
+
+    def predict_batch(self, theta: Any) -> Array:
+        """Records predicted for candidate parameters, shape (m, Q, K), m/s².
+
+        Parameters
+        ----------
+        theta : array_like, shape (m, 4 N)
+            M1 (kg), M2 (kg), c (N·s/m), k (N/m) per vehicle.
+        """
+        from .solver import _check_theta
+
+        return self._predict_checked(_check_theta(theta, self.simulation.models))
+
+    def _predict_checked(self, theta: Array) -> Array:
+        """:meth:`predict_batch` for validated, C-contiguous physical parameters."""
+        from .solver import _run_batch
+
+        out = self.observe(_run_batch(self.simulation, theta))
+        if self._finer is not None:
+            fine = self._finer.observe(_run_batch(self._finer.simulation, theta))
+            out = (4.0 * fine - out) / 3.0
+        return out
+
+    def sample_steps(self) -> NDArray[np.int64]:
+        """Index of each record sample on the simulation's grid, shape (K,).
+
+        -1 marks a sample before the simulation starts (the bridge at rest before the leading
+        vehicle enters). Without a filter the sample's predicted value is the simulated value
+        at that index; with one it is not (the filter mixes neighbouring times).
+        """
+        idx = self._sample_index - self._offset
+        return np.where(idx >= 0, idx, -1).astype(np.int64)
+
+    def times(self) -> Array:
+        """The record's sample times on its own clock, shape (K,), s."""
+        return self.chain.sampling.times
+
+    def describe(self) -> str:
+        """One line: modes, step, steps per sample and the chain."""
+        ext = ", Richardson-extrapolated with half the step" if self.extrapolate else ""
+        return (
+            f"{self.simulation.n_modes} modes, step {self.h:.4g} s ({self.steps_per_sample} per "
+            f"sample, {self.simulation.n_steps} steps simulated{ext}); {self.chain.describe()}"
+        )
+
+    def __repr__(self) -> str:
+        return f"RecordModel({self.describe()})"

@@ -1,0 +1,411 @@
+"""A crossing scenario: bridge, convoy, motion, measurement stations and time grid."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any, cast
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import FieldError, check_int, check_number, show
+from . import limits, plausibility
+from .bridge import Bridge, BridgeDamping, ModalBasis, _check_stations
+from .road import RoadProfile
+from .vehicle import TWO_DOF, Vehicle, VehicleModel, vehicles_to_vector
+
+__all__ = ["Scenario"]
+
+#: Standard gravity used unless a scenario says otherwise, m/s².
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything the forward model needs besides (possibly) the vehicle parameters.
+
+    Parameters
+    ----------
+    bridge : Bridge
+        The continuous beam.
+    vehicles : sequence of Vehicle, sequence of VehicleModel, or int
+        The convoy, leading vehicle first; or only its models (or the number N of two_dof
+        vehicles) when the parameters are unknown (identification). ``simulate`` needs
+        vehicles, ``simulate_batch`` only the models.
+    speed : float
+        Entry speed v of the convoy, m/s, > 0.
+    spacing : float
+        Distance between the leading axles of consecutive vehicles, m, >= 0 (required larger
+        than the preceding vehicle's axle spread, and > 0, for N > 1).
+    acceleration : float
+        Constant horizontal acceleration a of the convoy, m/s² (eq. 3). A deceleration must
+        still let the last vehicle leave the bridge.
+    stations : sequence of float
+        Measurement positions, m, strictly inside a span.
+    n_modes : int
+        Number of modified beam vibration functions n (>= 1).
+    n_steps : int
+        Number of time intervals over the crossing (>= 2); the grid has ``n_steps + 1`` points.
+    beta, gamma : float
+        Newmark parameters (default average acceleration, 1/4 and 1/2); they must give
+        unconditional stability, ``gamma >= 1/2`` and ``beta >= (gamma + 1/2)² / 4``.
+    gravity : float
+        Gravitational acceleration g, m/s².
+    t_start : float
+        First time of the grid, s (default 0: the leading vehicle entering). A negative value
+        starts the grid with the convoy still on the approach (the bridge at rest).
+    t_end : float, optional
+        Last time of the grid, s, > ``t_start`` (default the crossing time T). A value beyond
+        T adds the bridge's free vibration after the last vehicle has left.
+    damping : BridgeDamping, optional
+        Viscous damping of the bridge (modal ratios or Rayleigh, :class:`~vehid.BridgeDamping`);
+        default None, the undamped beam.
+    road : RoadProfile, optional
+        Elevation of the road under the wheels, on the bridge and off it (x = 0 at the left
+        support, :class:`~vehid.RoadProfile`); default None, the smooth road. Its derivatives
+        drive the vehicles, so give it as a tyre sees it (:meth:`RoadProfile.smoothed`).
+    approach : float
+        Distance the convoy drives on the road before ``t_start``, m (>= 0, default 0). The
+        march starts that far back, each vehicle at rest at the height the road gives it
+        (quasi-static, ``z = -K_ii⁻¹ K_ic w``), so it reaches the grid with the motion the road
+        has given it; the approach itself is not part of the outputs. Used only with a road.
+
+    Raises
+    ------
+    ValueError
+        For a bad field, Newmark parameters outside unconditional stability, sizes beyond
+        :mod:`vehid.model.limits` or a run that cannot fit in this machine's memory. Values outside
+        the plausible ranges of :mod:`vehid.model.plausibility` give a ``PlausibilityWarning``.
+
+    Notes
+    -----
+    Vehicle s (0-based) has its leading axle at ``x_s(t) = v t + a t²/2 - s * spacing`` for
+    t >= 0 and its other axles at their model's offsets behind it; before t = 0
+    the convoy approaches at the constant speed v, and a decelerating convoy that comes to rest
+    stays where it stopped. The time grid runs from ``t_start`` to ``t_end``, by default from
+    the leading vehicle entering at x = 0 (t = 0) to the last axle leaving at x = L (t = T).
+    With a road and an approach the march starts ``n_approach_steps`` steps of the same size
+    earlier (:attr:`march_time`).
+    """
+
+    bridge: Bridge
+    vehicles: Sequence[Vehicle] | Sequence[VehicleModel] | Vehicle | int
+    speed: float
+    spacing: float = 0.0
+    acceleration: float = 0.0
+    stations: Any = field(default=(60.0,))
+    n_modes: int = 3
+    n_steps: int = 200
+    beta: float = 0.25
+    gamma: float = 0.5
+    gravity: float = GRAVITY
+    t_start: float = 0.0
+    t_end: float | None = None
+    damping: BridgeDamping | None = None
+    road: RoadProfile | None = None
+    approach: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.bridge, Bridge):
+            raise FieldError(
+                "bridge", f"bridge must be a vehid.Bridge, got {type(self.bridge).__name__}"
+            )
+        veh: Any = self.vehicles
+        if isinstance(veh, (int, np.integer)) and not isinstance(veh, bool):
+            check_int("vehicles", veh, minimum=1)
+            object.__setattr__(self, "vehicles", int(veh))
+        else:
+            if isinstance(veh, Vehicle):
+                veh = [veh]
+            try:
+                veh_t = tuple(veh)
+            except TypeError as exc:
+                raise FieldError(
+                    "vehicles",
+                    f"vehicles must be a list of vehid.Vehicle or a vehicle count, got {show(veh)}"
+                ) from exc
+            if not veh_t:
+                raise FieldError(
+                    "vehicles", "vehicles must contain at least one vehid.Vehicle, got []"
+                )
+            kind = VehicleModel if isinstance(veh_t[0], VehicleModel) else Vehicle
+            for i, v in enumerate(veh_t):
+                if not isinstance(v, kind):
+                    what = "a vehid.Vehicle" if kind is Vehicle else "a vehid.VehicleModel"
+                    raise FieldError(
+                        f"vehicles[{i}]", f"vehicles[{i}] must be {what}, got {show(v)}"
+                    )
+            object.__setattr__(self, "vehicles", veh_t)
+        object.__setattr__(self, "speed", check_number("speed", self.speed, positive=True))
+        object.__setattr__(
+            self, "spacing", check_number("spacing", self.spacing, nonnegative=True)
+        )
+        if self.n_vehicles > 1 and self.spacing <= 0.0:
+            raise FieldError(
+                "spacing",
+                f"spacing must be > 0 for a convoy of {self.n_vehicles} vehicles, "
+                f"got {self.spacing:g}"
+            )
+        spread = max(m.axle_offsets[-1] for m in self.models[:-1]) if self.n_vehicles > 1 else 0.0
+        if self.n_vehicles > 1 and not self.spacing > spread:
+            raise FieldError(
+                "spacing",
+                f"spacing must exceed the axle spread of the preceding vehicles ({spread:g} m), "
+                f"got {self.spacing:g} m"
+            )
+        object.__setattr__(
+            self, "acceleration", check_number("acceleration", self.acceleration)
+        )
+        object.__setattr__(
+            self, "stations", tuple(float(x) for x in _check_stations(self.stations, self.bridge))
+        )
+        object.__setattr__(self, "n_modes", check_int("n_modes", self.n_modes, minimum=1))
+        object.__setattr__(self, "n_steps", check_int("n_steps", self.n_steps, minimum=2))
+        object.__setattr__(self, "beta", check_number("beta", self.beta, positive=True))
+        object.__setattr__(self, "gamma", check_number("gamma", self.gamma, positive=True))
+        object.__setattr__(self, "gravity", check_number("gravity", self.gravity, nonnegative=True))
+        if self.gamma < 0.5:
+            raise FieldError(
+                "gamma",
+                f"gamma must be >= 0.5 for unconditional stability of Newmark's method, "
+                f"got {self.gamma:g}"
+            )
+        if self.beta < (self.gamma + 0.5) ** 2 / 4.0 * (1.0 - 1e-12):  # rounding of the bound
+            raise FieldError(
+                "beta",
+                f"beta must be >= (gamma + 1/2)²/4 = {(self.gamma + 0.5) ** 2 / 4.0:g} for "
+                f"unconditional stability of Newmark's method (gamma = {self.gamma:g}), "
+                f"got {self.beta:g}"
+            )
+        limits.check_size(self.n_steps, self.n_modes, self.models, self.n_stations)
+        if self.acceleration < 0.0:
+            v2 = self.speed**2 + 2.0 * self.acceleration * self.travel
+            if v2 <= 0.0:
+                raise FieldError(
+                    "acceleration",
+                    f"acceleration {self.acceleration:g} m/s² stops the convoy before the last "
+                    f"vehicle leaves the bridge (speed {self.speed:g} m/s, travel "
+                    f"{self.travel:g} m); a must be > {-self.speed**2 / (2 * self.travel):g}"
+                )
+        self._check_window()
+        if self.damping is not None:
+            if not isinstance(self.damping, BridgeDamping):
+                raise FieldError(
+                    "damping",
+                    f"damping must be a vehid.BridgeDamping or None, got {show(self.damping)}"
+                )
+            self.damping.check_modes(self.n_modes)
+        self._check_road()
+        plausibility.check_scenario(self)
+
+    def _check_window(self) -> None:
+        t0 = check_number("t_start", self.t_start)
+        object.__setattr__(self, "t_start", t0)
+        if self.t_end is not None:
+            t1 = check_number("t_end", self.t_end)
+            if not t1 > t0:
+                raise FieldError("t_end", f"t_end must be > t_start = {t0:g} s, got {t1:g} s")
+            object.__setattr__(self, "t_end", t1)
+        elif not self.duration > t0:
+            raise FieldError(
+                "t_start",
+                f"t_start must be < the crossing time T = {self.duration:g} s when t_end is not "
+                f"given, got {t0:g} s"
+            )
+
+    def _check_road(self) -> None:
+        object.__setattr__(
+            self, "approach", check_number("approach", self.approach, nonnegative=True)
+        )
+        if self.road is None:
+            return
+        if not isinstance(self.road, RoadProfile):
+            raise ValueError(f"road must be a vehid.RoadProfile or None, got {show(self.road)}")
+        x = self.axle_positions(self.march_time)
+        lo, hi = float(x.min()), float(x.max())
+        r = self.road
+        if lo < r.start - 1e-9 * r.dx or hi > r.end + 1e-9 * r.dx:
+            raise ValueError(
+                f"road must cover the axles' positions from {lo:g} m to {hi:g} m (the grid "
+                f"with an approach of {self.approach:g} m), got a profile over [{r.start:g}, "
+                f"{r.end:g}] m; make its approach and exit longer"
+            )
+
+    # ------------------------------------------------------------------ derived quantities
+    @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles N."""
+        if isinstance(self.vehicles, int):
+            return self.vehicles
+        return len(cast(tuple[Vehicle, ...], self.vehicles))
+
+    @property
+    def n_stations(self) -> int:
+        """Number of measurement stations."""
+        return len(self.stations)
+
+    @property
+    def has_vehicles(self) -> bool:
+        """True when the vehicle parameters are known (not only the models or their number)."""
+        if isinstance(self.vehicles, int):
+            return False
+        return isinstance(cast(tuple[Any, ...], self.vehicles)[0], Vehicle)
+
+    @cached_property
+    def models(self) -> tuple[VehicleModel, ...]:
+        """The vehicle model of every vehicle (two_dof for a vehicle count)."""
+        if isinstance(self.vehicles, int):
+            return (TWO_DOF,) * self.vehicles
+        vs = cast(tuple[Any, ...], self.vehicles)
+        return tuple(v.model if isinstance(v, Vehicle) else v for v in vs)
+
+    @cached_property
+    def all_two_dof(self) -> bool:
+        """True when every vehicle is the paper's two_dof model (the solver's fast path)."""
+        return all(m == TWO_DOF for m in self.models)
+
+    @property
+    def n_params(self) -> int:
+        """Length P of the full parameter vector, Σ p_s."""
+        return sum(m.n_params for m in self.models)
+
+    @cached_property
+    def axle_vehicle(self) -> NDArray[np.int64]:
+        """Vehicle index of every axle, shape (A,), leading vehicle's axles first."""
+        return np.array([s for s, m in enumerate(self.models) for _ in m.axle_offsets],
+                        dtype=np.int64)
+
+    @cached_property
+    def axle_offsets(self) -> NDArray[np.float64]:
+        """Offset of every axle behind its vehicle's leading axle, shape (A,), m."""
+        return np.array([o for m in self.models for o in m.axle_offsets], dtype=np.float64)
+
+    @property
+    def n_axles(self) -> int:
+        """Number of axles A of the convoy."""
+        return int(self.axle_offsets.size)
+
+    @property
+    def travel(self) -> float:
+        """Distance covered by the leading axle until the last axle leaves, m."""
+        last = self.models[-1].axle_offsets[-1]
+        return self.bridge.length + (self.n_vehicles - 1) * self.spacing + last
+
+    @property
+    def duration(self) -> float:
+        """Crossing time T from the first vehicle entering to the last leaving, s."""
+        v, a, d = self.speed, self.acceleration, self.travel
+        if a == 0.0:
+            return d / v
+        return float((-v + np.sqrt(v * v + 2.0 * a * d)) / a)
+
+    @property
+    def end_time(self) -> float:
+        """Last time of the grid, s: ``t_end``, or the crossing time T when it is not given."""
+        return self.duration if self.t_end is None else float(self.t_end)
+
+    @property
+    def dt(self) -> float:
+        """Time step (end_time - t_start) / n_steps, s."""
+        return (self.end_time - self.t_start) / self.n_steps
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Time grid, shape (n_steps + 1,), s."""
+        return np.linspace(self.t_start, self.end_time, self.n_steps + 1)
+
+    @property
+    def n_approach_steps(self) -> int:
+        """Steps of size ``dt`` marched before ``t_start`` over the approach (0 without a road)."""
+        if self.road is None or self.approach == 0.0:
+            return 0
+        return math.ceil(self.approach / (self.speed * self.dt) * (1.0 - 1e-12))
+
+    @property
+    def march_time(self) -> NDArray[np.float64]:
+        """The grid the forward model marches on: ``n_approach_steps`` steps, then :attr:`time`,
+        shape (n_approach_steps + n_steps + 1,), s."""
+        m = self.n_approach_steps
+        if m == 0:
+            return self.time
+        return np.concatenate([self.t_start - self.dt * np.arange(m, 0, -1), self.time])
+
+    def accelerations(self, t: Any = None) -> NDArray[np.float64]:
+        """Convoy acceleration dv/dt, shape (len(t),), m/s²: a while it acts, else 0."""
+        t = self.time if t is None else np.asarray(t, dtype=np.float64)
+        tau = self._motion_time(t)
+        acting = (t >= 0.0) & (tau == np.maximum(t, 0.0))
+        return np.where(acting, self.acceleration, 0.0)
+
+    def _motion_time(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Time the acceleration has acted: 0 before entry, held once a slowing convoy stops."""
+        tau = np.maximum(t, 0.0)
+        if self.acceleration < 0.0:
+            tau = np.minimum(tau, -self.speed / self.acceleration)
+        return tau
+
+    def positions(self, t: Any = None) -> NDArray[np.float64]:
+        """Vehicle positions x_s(t), shape (N, len(t)), m (default: the time grid)."""
+        t = self.time if t is None else np.asarray(t, dtype=np.float64)
+        s = np.arange(self.n_vehicles)[:, None]
+        tau = self._motion_time(t)
+        x = self.speed * np.minimum(t, 0.0) + self.speed * tau + 0.5 * self.acceleration * tau**2
+        return x - s * self.spacing
+
+    def axle_positions(self, t: Any = None) -> NDArray[np.float64]:
+        """Axle positions x_a(t), shape (A, len(t)), m (default: the time grid)."""
+        x = self.positions(t)
+        return x[self.axle_vehicle] - self.axle_offsets[:, None]
+
+    def velocities(self, t: Any = None) -> NDArray[np.float64]:
+        """Convoy speed v(t) = v + a t (v before entry), shape (len(t),), m/s."""
+        t = self.time if t is None else np.asarray(t, dtype=np.float64)
+        return self.speed + self.acceleration * self._motion_time(t)
+
+    def theta(self) -> NDArray[np.float64]:
+        """True parameter vector (each vehicle's parameters in its model's order), shape (P,)."""
+        if not self.has_vehicles:
+            raise ValueError(
+                "this scenario has no vehicle parameters (vehicles is a count or only models)"
+            )
+        return vehicles_to_vector(cast(tuple[Vehicle, ...], self.vehicles))
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        fields = {
+            name: getattr(self, name)
+            for name in (
+                "bridge", "vehicles", "speed", "spacing", "acceleration", "stations",
+                "n_modes", "n_steps", "beta", "gamma", "gravity", "t_start", "t_end",
+                "damping", "road", "approach",
+            )
+        }
+        unknown = set(changes) - set(fields)
+        if unknown:
+            raise ValueError(
+                f"unknown Scenario field(s) {sorted(unknown)}; allowed {sorted(fields)}"
+            )
+        fields.update(changes)
+        return Scenario(**fields)
+
+    def with_vehicles(
+        self, vehicles: Sequence[Vehicle] | Sequence[VehicleModel] | int
+    ) -> Scenario:
+        """The same scenario with other vehicles (or only their models, or a vehicle count)."""
+        return self.replace(vehicles=vehicles)
+
+    @cached_property
+    def basis(self) -> ModalBasis:
+        """The modified beam vibration functions used by this scenario."""
+        return self.bridge.modal_basis(self.n_modes)
+
+    @cached_property
+    def geometry(self) -> Any:
+        """Theta-independent arrays of the discretised coupled model (see
+        ``vehid.model.solver``)."""
+        from .solver import build_geometry
+
+        return build_geometry(self)

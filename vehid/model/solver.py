@@ -1,0 +1,980 @@
+r"""The coupled vehicle–bridge solver: derivation, discretisation and the batched kernel.
+
+Derivation
+----------
+Unknowns. The deck deflection is :math:`y(x,t) = \sum_j q_j(t)\Phi_j(x)` (eq. 9) with the
+``n`` modified beam vibration functions of :mod:`vehid.model.bridge`. Vehicle ``s`` has an unsprung
+mass :math:`M_{s1}` that follows the deck (eq. 1), :math:`y_{s1} = \sum_j q_j\Phi_j(x_s)`, and
+a sprung mass :math:`M_{s2}` with its own displacement :math:`y_{s2}`, both measured from their
+static positions before the bridge. With :math:`x_s(t)` the position and :math:`v(t) = v + a t`
+the speed, the unsprung kinematics (eqs. 2–3) are
+
+.. math::
+
+    \dot y_{s1} &= \textstyle\sum_j (\dot q_j \Phi_j + v q_j \Phi'_j), \\
+    \ddot y_{s1} &= \textstyle\sum_j \bigl(\ddot q_j\Phi_j + 2v\dot q_j\Phi'_j
+                   + q_j (v^2\Phi''_j + a\Phi'_j)\bigr),
+
+all functions evaluated at :math:`x_s(t)`.
+
+Vehicle. The sprung mass obeys eq. (6),
+
+.. math:: M_{s2}\ddot y_{s2} + c_s(\dot y_{s2} - \dot y_{s1}) + k_s(y_{s2} - y_{s1}) = 0 ,
+
+and the contact force on the deck, positive downwards, is eq. (7),
+
+.. math:: f_{cs} = (M_{s1} + M_{s2}) g + M_{s1}\ddot y_{s1} + M_{s2}\ddot y_{s2}.
+
+Beam. Lagrange's equations with the generalised force :math:`f_i = -\sum_s f_{cs}\Phi_i(x_s)`
+(eq. 18) give
+
+.. math:: \sum_j m_{ij}\ddot q_j + \sum_j c_{ij}\dot q_j + \sum_j k_{ij} q_j
+          = -\sum_s f_{cs}\,\Phi_i(x_s),
+
+with the bridge's own viscous damping :math:`c = m\Psi\,\mathrm{diag}(2\zeta_j\omega_j)\,
+\Psi^Tm` (:class:`~vehid.BridgeDamping`: modal ratios or Rayleigh :math:`c = \alpha m +
+\beta k`; zero by default, the paper's undamped beam). It adds :math:`c` to the top-left block
+of the damping matrix below.
+
+Substituting :math:`f_{cs}` and :math:`\ddot y_{s1}` gives the paper's eqs. (21)–(24) **plus**
+the term :math:`-M_{s2}\ddot y_{s2}\Phi_i(x_s)` of eq. (19) that the printed eq. (25) drops.
+The honest system therefore has ``n + N`` unknowns :math:`z = (q_1..q_n, y_{12}..y_{N2})`:
+
+.. math::
+
+    \begin{bmatrix} m + \sum_s M_{s1}\Phi_s\Phi_s^T & M_{s2}\Phi_s \\ 0 & M_{s2}\end{bmatrix}
+    \ddot z +
+    \begin{bmatrix} \sum_s 2vM_{s1}\Phi_s\Phi_s'^T & 0 \\ -c_s\Phi_s^T & c_s\end{bmatrix}
+    \dot z +
+    \begin{bmatrix} k + \sum_s M_{s1}\Phi_s(v^2\Phi_s'' + a\Phi_s')^T & 0 \\
+                    -k_s\Phi_s^T - c_s v\Phi_s'^T & k_s\end{bmatrix} z =
+    \begin{bmatrix} -\sum_s (M_{s1}+M_{s2}) g\,\Phi_s \\ 0 \end{bmatrix},
+
+time-varying and non-symmetric (one block row per vehicle in the lower part). A vehicle off the
+bridge has :math:`\Phi_s = \Phi'_s = \Phi''_s = 0`: it leaves the beam alone, its unsprung
+mass rides the rigid road (:math:`y_{s1} = 0`) and its sprung mass keeps its own motion. This
+system is what :mod:`vehid.model.reference` integrates literally.
+
+Discretisation
+--------------
+Newmark-β with constant step h: for every unknown :math:`u_{k+1} = \tilde u + \beta h^2
+\ddot u_{k+1}` and :math:`\dot u_{k+1} = \tilde v + \gamma h \ddot u_{k+1}` with the predictors
+:math:`\tilde u = u_k + h\dot u_k + (1/2-\beta)h^2\ddot u_k` and :math:`\tilde v = \dot u_k +
+(1-\gamma)h\ddot u_k`; the equations of motion are enforced at :math:`t_{k+1}` with the matrices
+of :math:`t_{k+1}`. The initial accelerations solve the same equations at :math:`t_0` (h = 0).
+
+The fast kernel solves exactly these discrete equations, reorganised (Newmark commutes with a
+constant change of coordinates and with row operations at one instant, so the discrete solution
+is the same up to rounding):
+
+1. Modal coordinates :math:`q = \Psi\eta` with the Ritz eigenvectors
+   (:math:`\Psi^T m\Psi = I`, :math:`\Psi^T k\Psi = \Omega^2`,
+   :math:`\Psi^T c\Psi = C_\eta = \mathrm{diag}(2\zeta_j\omega_j)`), so the bare beam is
+   diagonal, :math:`\ddot\eta_j + 2\zeta_j\omega_j\dot\eta_j + \omega_j^2\eta_j = \dots`;
+   :math:`\phi_s = \Psi^T\Phi(x_s)` etc.
+2. Each vehicle row is solved for its sprung acceleration,
+   :math:`\ddot y_{s2} = (b_s + d_s^T\ddot\eta)/D_s` with
+   :math:`D_s = M_{s2} + \gamma h c_s + \beta h^2 k_s`,
+   :math:`b_s = c_s(\dot{\tilde y}_{s1} - \tilde v_{s2}) + k_s(\tilde y_{s1} - \tilde u_{s2})`,
+   :math:`d_s = c_s(\gamma h\phi_s + v\beta h^2\phi'_s) + k_s\beta h^2\phi_s`.
+3. The contact force becomes affine in :math:`\ddot\eta`:
+   :math:`f_s = \alpha_s + p_s^T\ddot\eta` with
+   :math:`\alpha_s = (M_{s1}+M_{s2})g + M_{s1}\tilde h_s + M_{s2}b_s/D_s`,
+   :math:`p_s = M_{s1}g_s + (M_{s2}/D_s) d_s`,
+   :math:`g_s = \phi_s + 2v\gamma h\phi'_s + \beta h^2(v^2\phi''_s + a\phi'_s)` and
+   :math:`\tilde h_s = 2v\phi_s'^T\tilde v_\eta + (v^2\phi_s''+a\phi_s')^T\tilde u_\eta`.
+4. The beam equations become
+   :math:`(\mathrm{diag}(1 + \gamma h\,2\zeta_j\omega_j + \beta h^2\omega_j^2)
+   + \sum_s\phi_s p_s^T)\ddot\eta = -\Omega^2\tilde u_\eta - C_\eta\tilde v_\eta
+   - \sum_s\phi_s\alpha_s` (:math:`C_\eta\dot\eta = C_\eta\tilde v_\eta + \gamma h
+   C_\eta\ddot\eta`: the damping's implicit part joins the diagonal ``Geometry.dg``, its
+   predictor the right-hand side; vehicle rows are unchanged), a diagonal matrix plus one
+   rank-one term per vehicle on the bridge, solved by the Woodbury identity with an
+   (on-bridge N)² system.
+
+All theta-independent vectors (:math:`\phi_s, g_s, \dots` per step) are computed once per
+scenario (:func:`build_geometry`); per candidate and step the kernel does O(nN + N³) work.
+This is the **two_dof fast path**, taken when every vehicle is the paper's model. Any other
+convoy (quarter cars, half cars, moving masses and forces, mixes) runs the generic step of
+:mod:`vehid.model.kernel`, derived there for any :class:`vehid.model.vehicle.VehicleModel` over the
+same per-axle geometry (for two_dof one axle per vehicle, so the arrays below are the same), which
+reduces to the steps above for two_dof (tested to 1e-13).
+Station accelerations are eq. (26), :math:`\sum_j \ddot q_j\Phi_j(x)`.
+
+Sanity bound
+------------
+A response that is not finite, or absurdly large for its inputs, is refused with
+:class:`NonFiniteResponse`. The scale is the step response of the bare beam to the convoy's
+weight: a force F on mode j gives at most :math:`|\ddot\eta_j| \le 3|\phi_j|F`, so with
+:math:`W = \sum_s (M_{s1} + M_{s2}) g` the station accelerations are of order
+:math:`A = W \sum_j \max_{k,s}|\phi_{js}(t_k)| \max_q|\phi_j(x_q)|` (``Geometry.accel_scale``
+times W). Measured peak / A: at most 0.70 over the paper's five cases, 1-150 m/s, 1-30 modes,
+50-1000 steps and candidates anywhere in the §4.2 domains; at most 1.9e3 with masses up to
+10 times the bridge's and stiffnesses to 1e12 N/m at 17 m/s, 2.5e5 at 150 m/s. The kernel
+refuses a candidate whose |acceleration| exceeds :data:`RESPONSE_BOUND_FACTOR` × A (1e6, many
+orders above anything physical; the Newmark instability of γ = 0.1 reached 1e14 m/s² on Case
+1, where A ≈ 10 m/s²) or is NaN, at the cost of one comparison per output value.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import as_finite_array
+from .kernel import _march_generic, damping_arg, vehicle_coefficients
+from .scenario import Scenario
+from .vehicle import TWO_DOF, Vehicle, VehicleModel
+
+__all__ = [
+    "RESPONSE_BOUND_FACTOR",
+    "ContactLoss",
+    "Geometry",
+    "NonFiniteResponse",
+    "Response",
+    "build_geometry",
+    "simulate",
+    "simulate_batch",
+]
+
+#: A station acceleration above this many times the load scale (module docstring) is refused.
+RESPONSE_BOUND_FACTOR = 1e6
+
+
+class NonFiniteResponse(ValueError):
+    """The forward model gave a response that is not finite or absurdly large for its inputs.
+
+    The message (one line) names the candidate and the scenario settings to check.
+    """
+
+
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """Theta-independent arrays of a scenario's discretised coupled model.
+
+    Shapes: K = n_steps (plus the approach's ``k_out`` steps, :attr:`Scenario.march_time`), A
+    axles (one per vehicle when every vehicle is two_dof; leading
+    vehicle's axles first), n modes, Q stations. Vectors are in Ritz (η) coordinates; the index
+    ``s`` of the per-axle arrays is an axle (for two_dof, the vehicle).
+    """
+
+    t: NDArray[np.float64]  # (K+1,) s
+    h: NDArray[np.float64]  # (K+1,) step used to reach t_k (0 at k = 0), s
+    speed: NDArray[np.float64]  # (K+1,) m/s
+    x: NDArray[np.float64]  # (K+1, A) axle positions, m
+    on: NDArray[np.bool_]  # (K+1, A)
+    omega2: NDArray[np.float64]  # (n,) rad²/s²
+    #: (n,) 2 ζ_j ω_j, 1/s, the bridge damping in η (:class:`~vehid.BridgeDamping`); zeros
+    #: if undamped
+    cdamp: NDArray[np.float64]
+    psi: NDArray[np.float64]  # (n, n) q = psi @ eta
+    dg: NDArray[np.float64]  # (K+1, n) 1 + γ h 2ζω + β h² Ω²
+    phi: NDArray[np.float64]  # (K+1, A, n) φ_s
+    dphi: NDArray[np.float64]  # (K+1, A, n) φ'_s
+    gvec: NDArray[np.float64]  # (K+1, A, n) g_s
+    e1: NDArray[np.float64]  # (K+1, A, n) 2 v φ'_s
+    e2: NDArray[np.float64]  # (K+1, A, n) v² φ''_s + a φ'_s
+    wvec: NDArray[np.float64]  # (K+1, A, n) γ h φ_s + v β h² φ'_s
+    vphi1: NDArray[np.float64]  # (K+1, A, n) v φ'_s
+    psi_s: NDArray[np.float64]  # (K+1, A, n) φ_s / dg
+    station_phi: NDArray[np.float64]  # (Q, n)
+    beta: float
+    gamma: float
+    gravity: float
+    #: Σ_j max_{k,s}|φ_js| · max_q|φ_j(x_q)|, 1/kg: station accelerations per newton of load
+    accel_scale: float = 0.0
+
+    #: (K+1, A, 7, n): φ, g, e1, e2, w, vφ', φ/dg stacked for the kernel; the named per-step
+    #: arrays above are views into it (one copy of the geometry in memory)
+    packed: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 7, 0)))
+    #: (A,): vehicle index of every axle
+    axle_vehicle: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: (K+1, A, 3): r, v r', v² r'' + a r' of the road under every axle, m, m/s, m/s²; shape
+    #: (0, 0, 0) on the smooth road
+    road: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    #: steps of the approach before the output grid: index k of these arrays is output k - k_out
+    k_out: int = 0
+
+    @cached_property
+    def kernel_args(self) -> tuple[Any, ...]:
+        """The geometry arguments of the kernel, in order."""
+        return _kernel_args(self)
+
+
+def build_geometry(scenario: Scenario) -> Geometry:
+    """Precompute the theta-independent per-step arrays of ``scenario``."""
+    basis = scenario.basis
+    w2, psi = basis.eigen
+    t = scenario.march_time
+    K1 = t.size
+    N, n = scenario.n_axles, scenario.n_modes  # N: axles (= vehicles for two_dof)
+    h = np.full(K1, scenario.dt)
+    h[0] = 0.0
+    v = scenario.velocities(t)
+    a = scenario.acceleration
+    x = scenario.axle_positions(t).T  # (K+1, A)
+    L = scenario.bridge.length
+    on = (x >= 0.0) & (x <= L)
+    flat = x.ravel()
+    beta, gamma = scenario.beta, scenario.gamma
+    hb = (beta * h * h)[:, None, None]
+    hg = (gamma * h)[:, None, None]
+    vv = v[:, None, None]
+    dg = 1.0 + (beta * h * h)[:, None] * w2[None, :]
+    if scenario.damping is None:
+        cdamp = np.zeros(n)
+    else:  # 1 + γh·2ζω + βh²ω² (the undamped dg above is left bit for bit as it was)
+        cdamp = scenario.damping.modal_damping(w2)
+        dg = 1.0 + (gamma * h)[:, None] * cdamp[None, :] + (beta * h * h)[:, None] * w2[None, :]
+    # every per-step vector is written straight into its slot of the packed array
+    packed = np.empty((K1, N, 7, n))
+    p0, gvec, e1, e2, wvec, vphi1, psi_s = (packed[:, :, i, :] for i in range(7))
+    p0[...] = (basis.phi(flat, 0) @ psi).reshape(K1, N, n)
+    p1 = (basis.phi(flat, 1) @ psi).reshape(K1, N, n)
+    e2[...] = (basis.phi(flat, 2) @ psi).reshape(K1, N, n)
+    e2 *= vv * vv
+    e2 += a * p1
+    np.multiply(2.0 * vv, p1, out=e1)
+    np.multiply(vv, p1, out=vphi1)
+    gvec[...] = p0 + hg * e1 + hb * e2
+    wvec[...] = hg * p0 + hb * vphi1
+    np.divide(p0, dg[:, None, :], out=psi_s)
+    station_phi = basis.phi(np.asarray(scenario.stations), 0) @ psi
+    road = _road_inputs(scenario, t, x, v)
+    accel_scale = float(np.abs(p0).max(axis=(0, 1)) @ np.abs(station_phi).max(axis=0))
+    return Geometry(
+        t=t,
+        h=h,
+        speed=v,
+        x=x,
+        on=on,
+        omega2=w2,
+        cdamp=cdamp,
+        psi=psi,
+        dg=dg,
+        phi=p0,
+        dphi=p1,
+        gvec=gvec,
+        e1=e1,
+        e2=e2,
+        wvec=wvec,
+        vphi1=vphi1,
+        psi_s=psi_s,
+        station_phi=station_phi,
+        beta=beta,
+        gamma=gamma,
+        gravity=scenario.gravity,
+        accel_scale=accel_scale,
+        packed=packed,
+        axle_vehicle=scenario.axle_vehicle,
+        road=road,
+        k_out=scenario.n_approach_steps,
+    )
+
+
+def _road_inputs(
+    scenario: Scenario, t: NDArray[np.float64], x: NDArray[np.float64], v: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(r, ṙ, r̈) under every axle on the grid t, shape (K+1, A, 3); (0, 0, 0) if smooth.
+
+    ṙ = v r'(x) and r̈ = v² r''(x) + a r'(x), with a the convoy's acceleration while it acts.
+    """
+    if scenario.road is None:
+        return np.zeros((0, 0, 0))
+    r, r1, r2 = scenario.road.evaluate(x.ravel(), derivatives=2)
+    shape = x.shape
+    r, r1, r2 = r.reshape(shape), r1.reshape(shape), r2.reshape(shape)
+    vv = v[:, None]
+    acc = scenario.accelerations(t)[:, None]
+    return np.ascontiguousarray(np.stack([r, vv * r1, vv * vv * r2 + acc * r1], axis=2))
+
+
+# ---------------------------------------------------------------------------------- kernel
+def _kernel_impl(
+    theta, h, beta, gamma, grav, omega2, cdamp, dg, vec, on, station_phi, bound, out, record,
+    rec_q, rec_v,
+):
+    """Newmark march of every candidate (rows of theta); see the module docstring.
+
+    ``cdamp`` holds 2ζ_jω_j of a damped bridge, shape (n,), or nothing (shape (0,)) for the
+    undamped one, whose arithmetic is then exactly the undamped march's.
+
+    ``vec[k, s, i, :]`` packs the per-step vectors (i = 0..6: φ, g, e1, e2, w, vφ', φ/dg) so
+    that the call unboxes few arrays. ``out[b, q, k]`` receives station accelerations. With
+    ``record`` true (one candidate) ``rec_q[k] = (η, η̇, η̈)`` and ``rec_v[k] = (y2, ẏ2, ÿ2, f)``.
+    Returns -1, or the first candidate whose |acceleration| exceeds ``bound`` × its weight
+    Σ (M1 + M2) g or is NaN (its march stops there; the output is then incomplete).
+    """
+    B = theta.shape[0]
+    K1 = h.shape[0]
+    n = omega2.shape[0]
+    N = on.shape[1]
+    Q = station_phi.shape[0]
+    u = np.zeros(n)
+    v = np.zeros(n)
+    acc = np.zeros(n)
+    ut = np.zeros(n)
+    vt = np.zeros(n)
+    rhs = np.zeros(n)
+    y = np.zeros(N)
+    yd = np.zeros(N)
+    ydd = np.zeros(N)
+    alpha = np.zeros(N)
+    bvec = np.zeros(N)
+    dden = np.zeros(N)
+    zz = np.zeros(N)
+    pvec = np.zeros((N, n))
+    dvec = np.zeros((N, n))
+    cap = np.zeros((N, N))
+    onidx = np.zeros(N, dtype=np.int64)
+    m1 = np.empty(N)
+    m2 = np.empty(N)
+    cc = np.empty(N)
+    kk = np.empty(N)
+    for b in range(B):
+        weight = 0.0
+        for s in range(N):
+            m1[s] = theta[b, 4 * s]
+            m2[s] = theta[b, 4 * s + 1]
+            cc[s] = theta[b, 4 * s + 2]
+            kk[s] = theta[b, 4 * s + 3]
+            weight += (m1[s] + m2[s]) * grav
+            y[s] = 0.0
+            yd[s] = 0.0
+            ydd[s] = 0.0
+        limit = bound * weight
+        for j in range(n):
+            u[j] = 0.0
+            v[j] = 0.0
+            acc[j] = 0.0
+        for k in range(K1):
+            hk = h[k]
+            hb = beta * hk * hk
+            hg = gamma * hk
+            c1 = (0.5 - beta) * hk * hk
+            c2 = (1.0 - gamma) * hk
+            for j in range(n):
+                ut[j] = u[j] + hk * v[j] + c1 * acc[j]
+                vt[j] = v[j] + c2 * acc[j]
+                rhs[j] = -omega2[j] * ut[j]
+            if cdamp.shape[0] > 0:
+                for j in range(n):
+                    rhs[j] -= cdamp[j] * vt[j]
+            m_on = 0
+            for s in range(N):
+                yts = y[s] + hk * yd[s] + c1 * ydd[s]
+                ydts = yd[s] + c2 * ydd[s]
+                ds = m2[s] + cc[s] * hg + kk[s] * hb
+                dden[s] = ds
+                if on[k, s]:
+                    y1p = 0.0
+                    y1dp = 0.0
+                    hh = 0.0
+                    for j in range(n):
+                        y1p += vec[k, s, 0, j] * ut[j]
+                        y1dp += vec[k, s, 0, j] * vt[j] + vec[k, s, 5, j] * ut[j]
+                        hh += vec[k, s, 2, j] * vt[j] + vec[k, s, 3, j] * ut[j]
+                    bs = cc[s] * (y1dp - ydts) + kk[s] * (y1p - yts)
+                    r = m2[s] / ds
+                    al = (m1[s] + m2[s]) * grav + m1[s] * hh + r * bs
+                    alpha[s] = al
+                    for j in range(n):
+                        dj = cc[s] * vec[k, s, 4, j] + kk[s] * hb * vec[k, s, 0, j]
+                        dvec[s, j] = dj
+                        pvec[s, j] = m1[s] * vec[k, s, 1, j] + r * dj
+                        rhs[j] -= vec[k, s, 0, j] * al
+                    onidx[m_on] = s
+                    m_on += 1
+                else:
+                    bs = -cc[s] * ydts - kk[s] * yts
+                    alpha[s] = 0.0
+                bvec[s] = bs
+                y[s] = yts  # predictor; corrected below
+                yd[s] = ydts
+            # Woodbury: (diag(dg) + sum_s phi_s p_s^T)^{-1} rhs
+            for j in range(n):
+                acc[j] = rhs[j] / dg[k, j]
+            if m_on == 1:
+                s0 = onidx[0]
+                num = 0.0
+                den = 1.0
+                for j in range(n):
+                    num += pvec[s0, j] * acc[j]
+                    den += pvec[s0, j] * vec[k, s0, 6, j]
+                z0 = num / den
+                for j in range(n):
+                    acc[j] -= vec[k, s0, 6, j] * z0
+            elif m_on > 1:
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    z = 0.0
+                    for j in range(n):
+                        z += pvec[sr, j] * acc[j]
+                    zz[r_] = z
+                    for c_ in range(m_on):
+                        sc = onidx[c_]
+                        val = 1.0 if r_ == c_ else 0.0
+                        for j in range(n):
+                            val += pvec[sr, j] * vec[k, sc, 6, j]
+                        cap[r_, c_] = val
+                # Gaussian elimination without pivoting: cap = I + small, well conditioned
+                for i in range(m_on):
+                    piv = cap[i, i]
+                    for r_ in range(i + 1, m_on):
+                        f = cap[r_, i] / piv
+                        for c_ in range(i, m_on):
+                            cap[r_, c_] -= f * cap[i, c_]
+                        zz[r_] -= f * zz[i]
+                for i in range(m_on - 1, -1, -1):
+                    sacc = zz[i]
+                    for c_ in range(i + 1, m_on):
+                        sacc -= cap[i, c_] * zz[c_]
+                    zz[i] = sacc / cap[i, i]
+                for r_ in range(m_on):
+                    sr = onidx[r_]
+                    for j in range(n):
+                        acc[j] -= vec[k, sr, 6, j] * zz[r_]
+            for j in range(n):
+                u[j] = ut[j] + hb * acc[j]
+                v[j] = vt[j] + hg * acc[j]
+            for s in range(N):
+                a2 = bvec[s]
+                if on[k, s]:
+                    for j in range(n):
+                        a2 += dvec[s, j] * acc[j]
+                a2 /= dden[s]
+                ydd[s] = a2
+                y[s] += hb * a2
+                yd[s] += hg * a2
+            for q in range(Q):
+                sq = 0.0
+                for j in range(n):
+                    sq += station_phi[q, j] * acc[j]
+                out[b, q, k] = sq
+                mag = abs(sq)
+                if not mag <= limit or mag == np.inf:
+                    return b
+            if record:
+                for j in range(n):
+                    rec_q[k, 0, j] = u[j]
+                    rec_q[k, 1, j] = v[j]
+                    rec_q[k, 2, j] = acc[j]
+                for s in range(N):
+                    rec_v[k, 0, s] = y[s]
+                    rec_v[k, 1, s] = yd[s]
+                    rec_v[k, 2, s] = ydd[s]
+                    f = 0.0
+                    if on[k, s]:
+                        f = alpha[s]
+                        for j in range(n):
+                            f += pvec[s, j] * acc[j]
+                    rec_v[k, 3, s] = f
+    return -1
+
+
+_kernel: Any = numba.njit(cache=True)(_kernel_impl)
+_EMPTY3 = np.zeros((0, 0, 0))
+
+
+# ---------------------------------------------------------------------------------- public
+@dataclass(frozen=True)
+class ContactLoss:
+    """A wheel that would leave the surface: its force fell below zero.
+
+    Attributes
+    ----------
+    axle, vehicle : int
+        0-based axle (convoy order) and vehicle index.
+    t_first, t_last : float
+        First and last time of the grid with a negative wheel force, s.
+    min_force : float
+        Most negative wheel force, N.
+    """
+
+    axle: int
+    vehicle: int
+    t_first: float
+    t_last: float
+    min_force: float
+
+    def describe(self) -> str:
+        """One line: which axle, when."""
+        return (f"axle {self.axle + 1} (vehicle {self.vehicle + 1}) loses contact at "
+                f"t = {self.t_first:.3f} s (to {self.t_last:.3f} s, min {self.min_force:.3g} N)")
+
+
+@dataclass(frozen=True, eq=False)
+class Response:
+    """Result of :func:`simulate`.
+
+    Shapes: Q stations, N vehicles, A axles (A = N when every vehicle is two_dof), D internal
+    vehicle DOFs in total, n modes, K + 1 times.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K+1,)
+        Time grid, s.
+    acceleration : ndarray, shape (Q, K+1)
+        Deck acceleration at each station (eq. 26), m/s², upward positive.
+    displacement : ndarray, shape (Q, K+1)
+        Deck deflection at each station, m, upward positive.
+    contact_force : ndarray, shape (A, K+1)
+        Contact force of each axle on the deck (eq. 7, gravity included), N; 0 off the bridge.
+    wheel_force : ndarray, shape (A, K+1)
+        Force of each axle on what carries it, the deck or the road before and after it
+        (gravity included), N: equal to ``contact_force`` on the bridge. The model keeps every
+        wheel in contact; where this is negative the wheel would have left the surface
+        (:meth:`contact_losses`).
+    position : ndarray, shape (N, K+1)
+        Positions of the vehicles' leading axles x_s(t), m.
+    unsprung_displacement, unsprung_velocity, unsprung_acceleration : ndarray, shape (A, K+1)
+        Motion of each axle's contact point, w_a and its derivatives (for two_dof y_s1,
+        eqs. 1–3), m, m/s, m/s²: the deck under the axle plus the road's elevation (zero off
+        the bridge on the smooth road). Aliases: ``contact_displacement`` etc.
+    dof_displacement, dof_velocity, dof_acceleration : ndarray, shape (D, K+1)
+        Internal vehicle DOFs (named by ``dof_names``), m or rad and their rates.
+    modal_displacement, modal_velocity, modal_acceleration : ndarray, shape (n, K+1)
+        Generalised coordinates q_i of the modified vibration functions and derivatives.
+    stations : tuple of float
+        Station positions, m.
+    axle_position : ndarray, shape (A, K+1)
+        Axle positions x_a(t), m.
+    axle_vehicle : ndarray of int, shape (A,)
+        Vehicle index of every axle.
+    dof_names : tuple of str
+        ``y2_1``, ``pitch_2``…: DOF name and 1-based vehicle number.
+    sprung_displacement, sprung_velocity, sprung_acceleration : ndarray, shape (N, K+1)
+        y_s2 and its derivatives, m, m/s, m/s² — the DOF histories when every vehicle is
+        two_dof (ValueError otherwise).
+    """
+
+    t: NDArray[np.float64]
+    acceleration: NDArray[np.float64]
+    displacement: NDArray[np.float64]
+    contact_force: NDArray[np.float64]
+    wheel_force: NDArray[np.float64]
+    position: NDArray[np.float64]
+    unsprung_displacement: NDArray[np.float64]
+    unsprung_velocity: NDArray[np.float64]
+    unsprung_acceleration: NDArray[np.float64]
+    dof_displacement: NDArray[np.float64]
+    dof_velocity: NDArray[np.float64]
+    dof_acceleration: NDArray[np.float64]
+    modal_displacement: NDArray[np.float64]
+    modal_velocity: NDArray[np.float64]
+    modal_acceleration: NDArray[np.float64]
+    stations: tuple[float, ...]
+    axle_position: NDArray[np.float64]
+    axle_vehicle: NDArray[np.int64]
+    dof_names: tuple[str, ...]
+
+    def contact_losses(self) -> tuple[ContactLoss, ...]:
+        """Every axle whose wheel force falls below zero during the record, in axle order.
+
+        The model assumes permanent contact; a loss means its response is not valid from
+        ``t_first`` on (the wheel would have lifted off).
+        """
+        out = []
+        for a, f in enumerate(self.wheel_force):
+            below = np.flatnonzero(f < 0.0)
+            if below.size:
+                out.append(ContactLoss(
+                    axle=a, vehicle=int(self.axle_vehicle[a]), t_first=float(self.t[below[0]]),
+                    t_last=float(self.t[below[-1]]), min_force=float(f[below].min()),
+                ))
+        return tuple(out)
+
+    @property
+    def contact_lost(self) -> bool:
+        """True when any wheel force falls below zero (:meth:`contact_losses`)."""
+        return bool((self.wheel_force < 0.0).any())
+
+    @property
+    def contact_displacement(self) -> NDArray[np.float64]:
+        """Alias of ``unsprung_displacement`` (deck under each axle), shape (A, K+1), m."""
+        return self.unsprung_displacement
+
+    @property
+    def contact_velocity(self) -> NDArray[np.float64]:
+        """Alias of ``unsprung_velocity``, shape (A, K+1), m/s."""
+        return self.unsprung_velocity
+
+    @property
+    def contact_acceleration(self) -> NDArray[np.float64]:
+        """Alias of ``unsprung_acceleration``, shape (A, K+1), m/s²."""
+        return self.unsprung_acceleration
+
+    def _sprung(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
+        if not all(n.startswith("y2_") for n in self.dof_names) or len(self.dof_names) != len(
+            self.position
+        ):
+            raise ValueError(
+                "sprung_* histories exist only when every vehicle is two_dof; use dof_* with "
+                "dof_names"
+            )
+        return values
+
+    @property
+    def sprung_displacement(self) -> NDArray[np.float64]:
+        """y_s2 of two_dof vehicles, shape (N, K+1), m."""
+        return self._sprung(self.dof_displacement)
+
+    @property
+    def sprung_velocity(self) -> NDArray[np.float64]:
+        """ẏ_s2 of two_dof vehicles, shape (N, K+1), m/s."""
+        return self._sprung(self.dof_velocity)
+
+    @property
+    def sprung_acceleration(self) -> NDArray[np.float64]:
+        """ÿ_s2 of two_dof vehicles, shape (N, K+1), m/s²."""
+        return self._sprung(self.dof_acceleration)
+
+
+def _kernel_args(g: Geometry) -> tuple[Any, ...]:
+    bound = RESPONSE_BOUND_FACTOR * g.accel_scale
+    return (g.h, g.beta, g.gamma, g.gravity, g.omega2, damping_arg(g.cdamp), g.dg, g.packed,
+            g.on, g.station_phi, bound)
+
+
+def _weight(scenario: Scenario, theta: NDArray[np.float64]) -> float:
+    """Σ static loads of one full parameter vector ``theta`` (P,), N."""
+    total, col = 0.0, 0
+    for m in scenario.models:
+        total += float(m.static_loads(theta[None, col : col + m.n_params],
+                                      scenario.gravity).sum())
+        col += m.n_params
+    return total
+
+
+def _refuse(scenario: Scenario, theta: NDArray[np.float64], out: Any, b: int) -> None:
+    """Raise :class:`NonFiniteResponse` for candidate ``b`` (the kernel's verdict)."""
+    g = scenario.geometry
+    with np.errstate(all="ignore"):
+        weight = _weight(scenario, theta[b])
+        limit = RESPONSE_BOUND_FACTOR * g.accel_scale * weight
+    with np.errstate(all="ignore"):
+        row = np.abs(np.asarray(out[b], dtype=np.float64)).ravel()
+    bad = row[~(row <= limit) | ~np.isfinite(row)]
+    if bad.size == 0 or not np.isfinite(bad[0]):
+        what = "not finite"
+    else:
+        what = (
+            f"{float(bad[0]):.3g} m/s² in magnitude, above the sanity bound {limit:.3g} m/s² "
+            f"({RESPONSE_BOUND_FACTOR:g} × its load scale)"
+        )
+    theta_txt = ", ".join(f"{float(x):g}" for x in theta[b])
+    raise NonFiniteResponse(
+        f"the forward model's station acceleration is {what} for theta = [{theta_txt}]; check "
+        f"the scenario settings: beta = {scenario.beta:g}, gamma = {scenario.gamma:g}, "
+        f"n_steps = {scenario.n_steps} (dt = {scenario.dt:.3g} s), n_modes = "
+        f"{scenario.n_modes}, speed = {scenario.speed:g} m/s, and the vehicle masses"
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _convoy_kind(models: tuple[VehicleModel, ...]) -> tuple[bool, int]:
+    """(every vehicle two_dof, P) of a convoy."""
+    return all(m == TWO_DOF for m in models), sum(m.n_params for m in models)
+
+
+@functools.lru_cache(maxsize=64)
+def _theta_columns(
+    models: tuple[VehicleModel, ...],
+) -> tuple[NDArray[np.bool_], tuple[str, ...]]:
+    """Columns of the full θ that must be > 0 (the others >= 0), and their names."""
+    positive = np.array([p.positive for m in models for p in m.parameters])
+    names = tuple(f"{p.name}_{s + 1}" for s, m in enumerate(models) for p in m.parameters)
+    positive.setflags(write=False)
+    return positive, names
+
+
+def _check_theta(
+    theta: Any, models: int | Sequence[VehicleModel]
+) -> NDArray[np.float64]:
+    """Validate a batch of full parameter vectors, shape (B, P); ``models`` or a two_dof count."""
+    arr = as_finite_array("theta", theta)
+    if isinstance(models, (int, np.integer)):  # N two_dof vehicles: the fast path, no lookups
+        n_vehicles = int(models)
+        mods: tuple[VehicleModel, ...] = ()
+        two_dof, P = True, 4 * n_vehicles
+    else:
+        mods = tuple(models)
+        n_vehicles = len(mods)
+        two_dof, P = _convoy_kind(mods)
+    if arr.ndim != 2 or arr.shape[1] != P:
+        what = (
+            "M1, M2, c, k per vehicle" if two_dof
+            else ", ".join(m.describe() for m in mods) + " parameters"
+        )
+        raise ValueError(
+            f"theta must have shape (n_candidates, {P}) ({what} for {n_vehicles} vehicle(s)), "
+            f"got {arr.shape}"
+        )
+    if two_dof:  # the historical messages
+        m = arr.reshape(arr.shape[0], n_vehicles, 4)
+        if (m[:, :, :2] <= 0.0).any():
+            bad = float(m[:, :, :2][m[:, :, :2] <= 0.0][0])
+            raise ValueError(f"theta masses (M1, M2 columns) must be > 0, got {bad!r}")
+        if (m[:, :, 2:] < 0.0).any():
+            bad = float(m[:, :, 2:][m[:, :, 2:] < 0.0][0])
+            raise ValueError(
+                f"theta damping and stiffness (c, k columns) must be >= 0, got {bad!r}"
+            )
+        return np.ascontiguousarray(arr)
+    positive, names = _theta_columns(mods)
+    bad_cols = np.flatnonzero(((arr <= 0.0) & positive).any(axis=0)
+                              | ((arr < 0.0) & ~positive).any(axis=0))
+    if bad_cols.size:
+        i = int(bad_cols[0])
+        want = "> 0 (a mass, inertia or force)" if positive[i] else ">= 0"
+        raise ValueError(f"theta {names[i]} must be {want}, got {float(arr[:, i].min())!r}")
+    return np.ascontiguousarray(arr)
+
+
+def simulate_batch(scenario: Scenario, theta: Any) -> NDArray[np.float64]:
+    """Station accelerations for many candidate parameter vectors at once.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Bridge, motion, stations and time grid; only ``scenario.models`` is used of its
+        vehicles.
+    theta : array_like, shape (n_candidates, P)
+        Candidate full parameter vectors, each vehicle's parameters in its model's order
+        (two_dof: M1 kg, M2 kg, c N·s/m, k N/m), P = Σ p_s.
+
+    Returns
+    -------
+    ndarray, shape (n_candidates, Q, n_steps + 1)
+        Accelerations at the stations, m/s².
+
+    Raises
+    ------
+    NonFiniteResponse
+        A ValueError when a candidate's response is not finite or above the sanity bound
+        (module docstring); the message names the scenario settings to check.
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+    models: int | tuple[VehicleModel, ...] = (
+        scenario.n_vehicles if scenario.all_two_dof else scenario.models
+    )
+    return _run_batch(scenario, _check_theta(theta, models))
+
+
+def _coefficients(scenario: Scenario, theta: NDArray[np.float64]) -> Any:
+    return vehicle_coefficients(
+        scenario.models, theta, scenario.dt, scenario.beta, scenario.gamma, scenario.gravity
+    )
+
+
+def _generic_args(scenario: Scenario, theta: NDArray[np.float64]) -> tuple[Any, ...]:
+    c = _coefficients(scenario, theta)
+    ka = scenario.geometry.kernel_args  # (h, beta, gamma, gravity, omega2, ...): no gravity
+    return (c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, *ka[:3], *ka[4:])
+
+
+def _run_batch(
+    scenario: Scenario, theta: NDArray[np.float64], path: str = "auto"
+) -> NDArray[np.float64]:
+    """:func:`simulate_batch` without input checks (theta already validated, C-contiguous).
+
+    ``path`` (private, for tests and benchmarks): ``"auto"`` takes the two_dof fast path when
+    every vehicle is two_dof, ``"generic"`` forces the generic kernel of :mod:`vehid.model.kernel`.
+    """
+    g = scenario.geometry
+    out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size - g.k_out))
+    if path == "auto" and scenario.all_two_dof and scenario.road is None:
+        bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
+    else:
+        bad = _march_generic(*_generic_args(scenario, theta), out, False, _EMPTY3, _EMPTY3,
+                             _EMPTY2, 0, g.t.size, _initial_states(scenario, theta), _EMPTY2,
+                             g.road, g.k_out)
+    if bad >= 0:
+        _refuse(scenario, theta, out, bad)
+    return out
+
+
+_EMPTY2 = np.zeros((0, 0))
+
+
+def _vehicle_matrices(
+    scenario: Scenario, theta: NDArray[np.float64]
+) -> list[tuple[VehicleModel, int, int, tuple[NDArray[np.float64], ...], NDArray[np.float64]]]:
+    """Per vehicle: (model, first DOF, first axle, (M, C, K) over (z, w) for every candidate
+    (B, d + A, d + A), static loads (B, A))."""
+    out: list[tuple[VehicleModel, int, int, tuple[NDArray[np.float64], ...],
+                    NDArray[np.float64]]] = []
+    col = z0 = a0 = 0
+    for model in scenario.models:
+        th = theta[:, col : col + model.n_params]
+        out.append((model, z0, a0, model.matrices(th), model.static_loads(th, scenario.gravity)))
+        col += model.n_params
+        z0 += model.n_dofs
+        a0 += model.n_axles
+    return out
+
+
+def _initial_states(scenario: Scenario, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """States (B, 3n + 3D) to start the march from on a road: the bridge at rest, every vehicle
+    quasi-static on the road under its axles (z = -K_ii⁺ K_ic w, ż = -K_ii⁺ K_ic ẇ); no rows
+    (start from rest) on the smooth road."""
+    g = scenario.geometry
+    if g.road.shape[0] == 0:
+        return _EMPTY2
+    n = g.omega2.size
+    D = sum(m.n_dofs for m in scenario.models)
+    states = np.zeros((theta.shape[0], 3 * n + 3 * D))
+    for model, z0, a0, (_, _, K), _ in _vehicle_matrices(scenario, theta):
+        d, A = model.n_dofs, model.n_axles
+        if d == 0:
+            continue
+        gain = -np.linalg.pinv(K[:, :d, :d]) @ K[:, :d, d:]  # (B, d, A)
+        w0 = g.road[0, a0 : a0 + A, 0]
+        dw0 = g.road[0, a0 : a0 + A, 1]
+        states[:, 3 * n + z0 : 3 * n + z0 + d] = gain @ w0
+        states[:, 3 * n + D + z0 : 3 * n + D + z0 + d] = gain @ dw0
+    return states
+
+
+def _wheel_forces(
+    scenario: Scenario,
+    theta: NDArray[np.float64],
+    contact: tuple[NDArray[np.float64], ...],
+    dofs: tuple[NDArray[np.float64], ...],
+) -> NDArray[np.float64]:
+    """Force of every axle on what carries it (deck or road), shape (A, K+1), N.
+
+    From its definition ``f = P + M_cc ẅ + C_cc ẇ + K_cc w + C_ci ż + K_ci z`` (gravity
+    included) with the contact motion ``contact`` = (w, ẇ, ẅ), each (A, K+1), and the DOF
+    histories ``dofs`` = (z, ż, z̈), each (D, K+1).
+    """
+    w, dw, ddw = contact
+    z, dz = dofs[0], dofs[1]
+    force = np.empty_like(w)
+    for model, z0, a0, (M, C, K), P in _vehicle_matrices(scenario, theta[None, :]):
+        d, A = model.n_dofs, model.n_axles
+        ax, zs = slice(a0, a0 + A), slice(z0, z0 + d)
+        f = (P[0][:, None] + M[0, d:, d:] @ ddw[ax] + C[0, d:, d:] @ dw[ax]
+             + K[0, d:, d:] @ w[ax])
+        if d:
+            f += C[0, d:, :d] @ dz[zs] + K[0, d:, :d] @ z[zs]
+        force[ax] = f
+    return force
+
+
+def _dof_names(scenario: Scenario) -> tuple[str, ...]:
+    return tuple(f"{d}_{s + 1}" for s, m in enumerate(scenario.models) for d in m.dofs)
+
+
+def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -> Response:
+    """Simulate one crossing and return every response history.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The crossing; its vehicles are used unless ``vehicles`` is given.
+    vehicles : sequence of Vehicle or array_like of shape (P,), optional
+        Override of the vehicle parameters (Vehicle objects must have the scenario's models).
+
+    Returns
+    -------
+    Response
+
+    Raises
+    ------
+    NonFiniteResponse
+        As :func:`simulate_batch`, also when a vehicle or modal history is not finite.
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+    if vehicles is None:
+        if not scenario.has_vehicles:
+            raise ValueError(
+                "scenario.vehicles is only a count; pass vehicles= to simulate() or build the "
+                "scenario with vehid.Vehicle objects"
+            )
+        theta = scenario.theta()
+    elif isinstance(vehicles, Vehicle) or (
+        isinstance(vehicles, (list, tuple)) and vehicles and isinstance(vehicles[0], Vehicle)
+    ):
+        vs = [vehicles] if isinstance(vehicles, Vehicle) else list(vehicles)
+        if tuple(v.model for v in vs) != scenario.models[: len(vs)] or len(vs) != len(
+            scenario.models
+        ):
+            raise ValueError(
+                "vehicles must have the scenario's models "
+                f"({', '.join(m.describe() for m in scenario.models)}), got "
+                f"{', '.join(v.model.describe() for v in vs)}"
+            )
+        theta = np.concatenate([v.as_array() for v in vs])
+    else:
+        theta = np.asarray(vehicles, dtype=np.float64).ravel()
+    fast = _path == "auto" and scenario.all_two_dof and scenario.road is None
+    theta = _check_theta(theta[None, :], scenario.n_vehicles if fast else scenario.models)[0]
+    g = scenario.geometry
+    ko = g.k_out
+    K1, n, N = g.t.size - ko, g.omega2.size, g.on.shape[1]
+    rec_q = np.empty((K1, 3, n))
+    acc_st = np.empty((1, g.station_phi.shape[0], K1))
+    if fast:
+        rec_v = np.empty((K1, 4, N))
+        bad = _kernel(theta[None, :], *g.kernel_args, acc_st, True, rec_q, rec_v)
+        rec_z, rec_f = rec_v[:, :3], rec_v[:, 3]
+    else:
+        D = sum(m.n_dofs for m in scenario.models)
+        rec_z = np.empty((K1, 3, D))
+        rec_f = np.empty((K1, N))
+        bad = _march_generic(*_generic_args(scenario, theta[None, :]), acc_st, True, rec_q,
+                             rec_z, rec_f, 0, g.t.size, _initial_states(scenario, theta[None, :]),
+                             _EMPTY2, g.road, ko)
+    if bad >= 0 or not (
+        np.isfinite(rec_q).all() and np.isfinite(rec_z).all() and np.isfinite(rec_f).all()
+    ):
+        _refuse(scenario, theta[None, :], acc_st, 0)
+    eta, deta, ddeta = rec_q[:, 0], rec_q[:, 1], rec_q[:, 2]
+    # back to the generalised coordinates of the modified functions and to physical outputs
+    q, dq, ddq = (g.psi @ e.T for e in (eta, deta, ddeta))
+    phi, vphi1, e1, e2 = g.phi[ko:], g.vphi1[ko:], g.e1[ko:], g.e2[ko:]
+    y1 = np.einsum("ksj,kj->sk", phi, eta)
+    dy1 = np.einsum("ksj,kj->sk", phi, deta) + np.einsum("ksj,kj->sk", vphi1, eta)
+    ddy1 = (
+        np.einsum("ksj,kj->sk", phi, ddeta)
+        + np.einsum("ksj,kj->sk", e1, deta)
+        + np.einsum("ksj,kj->sk", e2, eta)
+    )
+    if g.road.shape[0]:  # the contact point rides the deck plus the road
+        y1 += g.road[ko:, :, 0].T
+        dy1 += g.road[ko:, :, 1].T
+        ddy1 += g.road[ko:, :, 2].T
+    contact = (y1, dy1, ddy1)
+    dofs = (rec_z[:, 0].T.copy(), rec_z[:, 1].T.copy(), rec_z[:, 2].T.copy())
+    wheel = _wheel_forces(scenario, theta, contact, dofs)
+    return Response(
+        t=g.t[ko:].copy(),
+        acceleration=acc_st[0],
+        displacement=g.station_phi @ eta.T,
+        contact_force=rec_f.T.copy(),
+        wheel_force=wheel,
+        position=scenario.positions(g.t),
+        unsprung_displacement=y1,
+        unsprung_velocity=dy1,
+        unsprung_acceleration=ddy1,
+        dof_displacement=dofs[0],
+        dof_velocity=dofs[1],
+        dof_acceleration=dofs[2],
+        modal_displacement=q,
+        modal_velocity=dq,
+        modal_acceleration=ddq,
+        stations=tuple(scenario.stations),
+        axle_position=g.x[ko:].T.copy(),
+        axle_vehicle=g.axle_vehicle.copy(),
+        dof_names=_dof_names(scenario),
+    )

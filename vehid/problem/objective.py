@@ -1,0 +1,276 @@
+"""The identification problem, expressed once: one residual, many views of it.
+
+Every strategy sees the problem only through an :class:`Objective`. It is the only caller of
+the forward model, so it counts forward simulations (``nfev``, one per candidate parameter
+vector simulated) and the time spent in them, whatever the library on top counts itself.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import as_finite_array, check_number, show
+from ..model.record_model import RecordModel
+from ..model.scenario import Scenario
+from ..model.solver import _run_batch
+from .parameters import ParameterSpace
+
+__all__ = ["COST_FORMS", "Objective"]
+
+CostForm = Literal["eq30", "sse"]
+#: Supported cost forms: the paper's eq. (30) sum of per-station Euclidean norms, and the
+#: plain sum of squares (the Gaussian negative log-likelihood up to constants).
+COST_FORMS: tuple[str, ...] = ("eq30", "sse")
+
+
+class Objective:
+    """Misfit between measured station accelerations and the model of trial vehicles.
+
+    Parameters
+    ----------
+    scenario : Scenario or RecordModel
+        Bridge, motion, stations and time grid; or a :class:`~vehid.RecordModel`, the crossing
+        seen through a record's measurement chain on a model step of its own. Vehicle
+        parameters in it, if any, are dropped: the objective keeps only their number.
+    measured : array_like, shape (Q, n_steps + 1) or (Q, K)
+        Measured accelerations at the scenario's stations, m/s²: on the scenario's time grid,
+        or the record's K samples for a RecordModel. A station whose record is constant (e.g.
+        all zero) is refused: it carries no signal.
+    space : ParameterSpace, optional
+        Search bounds; default the paper's initial domains for ``scenario.n_vehicles``.
+    cost_form : {"eq30", "sse"}
+        Which scalar :meth:`cost` returns (``eq30``: ``sum_i ||e_i||_2`` of eq. 30, the negative
+        of the paper's F; ``sse``: ``sum e²``).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario simulated for every candidate (for a RecordModel, its fine simulation).
+    record_model : RecordModel or None
+        The measurement chain between simulation and record, if any.
+    nfev : int
+        Forward simulations so far (one per candidate vector).
+    ncalls : int
+        Batched calls to the forward model so far.
+    model_time : float
+        Seconds spent inside the forward model.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario | RecordModel,
+        measured: Any,
+        space: ParameterSpace | None = None,
+        cost_form: CostForm = "eq30",
+    ) -> None:
+        if isinstance(scenario, RecordModel):
+            model: RecordModel | None = scenario.for_vehicle_count()
+            assert model is not None
+            self.scenario = model.simulation
+            shape = model.shape
+        elif isinstance(scenario, Scenario):
+            model = None
+            self.scenario = scenario.with_vehicles(
+                scenario.n_vehicles if scenario.all_two_dof else scenario.models
+            )
+            shape = (scenario.n_stations, scenario.n_steps + 1)
+        else:
+            raise ValueError(
+                "scenario must be a vehid.Scenario or a vehid.RecordModel, got "
+                f"{type(scenario).__name__}"
+            )
+        self.record_model = model
+        meas = as_finite_array("measured", measured)
+        if meas.shape != shape:
+            raise ValueError(
+                f"measured must have shape {shape} (stations, time points), got {meas.shape}"
+            )
+        for q in range(meas.shape[0]):
+            if meas.shape[1] and np.ptp(meas[q]) == 0.0:
+                raise ValueError(
+                    f"measured station {q} (x = {self.scenario.stations[q]:g} m) is constant "
+                    f"(every value {float(meas[q, 0]):g} m/s²): a record without signal carries no "
+                    "information about the vehicles; check the measurement file"
+                )
+        meas.setflags(write=False)
+        self.measured = meas
+        if space is None:
+            space = ParameterSpace.paper_initial(
+                self.scenario.n_vehicles if self.scenario.all_two_dof else self.scenario.models
+            )
+        if not isinstance(space, ParameterSpace):
+            raise ValueError(f"space must be a ParameterSpace, got {type(space).__name__}")
+        if space.n_vehicles != self.scenario.n_vehicles:
+            raise ValueError(
+                f"space has {space.n_vehicles} vehicle(s) but the scenario has "
+                f"{self.scenario.n_vehicles}"
+            )
+        if space.models != self.scenario.models:
+            raise ValueError(
+                "space's vehicle models ("
+                + ", ".join(m.describe() for m in space.models)
+                + ") differ from the scenario's ("
+                + ", ".join(m.describe() for m in self.scenario.models)
+                + ")"
+            )
+        self.space = space
+        if cost_form not in COST_FORMS:
+            raise ValueError(f"cost_form must be one of {COST_FORMS}, got {show(cost_form)}")
+        self.cost_form: CostForm = cost_form
+        self.reset_counters()
+
+    # ------------------------------------------------------------------ bookkeeping
+    def reset_counters(self) -> None:
+        """Zero ``nfev``, ``ncalls``, ``model_time`` and the best-so-far trace."""
+        self.nfev = 0
+        self.ncalls = 0
+        self.model_time = 0.0
+        self._best = np.inf
+        self._trace: list[tuple[int, float]] = []
+
+    def add_evaluations(self, n: int, seconds: float = 0.0) -> None:
+        """Charge ``n`` forward-simulation equivalents done outside :meth:`predict_batch`.
+
+        For strategies that step the discretised model themselves (the Kalman filters): they
+        charge ``ceil(step evaluations / (n_steps + 1))`` so ``nfev`` stays comparable.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n must be an integer >= 0, got {show(n)}")
+        self.nfev += int(n)
+        self.model_time += float(seconds)
+
+    @property
+    def trace(self) -> NDArray[np.float64]:
+        """Best cost so far after each batched call, shape (m, 2): (nfev, best cost)."""
+        if not self._trace:
+            return np.zeros((0, 2))
+        return np.array(self._trace, dtype=np.float64)
+
+    @property
+    def n_params(self) -> int:
+        return self.space.n_params
+
+    @property
+    def n_data(self) -> int:
+        """Number of measured values Q K."""
+        return int(self.measured.size)
+
+    def with_space(self, space: ParameterSpace) -> Objective:
+        """A new objective on the same data with other bounds (fresh counters)."""
+        return Objective(self.model, self.measured, space, self.cost_form)
+
+    @property
+    def model(self) -> Scenario | RecordModel:
+        """What predicts the measurements: the record model if there is one, else the scenario."""
+        return self.scenario if self.record_model is None else self.record_model
+
+    # ------------------------------------------------------------------ model evaluations
+    def predict_batch(self, thetas: Any) -> NDArray[np.float64]:
+        """Model accelerations for a batch, shape (m, Q, K). Counts m evaluations.
+
+        This is the one model hook: every other view (residual, cost, log-likelihood) calls
+        it, so a subclass that replaces the model overrides only this method.
+        """
+        arr = self._batch(thetas)
+        phys = self.space._physical(arr)
+        if not self.space.layout.all_free:
+            phys = self.space.layout.expand(phys)
+        t0 = time.perf_counter()
+        if self.record_model is None:
+            out = _run_batch(self.scenario, phys)
+        else:
+            out = self.record_model._predict_checked(phys)
+        self.model_time += time.perf_counter() - t0
+        self.nfev += arr.shape[0]
+        self.ncalls += 1
+        return out
+
+    def predict(self, theta: Any) -> NDArray[np.float64]:
+        """Model accelerations for one vector, shape (Q, K)."""
+        return self.predict_batch(self._one(theta))[0]
+
+    def residual_batch(self, thetas: Any) -> NDArray[np.float64]:
+        """Model minus measurement, flattened per candidate, shape (m, Q K)."""
+        return self._residual(self._batch(thetas))
+
+    def residual(self, theta: Any) -> NDArray[np.float64]:
+        """Model minus measurement for one vector, shape (Q K,)."""
+        return self._residual(self._one(theta))[0]
+
+    def cost_batch(self, thetas: Any, form: CostForm | None = None) -> NDArray[np.float64]:
+        """Cost of each candidate, shape (m,); ``form`` overrides :attr:`cost_form`."""
+        return self._cost(self._batch(thetas), self._form(form))
+
+    def cost(self, theta: Any, form: CostForm | None = None) -> float:
+        """Cost of one vector (to be minimised)."""
+        return float(self._cost(self._one(theta), self._form(form))[0])
+
+    # the private views take a validated array of shape (m, n_params)
+    def _residual(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+        pred = self.predict_batch(arr)
+        res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
+        self._record(self._cost_from_residual(res, self.cost_form))
+        return res
+
+    def _cost(self, arr: NDArray[np.float64], form: CostForm) -> NDArray[np.float64]:
+        pred = self.predict_batch(arr)
+        res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
+        cost = self._cost_from_residual(res, form)
+        if form == self.cost_form:
+            self._record(cost)
+        return cost
+
+    def log_likelihood_batch(self, thetas: Any, sigma: Any) -> NDArray[np.float64]:
+        """Gaussian log-likelihood of i.i.d. noise with standard deviation ``sigma`` (m/s²).
+
+        ``sigma`` is a scalar or an array of shape (m,) (one per candidate).
+        """
+        res = self._residual(self._batch(thetas))
+        sig = np.broadcast_to(as_finite_array("sigma", sigma, positive=True), res.shape[:1])
+        sse = np.einsum("ij,ij->i", res, res)
+        n = res.shape[1]
+        return -0.5 * sse / sig**2 - n * np.log(sig) - 0.5 * n * np.log(2.0 * np.pi)
+
+    def log_likelihood(self, theta: Any, sigma: float) -> float:
+        """Gaussian log-likelihood of one vector."""
+        check_number("sigma", sigma, positive=True)
+        return float(self.log_likelihood_batch(self._one(theta)[0], sigma)[0])
+
+    # ------------------------------------------------------------------ helpers
+    def _batch(self, thetas: Any) -> NDArray[np.float64]:
+        arr = self.space.check(thetas, "thetas")
+        return arr[None, :] if arr.ndim == 1 else arr
+
+    def _one(self, theta: Any) -> NDArray[np.float64]:
+        arr = self.space.check(theta)
+        if arr.ndim != 1:
+            raise ValueError(f"theta must have shape ({self.n_params},), got {arr.shape}")
+        return arr[None, :]
+
+    def _form(self, form: CostForm | None) -> CostForm:
+        if form is None:
+            return self.cost_form
+        if form not in COST_FORMS:
+            raise ValueError(f"form must be one of {COST_FORMS}, got {show(form)}")
+        return form
+
+    def _cost_from_residual(self, res: NDArray[np.float64], form: str) -> NDArray[np.float64]:
+        if form == "sse":
+            return np.einsum("ij,ij->i", res, res)
+        per_station = res.reshape(res.shape[0], self.measured.shape[0], -1)
+        return np.sqrt(np.square(per_station).sum(axis=2)).sum(axis=1)
+
+    def _record(self, cost: NDArray[np.float64]) -> None:
+        if cost.size:
+            self._best = min(self._best, float(cost.min()))
+        self._trace.append((self.nfev, self._best))
+
+    def __repr__(self) -> str:
+        return (
+            f"Objective(n_vehicles={self.scenario.n_vehicles}, stations={self.scenario.stations}, "
+            f"n_steps={self.scenario.n_steps}, cost_form={self.cost_form!r}, nfev={self.nfev})"
+        )
