@@ -107,6 +107,12 @@ class CoupledStateSpace:
                 "geometry must be a vehid.model.solver.Geometry, got "
                 f"{type(self.geometry).__name__}"
             )
+        if self.geometry.road.shape[0] > 0:
+            raise ValueError(
+                "the Kalman filters' state space has no road: it starts every vehicle at rest "
+                "on the output grid, while a scenario with a road marches its approach first; "
+                "identify on a rough road with another strategy"
+            )
         N = check_int("n_vehicles", self.n_vehicles, minimum=1)
         models = (TWO_DOF,) * N if self.models is None else tuple(self.models)
         if len(models) != N:

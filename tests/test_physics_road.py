@@ -224,3 +224,12 @@ def test_identification_result_flags_an_estimate_that_loses_contact() -> None:
     res = vehid.identify(vehid.Objective(smooth, vehid.simulate(smooth).acceleration, space),
                          "least_squares")
     assert not res.contact_lost and res.contact_losses == ()
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+def test_kalman_filters_refuse_a_road(name: str) -> None:
+    sc = _scenario([Vehicle(*QC[:4])], _profile(_sine(0.005, 7.0)), n_steps=200)
+    obj = vehid.Objective(sc, vehid.simulate(sc).acceleration,
+                          vehid.ParameterSpace.from_models(sc.models))
+    with pytest.raises(ValueError, match="state space has no road"):
+        vehid.identify(obj, name)

@@ -228,12 +228,11 @@ def _simulate_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.config)
     cfg = load_config(args.config)
     model = cfg.record_model(record_sampling(cfg, args.rate, args.duration))
+    crossing = simulate(model.simulation, scenario.theta())
     if model.is_plain:
-        t, clean = simulate(model.simulation).t, None
+        t, clean = crossing.t, crossing.acceleration
     else:
         t, clean = model.times(), model.predict_batch(scenario.theta()[None, :])[0]
-    if clean is None:
-        clean = simulate(model.simulation).acceleration
     acc = add_noise(clean, args.noise, rng=args.seed) / UNITS[cfg.units]
     write_measurements(args.out, t, acc, scenario.stations)
     stations = ", ".join(f"{x:g}" for x in scenario.stations)
@@ -243,6 +242,7 @@ def _simulate_run(args: argparse.Namespace) -> int:
         f"(seed {args.seed}), peak |a| = {float(np.max(np.abs(acc))):.4g} {cfg.units}; "
         f"model {model.describe()}"
     )
+    _warn(_contact_warning(crossing.contact_losses(), "this crossing"))
     return 0
 
 
@@ -308,6 +308,7 @@ def _identify_run(args: argparse.Namespace) -> int:
             out["fun"] = None
         print(json.dumps(out))
         _warn(warning)
+        _warn(_contact_warning(result.contact_losses, "the estimate's crossing"))
         return 0
     print(f"record and model: {model.describe()}")
     print(f"strategy {result.strategy} (seed {args.seed}): {result.message}")
@@ -319,7 +320,17 @@ def _identify_run(args: argparse.Namespace) -> int:
         f"nit {result.nit}, nfev {result.nfev}, wall time {result.wall_time:.3f} s"
     )
     _warn(warning)
+    _warn(_contact_warning(result.contact_losses, "the estimate's crossing"))
     return 0
+
+
+def _contact_warning(losses: Any, what: str) -> str | None:
+    """One line on wheels that lose contact (:meth:`vehid.Response.contact_losses`), or None."""
+    if not losses:
+        return None
+    more = f" (and {len(losses) - 1} more axle(s))" if len(losses) > 1 else ""
+    return (f"in {what} {losses[0].describe()}{more}; the model keeps every wheel on the "
+            "surface, so its response after that is not physical")
 
 
 def _warn(warning: str | None) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -197,4 +198,5 @@ class IdentificationResult:
             "nfev": int(self.nfev),
             "nit": int(self.nit),
             "wall_time": float(self.wall_time),
+            "contact_losses": [dataclasses.asdict(c) for c in self.contact_losses],
         }
