@@ -250,8 +250,9 @@ def _march_generic_impl(
     acceleration| exceeds ``bound × weight[b]`` or is NaN stops the march: its index is
     returned; otherwise -1, and NaN propagates). With ``record`` (one candidate)
     ``rec_q[k] = (η, η̇, η̈)``, ``rec_z[k] = (z, ż, z̈)`` and ``rec_f[k, a]`` the forces.
-    ``road[k, a]`` holds (r, v r', v² r'' + a r') of the road under axle a at t_k, added to
-    (w̃, ẇ̃, h̃) on the bridge and off it (shape (0, 0, 0): the smooth road, arithmetic unchanged).
+    ``road[ρ, k, a]`` holds (r, v r', v² r'' + a r') of road ρ under axle a at t_k, added to
+    (w̃, ẇ̃, h̃) on the bridge and off it; candidate b rides road ``b % R`` of the R given (shape
+    (0, 0, 0, 0): the smooth road, arithmetic unchanged).
     Outputs and records of step k go to index ``k - k_out``; steps before ``k_out`` (the
     approach) are not written.
     """
@@ -264,7 +265,9 @@ def _march_generic_impl(
     for s in range(N):
         ND += vdof[s]
     want_out = out.shape[2] > 0
-    has_road = road.shape[0] > 0
+    n_road = road.shape[0]
+    has_road = n_road > 0
+    rho = 0
     u = np.zeros(n)
     v = np.zeros(n)
     acc = np.zeros(n)
@@ -287,6 +290,8 @@ def _march_generic_impl(
     onidx = np.zeros(NA, dtype=np.int64)
     for b in range(B):
         limit = bound * weight[b]
+        if has_road:
+            rho = b % n_road
         if s_in.shape[0] > 0:
             for j in range(n):
                 u[j] = s_in[b, j]
@@ -353,16 +358,16 @@ def _march_generic_impl(
                             w1 += vec[k, a, 0, j] * vt[j] + vec[k, a, 5, j] * ut[j]
                             w2 += vec[k, a, 2, j] * vt[j] + vec[k, a, 3, j] * ut[j]
                         if has_road:
-                            w0 += road[k, a, 0]
-                            w1 += road[k, a, 1]
-                            w2 += road[k, a, 2]
+                            w0 += road[rho, k, a, 0]
+                            w1 += road[rho, k, a, 1]
+                            w2 += road[rho, k, a, 2]
                         wt[a] = w0
                         wdt[a] = w1
                         ht[a] = w2
                     elif has_road:
-                        wt[a] = road[k, a, 0]
-                        wdt[a] = road[k, a, 1]
-                        ht[a] = road[k, a, 2]
+                        wt[a] = road[rho, k, a, 0]
+                        wdt[a] = road[rho, k, a, 1]
+                        ht[a] = road[rho, k, a, 2]
                     else:
                         wt[a] = 0.0
                         wdt[a] = 0.0

@@ -196,9 +196,9 @@ class Geometry:
     packed: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 7, 0)))
     #: (A,): vehicle index of every axle
     axle_vehicle: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    #: (K+1, A, 3): r, v r', v² r'' + a r' of the road under every axle, m, m/s, m/s²; shape
-    #: (0, 0, 0) on the smooth road
-    road: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    #: (1, K+1, A, 3): r, v r', v² r'' + a r' of the road under every axle, m, m/s, m/s²;
+    #: shape (0, 0, 0, 0) on the smooth road (the kernel takes R roads, one per candidate b % R)
+    road: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0, 0, 0)))
     #: steps of the approach before the output grid: index k of these arrays is output k - k_out
     k_out: int = 0
 
@@ -282,18 +282,36 @@ def build_geometry(scenario: Scenario) -> Geometry:
 def _road_inputs(
     scenario: Scenario, t: NDArray[np.float64], x: NDArray[np.float64], v: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """(r, ṙ, r̈) under every axle on the grid t, shape (K+1, A, 3); (0, 0, 0) if smooth.
-
-    ṙ = v r'(x) and r̈ = v² r''(x) + a r'(x), with a the convoy's acceleration while it acts.
-    """
+    """(r, ṙ, r̈) under every axle on the grid t, shape (1, K+1, A, 3); (0, 0, 0, 0) if smooth."""
     if scenario.road is None:
-        return np.zeros((0, 0, 0))
+        return np.zeros((0, 0, 0, 0))
     r, r1, r2 = scenario.road.evaluate(x.ravel(), derivatives=2)
     shape = x.shape
-    r, r1, r2 = r.reshape(shape), r1.reshape(shape), r2.reshape(shape)
+    return road_kinematics(r.reshape(shape), r1.reshape(shape), r2.reshape(shape), v,
+                           scenario.accelerations(t))[None]
+
+
+def road_kinematics(
+    r: NDArray[np.float64], r1: NDArray[np.float64], r2: NDArray[np.float64],
+    v: NDArray[np.float64], a: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """The kernel's road input (r, ṙ, r̈) from a road and its x-derivatives under the axles.
+
+    Parameters
+    ----------
+    r, r1, r2 : ndarray, shape (..., K+1, A)
+        Elevation r (m) and its derivatives r' (m/m), r'' (1/m) under every axle and step.
+    v, a : ndarray, shape (K+1,)
+        Convoy speed (m/s) and acceleration while it acts (m/s², 0 otherwise).
+
+    Returns
+    -------
+    ndarray, shape (..., K+1, A, 3)
+        r, ṙ = v r' and r̈ = v² r'' + a r', m, m/s, m/s².
+    """
     vv = v[:, None]
-    acc = scenario.accelerations(t)[:, None]
-    return np.ascontiguousarray(np.stack([r, vv * r1, vv * vv * r2 + acc * r1], axis=2))
+    aa = a[:, None]
+    return np.ascontiguousarray(np.stack([r, vv * r1, vv * vv * r2 + aa * r1], axis=-1))
 
 
 # ---------------------------------------------------------------------------------- kernel
@@ -822,25 +840,30 @@ def _vehicle_matrices(
     return out
 
 
-def _initial_states(scenario: Scenario, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+def _initial_states(
+    scenario: Scenario, theta: NDArray[np.float64], road: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """States (B, 3n + 3D) to start the march from on a road: the bridge at rest, every vehicle
     quasi-static on the road under its axles (z = -K_ii⁺ K_ic w, ż = -K_ii⁺ K_ic ẇ); no rows
-    (start from rest) on the smooth road."""
-    g = scenario.geometry
-    if g.road.shape[0] == 0:
+    (start from rest) on the smooth road. ``road`` (R, K+1, A, 3) replaces the scenario's
+    (candidate b on road b % R)."""
+    road = scenario.geometry.road if road is None else road
+    if road.shape[0] == 0:
         return _EMPTY2
-    n = g.omega2.size
+    B, R = theta.shape[0], road.shape[0]
+    n = scenario.n_modes
     D = sum(m.n_dofs for m in scenario.models)
-    states = np.zeros((theta.shape[0], 3 * n + 3 * D))
+    states = np.zeros((B, 3 * n + 3 * D))
+    which = np.arange(B) % R
     for model, z0, a0, (_, _, K), _ in _vehicle_matrices(scenario, theta):
         d, A = model.n_dofs, model.n_axles
         if d == 0:
             continue
         gain = -np.linalg.pinv(K[:, :d, :d]) @ K[:, :d, d:]  # (B, d, A)
-        w0 = g.road[0, a0 : a0 + A, 0]
-        dw0 = g.road[0, a0 : a0 + A, 1]
-        states[:, 3 * n + z0 : 3 * n + z0 + d] = gain @ w0
-        states[:, 3 * n + D + z0 : 3 * n + D + z0 + d] = gain @ dw0
+        w0 = road[which, 0, a0 : a0 + A, 0][:, :, None]  # (B, A, 1)
+        dw0 = road[which, 0, a0 : a0 + A, 1][:, :, None]
+        states[:, 3 * n + z0 : 3 * n + z0 + d] = (gain @ w0)[:, :, 0]
+        states[:, 3 * n + D + z0 : 3 * n + D + z0 + d] = (gain @ dw0)[:, :, 0]
     return states
 
 
@@ -951,9 +974,9 @@ def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -
         + np.einsum("ksj,kj->sk", e2, eta)
     )
     if g.road.shape[0]:  # the contact point rides the deck plus the road
-        y1 += g.road[ko:, :, 0].T
-        dy1 += g.road[ko:, :, 1].T
-        ddy1 += g.road[ko:, :, 2].T
+        y1 += g.road[0, ko:, :, 0].T
+        dy1 += g.road[0, ko:, :, 1].T
+        ddy1 += g.road[0, ko:, :, 2].T
     contact = (y1, dy1, ddy1)
     dofs = (rec_z[:, 0].T.copy(), rec_z[:, 1].T.copy(), rec_z[:, 2].T.copy())
     wheel = _wheel_forces(scenario, theta, contact, dofs)
