@@ -420,6 +420,28 @@ def _crlb_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--known", action="append", default=[], metavar="NAME=VALUE[,...]",
                    help="a parameter known exactly, by full name (M1_1, k_2, kt_1; SI units), "
                         "repeatable or comma-separated; the bound is that of the others")
+    p.add_argument("--road", type=_road_class, default=None, metavar="CLASS",
+                   help="the road is unknown, of ISO 8608 class A-H (or G_d(n0) in m^3): the "
+                        "bound with the road integrated out (the config's [road] table, if any, "
+                        "gives the band, smoothing and approach; the noise level is relative to "
+                        "a record on one profile of the class, seed --road-seed)")
+    p.add_argument("--road-seed", type=_nonneg_int, default=0, metavar="S",
+                   help="seed of that profile (default 0)")
+
+
+def _road_class(text: str) -> str | float:
+    from ..model.road import class_gd_n0
+
+    value: str | float = text
+    try:
+        value = float(text)
+    except ValueError:
+        value = text.strip().upper()
+    try:
+        class_gd_n0(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
 
 
 def _known(items: Sequence[str]) -> dict[str, float]:
@@ -456,9 +478,43 @@ def _crlb_run(args: argparse.Namespace) -> int:
     if args.noise <= 0.0:
         raise ValueError(f"--noise must be > 0 for a Cramer-Rao bound, got {args.noise:g}")
     known = _known(args.known)  # before the config is read and simulated
+    if args.road is not None:
+        return _road_crlb_run(args, known)
     scenario = load_scenario(args.config)
     print(crlb_report(scenario, args.noise, correlation=not args.no_correlation,
                       known=known or None))
+    return 0
+
+
+def _road_crlb_run(args: argparse.Namespace, known: dict[str, float]) -> int:
+    """``vehid crlb --road CLASS``: the bound with an unknown road of that class."""
+    import dataclasses
+
+    from ..model.noise import noise_sigma
+    from ..model.road_basis import RoadBasis
+    from ..model.road_settings import RoadSettings
+    from ..model.solver import simulate
+    from ..uncertainty.fisher import known_layout
+    from ..uncertainty.road_fisher import road_crlb
+    from .config import load_config
+
+    cfg = load_config(args.config)
+    if cfg.is_identification:
+        raise ValueError(f"{args.config}: crlb needs true vehicles (numbers), not search bounds")
+    smooth = cfg.scenario.replace(road=None, approach=0.0)
+    base = cfg.road if cfg.road is not None and cfg.road.csv is None else RoadSettings("C")
+    road = dataclasses.replace(base, road_class=args.road, csv=None, method="spectral",
+                               seed=args.road_seed)
+    sigma = noise_sigma(simulate(road.apply(smooth)).acceleration, args.noise)
+    basis = RoadBasis.from_settings(road, smooth)
+    layout = known_layout(smooth, known) if known else None
+    res = road_crlb(smooth, basis, sigma, layout=layout)
+    label = road.describe().split(",")[0]
+    print(f"road unknown, {label}: integrated out over {basis.n_coefficients} coefficients "
+          f"({basis.frequencies[0]:.3g}-{basis.frequencies[-1]:.3g} cycle/m); sigma from the "
+          f"noise level on the record of one {label} profile (seed {road.seed})"
+          + (f"; known: {', '.join(f'{k}={v:g}' for k, v in known.items())}" if known else ""))
+    print(res.to_text(correlation=not args.no_correlation))
     return 0
 
 

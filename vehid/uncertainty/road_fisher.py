@@ -79,7 +79,7 @@ def road_fisher_information(
     theta : array_like, shape (P,), optional
         Full parameter vector (default the scenario's vehicles).
     layout : ConvoyLayout, optional
-        Which parameters are free (default all).
+        Which parameters are free, and the values of the known ones (default all free).
     step : float
         Central-difference step in log-parameters (0 < step <= 0.1).
     mean_only : bool
@@ -102,6 +102,8 @@ def road_fisher_information(
     if th.size != scenario.n_params or not np.all(np.isfinite(th)):
         raise ValueError(f"theta must hold {scenario.n_params} finite values, got {th.size}")
     free = np.ones(th.size, dtype=bool) if layout is None else np.asarray(layout.free)
+    if layout is not None:  # the known values are the layout's
+        th = np.where(free, th, layout.fixed)
     if np.any(th[free] <= 0.0):
         raise ValueError("theta's free parameters must be > 0 (the bound is in log-parameters)")
     _, g, mu, gi = _derivatives(scenario, basis, th, free, h)
