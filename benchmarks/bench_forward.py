@@ -1,6 +1,7 @@
 """Forward-model speed: microseconds per evaluation of the batched kernel vs the plain reference.
 
 Run: python benchmarks/bench_forward.py [--repeat R] [--no-records] [--no-models] [--no-roads]
+[--no-treatments]
 
 Absolute times drift on shared machines, so every figure is also given as the ratio to the
 plain per-time-step NumPy reference (vehid.model.reference), which solves the same equations. The
@@ -12,6 +13,10 @@ the paper's model forced onto the generic path) against the paper's two_dof fast
 The road table prices a class-C road (with a 20 m approach) and 2 % modal bridge damping
 against the same vehicle on the smooth, undamped bridge, both on the generic kernel (target:
 at most 1.3x).
+The treatments table prices one objective evaluation of the unknown-road treatments
+(``profiled``, ``marginal``: the smooth response plus J basis responses and a J×J solve) in
+forward-evaluation equivalents: its time over one plain smooth-road evaluation of the same
+quarter car, measured in the same run.
 The last table prices records: the model at the settings ``vehid converge`` recommends for a
 200 Hz record (0.5 s lead and tail, 4th-order zero-phase Butterworth low-pass) at the noise of
 the case, as a ratio to the paper's settings (3 modes, 200 steps) measured in the same run,
@@ -206,6 +211,39 @@ def roads_table(repeat: int) -> None:
             print(f"{label:<34}{batch:>7}{b:>12.2f}{a:>12.2f}{b / a:>7.2f}x")
 
 
+def treatments_table(repeat: int) -> None:
+    """Print the cost of a profiled / marginal evaluation in plain evaluations (module doc)."""
+    from vehid.experiments.road_treatments import KNOWN, scenario, settings
+    from vehid.problem.road_objective import RoadObjective
+
+    print()
+    print(f"{'road treatment (Case 1, quarter car)':<40}{'steps':>6}{'J':>6}{'batch':>6}"
+          f"{'ms/eval':>10}{'x plain':>9}")
+    for n_steps in (300, 1000):
+        sc = scenario(n_steps)
+        rs = settings("C", 0)
+        y = vehid.simulate(rs.apply(sc)).acceleration
+        space = vehid.ParameterSpace.from_models(sc.models, known=KNOWN)
+        rng = np.random.default_rng(0)
+        for batch in (1, 30):
+            th = sc.theta()[:4] * rng.uniform(0.9, 1.1, size=(batch, 4))
+            plain = vehid.Objective(sc, y, space, cost_form="sse")
+            for treatment in ("profiled", "marginal"):
+                obj = RoadObjective(sc, y, space, treatment=treatment, road=rs, sigma=0.01)
+                obj.cost_batch(th)  # compile, cache the basis inputs
+                a = b = np.inf
+                for _ in range(max(1, repeat)):
+                    t0 = time.perf_counter()
+                    plain.cost_batch(th)
+                    a = min(a, time.perf_counter() - t0)
+                    t0 = time.perf_counter()
+                    obj.cost_batch(th)
+                    b = min(b, time.perf_counter() - t0)
+                J = obj.basis.n_coefficients if obj.basis is not None else 0
+                print(f"{treatment:<40}{n_steps:>6}{J:>6}{batch:>6}{1e3 * b / batch:>10.2f}"
+                      f"{b / a:>8.0f}x")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -215,6 +253,8 @@ def main() -> None:
                         help="skip the table of vehicle models on the generic kernel")
     parser.add_argument("--no-roads", action="store_true",
                         help="skip the table of roads and bridge damping")
+    parser.add_argument("--no-treatments", action="store_true",
+                        help="skip the table of unknown-road treatments")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
@@ -237,6 +277,8 @@ def main() -> None:
         models_table(args.repeat)
     if not args.no_roads:
         roads_table(args.repeat)
+    if not args.no_treatments:
+        treatments_table(args.repeat)
     if not args.no_records:
         records_table(args.repeat)
 

@@ -164,3 +164,17 @@ def test_bad_treatments_name_the_field(kwargs: dict[str, object], match: str) ->
     y = vehid.simulate(sc).acceleration
     with pytest.raises(ValueError, match=match):
         RoadObjective(sc, y, vehid.ParameterSpace.from_models(sc.models), **kwargs)  # type: ignore[arg-type]
+
+
+def test_the_examples_of_docs_roads_run_and_their_claims_hold() -> None:
+    import re
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "roads.md"
+    blocks = re.findall(r"^```python\n(.*?)^```$", doc.read_text(encoding="utf-8"), re.M | re.S)
+    assert len(blocks) == 2
+    namespace: dict[str, object] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", vehid.PlausibilityWarning)
+        for i, block in enumerate(blocks):  # the second block goes on from the first
+            exec(compile(block, f"roads.md[{i}]", "exec"), namespace)
