@@ -178,3 +178,29 @@ def test_the_examples_of_docs_roads_run_and_their_claims_hold() -> None:
         warnings.simplefilter("ignore", vehid.PlausibilityWarning)
         for i, block in enumerate(blocks):  # the second block goes on from the first
             exec(compile(block, f"roads.md[{i}]", "exec"), namespace)
+
+
+def test_estimated_level_finds_the_class_of_the_records() -> None:
+    sc = _scenario(200)
+    space = vehid.ParameterSpace.from_models(sc.models, known=KNOWN)
+    theta = sc.theta()[:4]
+    levels: dict[str, list[float]] = {"B": [], "C": []}
+    for road_class, found in levels.items():
+        for seed in range(8):
+            rs = _settings(seed, road_class)
+            clean = vehid.simulate(rs.apply(sc)).acceleration
+            sigma = vehid.noise_sigma(clean, 0.05)
+            y = vehid.add_noise(clean, 0.05, rng=np.random.default_rng(seed))
+            # the class given to the objective is C: the level must come from the data
+            obj = RoadObjective(sc, y, space, treatment="marginal", road=_settings(0, "C"),
+                                sigma=sigma, level="estimated")
+            found.append(obj.road_level(theta))
+            fixed = RoadObjective(sc, y, space, treatment="marginal", road=_settings(0, "C"),
+                                  sigma=sigma)
+            assert obj.cost(theta) <= fixed.cost(theta) * (1 + 1e-9)
+    # class B is 64e-6 m³, class C 256e-6 m³ (geometric means); measured: the eight
+    # estimates 57-72e-6 (geometric mean 64.6e-6) and 229-288e-6 (258e-6)
+    geo = {c: float(np.exp(np.mean(np.log(v)))) for c, v in levels.items()}
+    assert abs(geo["B"] / 64e-6 - 1.0) < 0.15, geo
+    assert abs(geo["C"] / 256e-6 - 1.0) < 0.15, geo
+    assert all(0.7 < v / 64e-6 < 1.4 for v in levels["B"]), levels

@@ -63,6 +63,8 @@ class RoadBasis:
         The window the axles reach, m (x = 0 at the bridge's left support).
     approach : float
         Distance driven on the road before the grid, m (the scenario's ``approach``).
+    gd_n0 : float
+        G_d(n0) of the variances, m³ (NaN if not from a class).
     """
 
     frequencies: Array
@@ -71,6 +73,7 @@ class RoadBasis:
     start: float
     end: float
     approach: float
+    gd_n0: float = math.nan
     _cache: dict[int, Array] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -121,7 +124,8 @@ class RoadBasis:
                                                                      * settings.dx))
         else:
             h = np.ones(k)
-        return cls(n_i, s, h, float(x[0]), float(x[-1]), settings.approach)
+        return cls(n_i, s, h, float(x[0]), float(x[-1]), settings.approach,
+                   class_gd_n0(settings.road_class))
 
     # ------------------------------------------------------------------ sizes
     @property

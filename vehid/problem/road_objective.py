@@ -46,10 +46,15 @@ from ..model.scenario import Scenario
 from .objective import CostForm, Objective
 from .parameters import ParameterSpace
 
-__all__ = ["TREATMENTS", "RoadObjective"]
+__all__ = ["LEVELS", "LEVEL_RANGE", "TREATMENTS", "RoadObjective"]
 
 #: How an identification treats the road.
 TREATMENTS: tuple[str, ...] = ("known", "ignored", "profiled", "marginal")
+#: Where the road's level G_d(n0) comes from (``profiled`` / ``marginal``).
+LEVELS: tuple[str, ...] = ("class", "estimated")
+#: Range of the estimated level, as factors on the class's G_d(n0) (two classes either side
+#: are a factor 16).
+LEVEL_RANGE: tuple[float, float] = (1e-3, 1e3)
 
 Array = NDArray[np.float64]
 
@@ -78,6 +83,10 @@ class RoadObjective(Objective):
         ``marginal``).
     cost_form : {"sse", "eq30"}
         ``profiled`` and ``marginal`` need ``"sse"`` (their residual is not per station).
+    level : {"class", "estimated"}
+        ``profiled`` / ``marginal``: the road's level G_d(n0) is the class's, or estimated
+        for each θ (the factor λ on S that maximises the marginal likelihood, within
+        :data:`LEVEL_RANGE` of the class's; :meth:`road_level`).
 
     Attributes
     ----------
@@ -99,6 +108,7 @@ class RoadObjective(Objective):
         road: RoadSettings | RoadBasis | None = None,
         sigma: float | None = None,
         cost_form: CostForm = "sse",
+        level: str = "class",
     ) -> None:
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario must be a vehid.Scenario, got {show(scenario)}")
@@ -106,6 +116,13 @@ class RoadObjective(Objective):
             raise ValueError(f"treatment must be one of {', '.join(TREATMENTS)}, got "
                              f"{show(treatment)}")
         self.treatment = treatment
+        if level not in LEVELS:
+            raise ValueError(f"level must be one of {', '.join(LEVELS)}, got {show(level)}")
+        if level == "estimated" and treatment not in ("profiled", "marginal"):
+            raise ValueError(f"level 'estimated' needs treatment 'profiled' or 'marginal', got "
+                             f"{treatment!r}")
+        self.level = level
+        self.last_levels = np.ones(0)
         self.basis: RoadBasis | None = None
         self.sigma: float | None = None
         if treatment == "known":
@@ -148,7 +165,7 @@ class RoadObjective(Objective):
         """A new objective on the same data and treatment with other bounds."""
         return RoadObjective(self.scenario, self.measured, space, treatment=self.treatment,
                              road=self._road_arg if self.treatment != "known" else None,
-                             sigma=self.sigma, cost_form=self.cost_form)
+                             sigma=self.sigma, cost_form=self.cost_form, level=self.level)
 
     def predict_batch(self, thetas: Any) -> NDArray[np.float64]:
         out = super().predict_batch(thetas)
@@ -190,8 +207,12 @@ class RoadObjective(Objective):
         J = root.size
         extra = 1 if self.treatment == "marginal" else 0
         out = np.empty((m, n + J + extra))
+        levels = np.ones(m)
         for b in range(m):
             u_mat = g[b] * root  # U = G S^(1/2), (n, J)
+            if self.level == "estimated":
+                levels[b] = self._best_level(u_mat, res[b])
+                u_mat = u_mat * np.sqrt(levels[b])
             a = u_mat.T @ u_mat
             a[np.diag_indices_from(a)] += s2
             chol = np.linalg.cholesky(a)
@@ -201,7 +222,41 @@ class RoadObjective(Objective):
             if extra:
                 logdet = 2.0 * np.sum(np.log(np.diag(chol))) - J * np.log(s2)
                 out[b, -1] = self.sigma * np.sqrt(max(logdet, 0.0))
+        self.last_levels = levels
         return out
+
+    def _best_level(self, u_mat: Array, r: Array) -> float:
+        """The level λ that maximises the marginal likelihood of Σ = σ²I + λ U Uᵀ at one θ.
+
+        With U ᵀU = V diag(d) Vᵀ and w = Vᵀ Uᵀ r: rᵀΣ⁻¹r σ² = ‖r‖² - Σ w_k² / (σ²/λ + d_k)
+        and log det Σ = n log σ² + Σ log(1 + λ d_k / σ²), minimised over ln λ by Brent's method
+        within :data:`LEVEL_RANGE`.
+        """
+        from scipy.optimize import minimize_scalar
+
+        assert self.sigma is not None
+        s2 = self.sigma**2
+        d, v = np.linalg.eigh(u_mat.T @ u_mat)
+        d = np.maximum(d, 0.0)
+        w2 = (v.T @ (u_mat.T @ r)) ** 2
+        rr = float(r @ r)
+
+        def cost(log_level: float) -> float:
+            lam = np.exp(log_level)
+            quad = (rr - np.sum(w2 / (s2 / lam + d))) / s2
+            return float(quad + np.sum(np.log1p(lam * d / s2)))
+
+        lo, hi = np.log(LEVEL_RANGE[0]), np.log(LEVEL_RANGE[1])
+        best = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
+                               options={"xatol": 1e-4})
+        return float(np.exp(best.x))
+
+    def road_level(self, theta: Any) -> float:
+        """The road's G_d(n0) at ``theta``, m³: the class's, or the estimated one (``level``)."""
+        if self.basis is None:
+            raise ValueError(f"treatment {self.treatment!r} has no road basis")
+        self._residual(self._one(theta))
+        return float(self.last_levels[0] * self.basis.gd_n0)
 
     def _cost_from_residual(self, res: NDArray[np.float64], form: str) -> NDArray[np.float64]:
         if self.basis is not None:
