@@ -29,6 +29,7 @@ FAST: dict[str, dict] = {
     "pygad_ga": {"population_size": 10, "num_generations": 5},
     "ekf": {"n_passes": 1},
     "ukf": {"n_passes": 1},
+    "cma_es": {"max_nfev": 120},
 }
 
 #: A real option of each strategy with a value outside its allowed range.
@@ -45,6 +46,7 @@ BAD: dict[str, tuple[str, object]] = {
     "pygad_ga": ("population_size", 0),
     "ekf": ("n_passes", 0),
     "ukf": ("n_passes", 0),
+    "cma_es": ("sigma0", 0.0),
 }
 
 NAMES = vehid.available_strategies()
