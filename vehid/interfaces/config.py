@@ -122,6 +122,7 @@ __all__ = [
     "load_identification",
     "load_scenario",
     "read_damping",
+    "read_road",
 ]
 
 #: Keys of each table: name -> (kind, default); ``default is _REQUIRED`` for required keys.
@@ -409,6 +410,54 @@ def read_damping(reader: Reader, location: str, value: Any) -> BridgeDamping:
         raise reader.attribute(exc, location, _DAMPING_KEYS) from exc
 
 
+def read_road(
+    reader: Reader, location: str, table: Any, base_dir: str | os.PathLike[str]
+) -> RoadSettings:
+    """The :class:`~vehid.model.road_settings.RoadSettings` of a road table (``[road]``).
+
+    Parameters
+    ----------
+    reader : vehid._toml.Reader
+        The reader of the file (its error class is raised).
+    location : str
+        Where the table is, for messages (``"[road]"``).
+    table : Any
+        The parsed table: ``class`` (an ISO 8608 class "A"-"H" or G_d(n0) in m³) or ``csv`` (a
+        measured profile), and the optional keys of :data:`_ROAD_KEYS` (``seed``,
+        ``approach``, ``contact_length``, ``dx``, ``band``, ``waviness``, ``method``).
+    base_dir : str or path-like
+        Folder a relative ``csv`` path is relative to (the file's own folder).
+
+    Raises
+    ------
+    vehid._toml.TomlError
+        Naming the key: a bad table, an unknown key, a bad value, or one that RoadSettings
+        rejects.
+    """
+    if not isinstance(table, dict):
+        raise reader.error(
+            location,
+            f"must be a table (class = \"C\" or csv = FILE, and optional seed, approach, ...), "
+            f"got {type_name(table)} {show(table)}",
+        )
+    reader.check_keys(location, table, _ROAD_KEYS)
+    kw = {key: reader.get(table, location, key, _ROAD_KEYS) for key in _ROAD_KEYS}
+    road_class = kw.pop("class")
+    if road_class is not None and not (isinstance(road_class, str) or is_number(road_class)):
+        raise reader.error(
+            f"{location} class",
+            "must be an ISO 8608 class (a string A-H) or G_d(n0) in m³ (a number), got "
+            f"{type_name(road_class)} {show(road_class)}",
+        )
+    if kw["csv"] is not None:  # relative to the file
+        kw["csv"] = os.fspath(Path(base_dir) / kw["csv"])
+    reader.choice(f"{location} method", kw["method"], ("spectral", "ifft"))
+    try:
+        return RoadSettings(road_class=road_class, **kw)
+    except ValueError as exc:
+        raise reader.attribute(exc, location, _ROAD_KEYS, {"road_class": "class"}) from exc
+
+
 # ---------------------------------------------------------------------- the loader
 class _Loader(Reader):
     """Validate the parsed TOML document of one file and build the vehid objects."""
@@ -459,22 +508,7 @@ class _Loader(Reader):
         )
 
     def _road(self, table: dict[str, Any]) -> RoadSettings:
-        loc = "[road]"
-        kw = {key: self._get(table, loc, key) for key in _ROAD_KEYS}
-        road_class = kw.pop("class")
-        if road_class is not None and not (isinstance(road_class, str) or is_number(road_class)):
-            raise self.error(
-                f"{loc} class",
-                "must be an ISO 8608 class (a string A-H) or G_d(n0) in m³ (a number), got "
-                f"{type_name(road_class)} {show(road_class)}",
-            )
-        if kw["csv"] is not None:  # relative to the config file
-            kw["csv"] = os.fspath(Path(self.path).parent / kw["csv"])
-        self.choice(f"{loc} method", kw["method"], ("spectral", "ifft"))
-        try:
-            return RoadSettings(road_class=road_class, **kw)
-        except ValueError as exc:
-            raise self.attribute(exc, loc, _ROAD_KEYS, {"road_class": "class"}) from exc
+        return read_road(self, "[road]", table, Path(self.path).parent)
 
     def _on_road(self, road: RoadSettings, scenario: Scenario) -> Scenario:
         try:
