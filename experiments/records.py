@@ -12,11 +12,18 @@ identifies, on its own time grid. A ``[[scenarios]]`` table of a spec may instea
 
 The three together are a :class:`DataSpec`, stored with each run (in its scenario JSON), so the
 report can say which model made the data.
+
+A scenario may also cross a rough road (:class:`RoadSpec`: the
+:class:`~vehid.model.road_settings.RoadSettings` of a ``[road]`` table and how its profile
+varies over the runs). The data are made on the road of the run (:meth:`RoadSpec.truth_road`);
+the identification model is put on the road :func:`model_road` gives, today the same profile
+(the "known road" treatment: the model knows the profile the vehicles crossed).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,15 +34,21 @@ from numpy.typing import NDArray
 from vehid.model.bridge import Bridge
 from vehid.model.measurement import Butterworth, MeasurementChain, Sampling
 from vehid.model.record_model import RecordModel
+from vehid.model.road_settings import RoadSettings
 from vehid.model.scenario import Scenario
 
 __all__ = [
     "BRIDGE_FACTORS",
+    "ROAD_PROFILES",
     "DataSpec",
     "ModelSpec",
     "RecordSpec",
+    "RoadSpec",
     "bound_model",
     "clean_record",
+    "model_road",
+    "on_road",
+    "road_seed",
 ]
 
 Array = NDArray[np.float64]
@@ -45,6 +58,107 @@ BRIDGE_FACTORS = ("E", "density", "area", "inertia")
 #: the same for every noise seed and strategy of a condition).
 _CACHE_SIZE = 8
 _cache: OrderedDict[str, Array] = OrderedDict()
+#: How a study's road profile varies over its runs: ``"per_seed"``, a new profile (phases) for
+#: every noise seed; ``"fixed"``, the RoadSettings' own seed for every run.
+ROAD_PROFILES = ("per_seed", "fixed")
+#: Spawn key of the road stream drawn from a run's noise seed (ASCII "road").
+_ROAD_STREAM = 0x726F6164
+
+
+def road_seed(noise_seed: int) -> int:
+    """The road seed of a run with noise seed ``noise_seed`` (a non-negative 63-bit integer).
+
+    Drawn from ``numpy.random.SeedSequence(noise_seed)`` on its own spawn key, so the road's
+    phases and the noise are independent streams; equal noise seeds give equal roads (every
+    strategy of a condition crosses the same profile).
+    """
+    if isinstance(noise_seed, bool) or not isinstance(noise_seed, (int, np.integer)) \
+            or noise_seed < 0:
+        raise ValueError(f"noise_seed must be an integer >= 0, got {noise_seed!r}")
+    ss = np.random.SeedSequence(int(noise_seed), spawn_key=(_ROAD_STREAM,))
+    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+@dataclass(frozen=True)
+class RoadSpec:
+    """The road of a study scenario and how its profile varies over the runs.
+
+    Attributes
+    ----------
+    settings : RoadSettings
+        The road (ISO 8608 class or G_d(n0), or a CSV profile), its generation and approach.
+    profile : {"per_seed", "fixed"}
+        ``"per_seed"`` (default): every noise seed gets its own generated profile, its seed
+        :func:`road_seed` of the run's noise seed; ``"fixed"``: every run crosses the profile
+        of ``settings.seed``. A CSV profile is the same for every run either way.
+    """
+
+    settings: RoadSettings
+    profile: str = "per_seed"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.settings, RoadSettings):
+            raise ValueError(
+                f"settings must be a vehid.RoadSettings, got {type(self.settings).__name__}"
+            )
+        if self.profile not in ROAD_PROFILES:
+            raise ValueError(
+                f"profile must be one of {', '.join(ROAD_PROFILES)}, got {self.profile!r}"
+            )
+
+    def truth_road(self, noise_seed: int) -> RoadSettings:
+        """The road the data crossing of the run with ``noise_seed`` runs on."""
+        if self.profile == "fixed" or self.settings.csv is not None:
+            return self.settings
+        return self.settings.with_seed(road_seed(noise_seed))
+
+    @property
+    def label(self) -> str:
+        """Short label for tables: the class (``"C"``), ``"G_d 6.4e-05"`` or the CSV's name;
+        a fixed generated profile adds its seed (``"C seed 3"``)."""
+        st = self.settings
+        if st.csv is not None:
+            return os.path.basename(st.csv)
+        what = st.road_class if isinstance(st.road_class, str) else f"G_d {st.road_class:g}"
+        return f"{what} seed {st.seed}" if self.profile == "fixed" else str(what)
+
+    def describe(self) -> str:
+        """One line: the road and how its profile varies, e.g. ``class C, a profile per noise
+        seed``."""
+        st = self.settings
+        if st.csv is not None:
+            return f"road {st.describe()}"
+        what = st.describe().rsplit(", seed", 1)[0]
+        how = f"seed {st.seed} for every run" if self.profile == "fixed" else \
+            "a profile per noise seed"
+        return f"road {what}, {how}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields (:meth:`from_dict` inverts it)."""
+        return {"settings": self.settings.to_dict(), "profile": self.profile}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RoadSpec:
+        """From :meth:`to_dict`'s output."""
+        if not isinstance(data, dict) or "settings" not in data:
+            raise ValueError(f"a road spec must be a mapping with settings, got {data!r}")
+        return cls(RoadSettings.from_dict(data["settings"]), str(data.get("profile",
+                                                                          "per_seed")))
+
+
+def model_road(truth: RoadSettings | None) -> RoadSettings | None:
+    """The road the identification model assumes, given the road the data crossed.
+
+    The "known road" treatment: the model crosses the very profile of the data (the profile
+    is measured). This is the one place where the identification model gets its road; other
+    treatments (an unknown road, a road of the right class but other phases) go here.
+    """
+    return truth
+
+
+def on_road(scenario: Scenario, road: RoadSettings | None) -> Scenario:
+    """``scenario`` on ``road`` (:meth:`RoadSettings.apply`); itself when ``road`` is None."""
+    return scenario if road is None else road.apply(scenario)
 
 
 @dataclass(frozen=True)
@@ -191,17 +305,32 @@ class DataSpec:
         T = scenario.duration
         return MeasurementChain(Sampling(scenario.n_steps / T, scenario.n_steps + 1, 0.0))
 
-    def models(self, scenario: Scenario) -> tuple[Scenario | RecordModel, Scenario | RecordModel]:
+    def models(
+        self, scenario: Scenario, model_scenario: Scenario | None = None
+    ) -> tuple[Scenario | RecordModel, Scenario | RecordModel]:
         """The model that makes the data and the one that identifies, for ``scenario``.
 
         Each is the scenario itself (plain grid) or a :class:`~vehid.RecordModel`. With no
         truth declared, the data come from the identification model (the inverse crime).
+
+        Parameters
+        ----------
+        scenario : Scenario
+            The crossing the data are made of (on the run's road, if any).
+        model_scenario : Scenario, optional
+            The crossing the identification model assumes (on :func:`model_road`); default
+            ``scenario``. It must have the same grid as ``scenario``.
         """
+        ident_scn = scenario if model_scenario is None else model_scenario
         if self.is_plain:
-            return scenario, scenario
+            return scenario, ident_scn
         chain = self.chain(scenario)
-        ident = (self.model or ModelSpec()).model(scenario, chain)
-        truth = ident if self.truth is None else self.truth.model(scenario, chain)
+        ident = (self.model or ModelSpec()).model(ident_scn, chain)
+        if self.truth is None:  # the inverse crime: the identification model's settings
+            truth = ident if model_scenario is None else (self.model or ModelSpec()).model(
+                scenario, chain)
+        else:
+            truth = self.truth.model(scenario, chain)
         return truth, ident
 
     def to_dict(self) -> dict[str, Any]:

@@ -79,22 +79,27 @@ AT_OPTIMUM = 0.5
 CONDITION: tuple[str, ...] = ("scenario", "n_stations", "stations", "noise", "strategy")
 
 #: A CRLB provider: given a condition (keys ``scenario_json``, ``stations``, ``noise``,
-#: ``truth``, ``names``, ``cost_form``) it returns the bound on the relative standard deviation
-#: of every parameter, % (array of shape (p,)).
+#: ``truth``, ``names``, ``cost_form``, ``bounds`` and ``noise_seed`` of the condition's first
+#: run) it returns the bound on the relative standard deviation of every identified parameter,
+#: % (array of shape (p,)).
 CrlbProvider = Callable[[Mapping[str, Any]], ArrayLike]
 
 
 def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     """The default :data:`CrlbProvider`: vehid's Cramér–Rao bound of a condition, %.
 
-    The scenario is rebuilt from the stored JSON with the condition's stations and truth;
-    the noise level is the eq. (27) level of the condition. A noise-free condition has no
-    bound (NaN).
+    The scenario (any vehicle models) is rebuilt from the stored JSON with the condition's
+    stations and true vehicles; the noise level is the eq. (27) level of the condition. The
+    parameters the run's bounds hold known (``bounds["known"]``) are known to the bound too
+    (:func:`vehid.crlb`'s ``known``), so the bound is that of the identified parameters. On a
+    road the bound is that of the profile of the condition's first run (``noise_seed``): the
+    road is θ-independent, but the vehicles' response to it is not. A noise-free condition has
+    no bound (NaN).
     """
     from vehid.uncertainty.fisher import crlb as _crlb
 
-    from .records import DataSpec, bound_model
-    from .spec import scenario_from_dict
+    from .records import DataSpec, bound_model, on_road
+    from .spec import road_of, scenario_from_dict
 
     noise = float(condition["noise"])
     truth = np.asarray(_maybe_json(condition["truth"]), dtype=np.float64)
@@ -104,26 +109,65 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     scenario = scenario_from_dict(scen_data)
     stations = _maybe_json(condition["stations"])
     scenario = scenario.replace(stations=tuple(float(x) for x in stations))
+    road = road_of(scen_data)
+    if road is not None:
+        scenario = on_road(scenario, road.truth_road(int(condition.get("noise_seed") or 0)))
+    bounds = _maybe_json(condition.get("bounds")) or {}
+    known = dict(bounds.get("known") or {}) or None
     data = DataSpec.from_dict(scen_data.get("data"))
     model: Any = scenario if data.is_plain else bound_model(data, scenario)
-    res = _crlb(model, theta=truth, noise_level=noise)
+    res = _crlb(model, theta=scenario.theta(), noise_level=noise, known=known)
     return np.asarray(res.relative_std, dtype=np.float64) * 100.0
+
+
+def road_label(scen_data: Any) -> str:
+    """The road of a stored scenario for tables: ``"smooth"`` or
+    :attr:`~vehid.experiments.records.RoadSpec.label` (``"C"``)."""
+    from .spec import road_of
+
+    road = road_of(_maybe_json(scen_data))
+    return "smooth" if road is None else road.label
+
+
+def damping_label(scen_data: Any) -> str:
+    """The bridge damping of a stored scenario for tables: ``"none"``, ``"modal 0.02"`` (one
+    ratio or one per mode) or ``"rayleigh 0.02, 0.02 at 2, 10 Hz"``."""
+    d = _maybe_json(scen_data).get("damping")
+    if d is None:
+        return "none"
+    ratios = ", ".join(f"{r:g}" for r in d["ratios"])
+    if d["kind"] == "rayleigh":
+        freqs = ", ".join(f"{f:g}" for f in d["frequencies"])
+        return f"rayleigh {ratios} at {freqs} Hz"
+    return f"{d['kind']} {ratios}"
 
 
 def data_table(df: Any) -> Any:
     """Which model made each scenario's data, how it was recorded, which model identified.
 
-    Columns ``scenario`` and ``data`` (one line, :meth:`DataSpec.describe`).
+    Columns ``scenario``, ``vehicles`` (the models), ``road``, ``damping`` (see
+    :func:`road_label`, :func:`damping_label`) and ``data`` (one line,
+    :meth:`DataSpec.describe`, and the road's :meth:`RoadSpec.describe`).
     """
     from .records import DataSpec
-    from .spec import scenario_from_dict
+    from .spec import road_of, scenario_from_dict
 
     pd = _pandas()
     rows = []
     for label, g in df.groupby("scenario", sort=False):
         scen_data = _maybe_json(g["scenario_json"].iloc[0])
-        text = DataSpec.from_dict(scen_data.get("data")).describe(scenario_from_dict(scen_data))
-        rows.append({"scenario": label, "data": text})
+        scenario = scenario_from_dict(scen_data)
+        text = DataSpec.from_dict(scen_data.get("data")).describe(scenario)
+        road = road_of(scen_data)
+        if road is not None:
+            text += f"; {road.describe()}, known to the model"
+        rows.append({
+            "scenario": label,
+            "vehicles": ", ".join(m.describe() for m in scenario.models),
+            "road": road_label(scen_data),
+            "damping": damping_label(scen_data),
+            "data": text,
+        })
     return _captioned(pd.DataFrame(rows), df)
 
 
@@ -315,6 +359,8 @@ def load_runs(
         lambda e: bool(e.get("contact_loss") or e.get("truth_contact_loss"))
         if isinstance(e, dict) else False
     )
+    df["road"] = df["scenario_json"].map(road_label)
+    df["damping"] = df["scenario_json"].map(damping_label)
     df["success"] = df["success"].astype(bool)
     df["nfev"] = pd.to_numeric(df["nfev"]).fillna(0).astype(int)
     for col in ("max_error", "wall_time", "cpu_time", "fun"):
@@ -415,7 +461,9 @@ def _iqr(values: Any) -> float:
 def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
     """Per condition and strategy: runs, failures, max error, RMSE, success rates, cost.
 
-    Columns: the :data:`CONDITION` columns, ``runs``, ``failed`` (runs that raised),
+    Columns: the :data:`CONDITION` columns, ``road`` (``"smooth"`` or the road class,
+    :func:`road_label`) and ``damping`` (:func:`damping_label`) of the scenario, ``runs``,
+    ``failed`` (runs that raised),
     ``converged`` (fraction whose strategy reported success), ``max_err_median`` and
     ``max_err_iqr`` (%), ``rmse`` (% over every parameter and run), ``contact_loss``
     (fraction of runs whose data crossing or estimate loses wheel contact, which the model
@@ -434,6 +482,8 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
         errs = np.array([e for e in ok["errors"]], dtype=np.float64).ravel()
         row: dict[str, Any] = dict(zip(CONDITION, key, strict=True))
         row.update(
+            road=str(g["road"].iloc[0]) if "road" in g else "smooth",
+            damping=str(g["damping"].iloc[0]) if "damping" in g else "none",
             runs=len(g),
             failed=int(g["failed"].sum()),
             converged=float(ok["success"].mean()) if len(ok) else math.nan,
@@ -570,6 +620,8 @@ def _crlb_lookup(df: Any, crlb: CrlbProvider) -> dict[tuple[Any, ...], Any]:
             "truth": r["truth"],
             "names": r["names"],
             "cost_form": r["cost_form"],
+            "bounds": r.get("bounds_json"),
+            "noise_seed": r.get("noise_seed"),
         }
         out[tuple(key)] = np.asarray(crlb(cond), dtype=np.float64)
     return out

@@ -70,7 +70,7 @@ from vehid.problem.parameters import ConvoyLayout
 from vehid.problem.result import IdentificationResult
 
 from ._faults import InfrastructureError, PlanError, worker_initializer
-from .records import DataSpec, clean_record, truth_contact_lost
+from .records import DataSpec, clean_record, model_road, on_road, truth_contact_lost
 from .spec import (
     MAX_PLANNED_RUNS,
     MAX_ROOT_SEED,
@@ -80,6 +80,7 @@ from .spec import (
     canonical_json,
     load_spec,
     resolve_placeholders,
+    road_of,
     scenario_from_dict,
 )
 from .store import COLUMNS, ResultStore
@@ -94,6 +95,7 @@ __all__ = [
     "DEFAULT_WORKER_TIMEOUT",
     "InfrastructureError",
     "PlanError",
+    "bounds_space",
     "check_memory",
     "downsample_trace",
     "execute_run",
@@ -187,17 +189,26 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
             scenario = sc.scenario.replace(stations=layout)
             space = sc.bounds.space(scenario)
             scen_json = canonical_json(sc.scenario_data(scenario))
-            bounds = {
+            bounds: dict[str, Any] = {
                 "kind": sc.bounds.kind,
                 "lower": [float(v) for v in space.lower],
                 "upper": [float(v) for v in space.upper],
             }
+            layout_of = space.layout
+            if not layout_of.all_free:  # only then: runs without known values keep their keys
+                bounds["known"] = {
+                    n: float(v) for n, v, f in
+                    zip(layout_of.all_names, layout_of.fixed, layout_of.free, strict=True) if not f
+                }
+            truth = scenario.theta()[np.asarray(layout_of.free)]
             for noise in sc.noise_levels:
                 for label in sc.strategies:
-                    conditions.append((sc, scenario, layout, scen_json, bounds, noise, label))
+                    conditions.append(
+                        (sc, scenario, layout, scen_json, bounds, noise, label, space, truth)
+                    )
     tasks = []
     for seed_index in range(spec.n_seeds):
-        for sc, scenario, layout, scen_json, bounds, noise, label in conditions:
+        for sc, scenario, layout, scen_json, bounds, noise, label, space, truth in conditions:
             strat = spec.strategy(label)
             noise_seed, strategy_seed = run_seeds(
                 spec.root_seed, sc.label, noise, layout, seed_index, label
@@ -233,8 +244,8 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
                 "seed_index": seed_index,
                 "noise_seed": noise_seed,
                 "strategy_seed": strategy_seed,
-                "names_json": json.dumps(ConvoyLayout.all_names_of(scenario.models)),
-                "truth_json": json.dumps([float(v) for v in scenario.theta()]),
+                "names_json": json.dumps(list(space.names)),  # the identified parameters
+                "truth_json": json.dumps([float(v) for v in truth]),
                 "strategy_target": strat.target,
                 "trace_points": spec.trace_points,
             })
@@ -353,17 +364,55 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
+def bounds_space(bounds: Mapping[str, Any], scenario: vehid.Scenario) -> ParameterSpace:
+    """The ParameterSpace of a run's stored bounds (``bounds_json``) for its scenario.
+
+    Parameters
+    ----------
+    bounds : mapping
+        ``lower`` and ``upper`` (identified parameters, x order, SI units) and, when some are
+        known, ``known`` (full name to value).
+    scenario : Scenario
+        The run's scenario: its vehicle models make the layout.
+
+    Returns
+    -------
+    ParameterSpace
+        With a :class:`~vehid.problem.parameters.ConvoyLayout` of the scenario's models, free
+        mask and known values (the default two_dof layout when every vehicle is two_dof and
+        every parameter identified).
+    """
+    lower, upper = np.array(bounds["lower"], dtype=float), np.array(bounds["upper"], dtype=float)
+    known = dict(bounds.get("known") or {})
+    if not known and scenario.all_two_dof:
+        return ParameterSpace(lower, upper)
+    names = ConvoyLayout.all_names_of(scenario.models)
+    missing = sorted(set(known) - set(names))
+    if missing:
+        raise ValueError(f"bounds known {missing} are not parameters of the convoy {names}")
+    free = np.array([n not in known for n in names])
+    fixed = np.array([known.get(n, math.nan) for n in names], dtype=float)
+    return ParameterSpace(lower, upper, ConvoyLayout(scenario.models, free, fixed))
+
+
 def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     scen_data = json.loads(task["scenario_json"])
-    scenario = scenario_from_dict(scen_data)
-    truth_model, model = DataSpec.from_dict(scen_data.get("data")).models(scenario)
-    clean = clean_record(truth_model, scenario, task["scenario_json"])
+    base = scenario_from_dict(scen_data)  # the true vehicles on the smooth road
+    road = road_of(scen_data)
+    truth_road = None if road is None else road.truth_road(int(task["noise_seed"]))
+    scenario = on_road(base, truth_road)  # the crossing the data are made of
+    model_scenario = on_road(base, model_road(truth_road))  # the one the model assumes
+    truth_model, model = DataSpec.from_dict(scen_data.get("data")).models(
+        scenario, model_scenario)
+    key = task["scenario_json"] if truth_road is None else (
+        f"{task['scenario_json']}|road {canonical_json(truth_road.to_dict())}")
+    clean = clean_record(truth_model, scenario, key)
     noise = float(task["noise"])
     measured = (
         add_noise(clean, noise, np.random.default_rng(task["noise_seed"])) if noise > 0 else clean
     )
     bounds = json.loads(task["bounds_json"])
-    space = ParameterSpace(np.array(bounds["lower"]), np.array(bounds["upper"]))
+    space = bounds_space(bounds, base)
     objective = Objective(model, measured, space, task["cost_form"])
     cls = _load_class(task["strategy_target"], task["strategy"])
     options = _tupled(json.loads(task["options_json"]))
@@ -726,19 +775,21 @@ def _bytes(n: float) -> str:
 
 def run_memory(spec: StudySpec) -> list[tuple[str, int]]:
     """Estimated peak memory of one run of each scenario
-    (:func:`vehid.model.limits.run_memory_bytes`
-    with its largest station layout and a batch of :data:`PLAN_BATCH` candidates), bytes."""
+    (:func:`vehid.model.limits.run_memory_bytes` of its vehicle models, with its largest
+    station layout, the steps over a road's approach and a batch of :data:`PLAN_BATCH`
+    candidates), bytes."""
     from vehid.model.limits import run_memory_bytes
 
     out = []
     for sc in spec.scenarios:
         n_stations = max(len(layout) for layout in sc.station_layouts)
         need = 0
-        for model in sc.data.models(sc.scenario):  # the data model and the identifying one
+        scenario = sc.scenario if sc.road is None else on_road(sc.scenario, sc.road.truth_road(0))
+        for model in sc.data.models(scenario):  # the data model and the identifying one
             s = model.simulation if isinstance(model, RecordModel) else model
             factor = 3 if isinstance(model, RecordModel) and model.extrapolate else 1
             need = max(need, factor * run_memory_bytes(
-                s.n_steps, s.n_modes, s.n_vehicles, n_stations, PLAN_BATCH))
+                s.n_steps + s.n_approach_steps, s.n_modes, s.models, n_stations, PLAN_BATCH))
         out.append((sc.label, need))
     return out
 

@@ -17,6 +17,8 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
     kind = "around_truth"
     lower_factor = 0.5
     upper_factor = 1.5
+    # known = ["M1_1"]            # paper / around_truth: these parameters known at their
+                                  # true values, the others identified
 
     [[scenarios]]
     case = 1                      # a paper case (1..5) ...
@@ -28,6 +30,10 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
     strategies = ["ls"]           # only these strategy labels on this scenario
     overrides = { n_steps = 100 } # Scenario fields replaced; damping = { ratios = 0.02 } damps
                                   # the bridge (the keys of a config's [bridge.damping])
+    road = { class = "C" }        # a rough road (the keys of a config's [road]); replaces the
+                                  # config's [road]
+    road_profile = "per_seed"     # "per_seed" (default): a new profile per noise seed; "fixed"
+    road_classes = ["smooth", "B", "C"]   # one scenario per class, labelled "<label>/<class>"
 
     [[strategies]]
     name = "least_squares"        # registry name
@@ -35,6 +41,39 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
     options = { n_starts = 4 }    # hyper-parameters, checked by instantiating the strategy
     budgets = [50, 200]           # optional: one variant per value of ``budget_option``
     budget_option = "max_nfev"    # default "max_nfev"
+
+Vehicles and known parameters
+-----------------------------
+A configuration's ``[[vehicles]]`` may be of any registered model (``model = "quarter_car"``,
+``"half_car"``, ``"moving_mass"``, ``"moving_force"``, mixed in one convoy); the run keeps each
+vehicle's model name, settings (geometry) and values, and the runner rebuilds them. Which
+parameters are identified is said by the bounds:
+
+- ``kind = "paper"``: the §4.2 domains, for two_dof vehicles only;
+- ``kind = "around_truth"``: ``(lower_factor θ, upper_factor θ)`` for every parameter of any
+  model (a parameter whose true value is 0, such as a tyre damping of 0, must be known);
+- ``known = ["M1_1", "kt_2"]`` (with ``paper`` or ``around_truth``): these parameters (full
+  names, ``ParameterSpace`` naming) are known at their true values and left out of the
+  search; the others are identified. This keeps the truth and the known values one source
+  (the scenario), so a study varies what is known without a second file;
+- ``kind = "config"``: an identification configuration's bounds; a number in it is a known
+  value (which may differ from the scenario's true value: a study of a wrong known value).
+  Its vehicle models must be the scenario's.
+
+Tables, run keys and the Cramér–Rao bounds then cover the identified parameters only.
+
+Roads
+-----
+A scenario crosses the smooth road unless its config has a ``[road]`` table or the scenario
+has ``road = {...}`` (the same keys; a relative ``csv`` is relative to the spec). With
+``road_profile = "per_seed"`` (default) every noise seed draws its own generated profile
+(:func:`~vehid.experiments.records.road_seed`), so the seeds sample roads of the class as
+well as noise; ``"fixed"`` uses the road's own ``seed`` for every run. The data are made on the
+road; the identification model knows the same profile (the "known road" treatment,
+:func:`~vehid.experiments.records.model_road`). ``road_classes`` is a study axis: one scenario
+per entry (``"smooth"``, an ISO class "A"-"H" or G_d(n0) in m³), labelled ``<label>/<entry>``,
+each with the scenario's road settings and that class. Road class and damping are columns of
+the report's summary. Specs that use none of this keep their run keys.
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
 table and key, and the problem: an unknown key, strategy, case or option, a bad value; the
@@ -63,15 +102,26 @@ import numpy as np
 
 from vehid import ParameterSpace, Scenario, paper_case
 from vehid._toml import Reader, is_number, parse, show, suggest, type_name
-from vehid.interfaces.config import ConfigError, read_damping
+from vehid._validation import FieldError
+from vehid.interfaces.config import ConfigError, read_damping, read_road
 from vehid.model.bridge import Bridge, BridgeDamping
 from vehid.model.measurement import Butterworth
 from vehid.model.record_model import RecordModel
-from vehid.model.vehicle import TWO_DOF, Vehicle
+from vehid.model.road_settings import RoadSettings
+from vehid.model.vehicle import TWO_DOF, VEHICLE_MODELS, Vehicle, VehicleModel
 from vehid.problem.cases import STATION_LAYOUTS
+from vehid.problem.parameters import ConvoyLayout
 from vehid.problem.strategy import strategy_class
 
-from .records import BRIDGE_FACTORS, DataSpec, ModelSpec, RecordSpec
+from .records import (
+    BRIDGE_FACTORS,
+    ROAD_PROFILES,
+    DataSpec,
+    ModelSpec,
+    RecordSpec,
+    RoadSpec,
+    on_road,
+)
 
 __all__ = [
     "MAX_PLANNED_RUNS",
@@ -82,6 +132,7 @@ __all__ = [
     "StrategySpec",
     "StudySpec",
     "load_spec",
+    "road_of",
     "scenario_from_dict",
     "scenario_to_dict",
 ]
@@ -93,14 +144,14 @@ _TOP_KEYS = (
 )
 _SCENARIO_KEYS = (
     "case", "config", "label", "noise_levels", "station_layouts", "strategies", "bounds",
-    "overrides", "record", "truth", "model",
+    "overrides", "record", "truth", "model", "road", "road_profile", "road_classes",
 )
 _RECORD_KEYS = ("rate_hz", "lead", "tail", "filter")
 _FILTER_KEYS = ("order", "cutoff_hz", "zero_phase")
 _MODEL_KEYS = ("n_modes", "steps_per_sample", "extrapolate")
 _TRUTH_KEYS = (*_MODEL_KEYS, "bridge")
 _STRATEGY_KEYS = ("name", "label", "options", "budgets", "budget_option")
-_BOUNDS_KEYS = ("kind", "lower_factor", "upper_factor", "path")
+_BOUNDS_KEYS = ("kind", "lower_factor", "upper_factor", "path", "known")
 _BOUNDS_KINDS = ("paper", "around_truth", "config")
 _OVERRIDE_KEYS = (
     "speed", "spacing", "acceleration", "n_modes", "n_steps", "beta", "gamma", "gravity",
@@ -115,6 +166,8 @@ MAX_PLANNED_RUNS = 100_000
 #: Largest root seed: it is stored in a signed 64-bit SQLite integer.
 MAX_ROOT_SEED = 2**63 - 1
 _BRIDGE_PROPS = ("E", "density", "area", "inertia")
+#: The ``road_classes`` entry of a scenario on the smooth road.
+SMOOTH = "smooth"
 
 
 class SpecError(ConfigError):
@@ -133,43 +186,106 @@ class BoundsSpec:
     Attributes
     ----------
     kind : {"paper", "around_truth", "config"}
-        ``paper``: the §4.2 initial domains; ``around_truth``: ``(lower_factor θ,
-        upper_factor θ)`` around the true vehicles; ``config``: the bounds of an
-        identification configuration file ``path``.
+        ``paper``: the §4.2 initial domains (two_dof vehicles only); ``around_truth``:
+        ``(lower_factor θ, upper_factor θ)`` around the true vehicles (any model);
+        ``config``: the bounds (and known values) of an identification configuration file
+        ``path``.
     lower_factor, upper_factor : float
         Factors of ``around_truth`` (0 <= lower < 1 < upper).
     path : str or None
         Absolute path of the identification configuration of ``config``.
+    known : tuple of str
+        With ``paper`` or ``around_truth``: full parameter names (``"M1_1"``) known at their
+        true values (not identified); empty: every parameter identified.
     """
 
     kind: str = "paper"
     lower_factor: float = 0.5
     upper_factor: float = 1.5
     path: str | None = None
+    known: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain data; ``known`` only when given (so the hash of a spec without
+        known parameters is unchanged)."""
+        out = dataclasses.asdict(self)
+        if not self.known:
+            del out["known"]
+        else:
+            out["known"] = list(self.known)
+        return out
 
     def space(self, scenario: Scenario) -> ParameterSpace:
-        """The ParameterSpace for ``scenario`` (which must carry the true vehicles)."""
+        """The ParameterSpace for ``scenario`` (which must carry the true vehicles).
+
+        Raises
+        ------
+        ValueError
+            A :class:`~vehid._validation.FieldError` naming ``kind`` (paper bounds for a
+            vehicle that is not two_dof; a config whose models or vehicle count differ from
+            the scenario's) or ``known`` (a name that is not a parameter of the convoy, or
+            every parameter known), or the error of the bounds themselves.
+        """
+        models = scenario.models
+        if self.kind == "config":
+            return self._config_space(scenario)
+        names = ConvoyLayout.all_names_of(models)
+        unknown = [n for n in self.known if n not in names]
+        if unknown:
+            raise FieldError(
+                "known", f"known {', '.join(map(repr, unknown))} not a parameter of the convoy; "
+                f"its parameters: {', '.join(names)}"
+            )
+        free = np.array([n not in self.known for n in names])
+        if not free.any():
+            raise FieldError("known", "known lists every parameter; at least one must be "
+                             "identified")
+        theta = scenario.theta()
         if self.kind == "paper":
-            return ParameterSpace.paper_initial(scenario.n_vehicles)
-        if self.kind == "around_truth":
-            assert isinstance(scenario.vehicles, tuple)
-            return ParameterSpace.around(scenario.vehicles, self.lower_factor, self.upper_factor)
+            for i, m in enumerate(models):
+                if m != TWO_DOF:
+                    raise FieldError(
+                        "kind",
+                        f'kind = "paper" gives the §4.2 domains of two_dof vehicles, but vehicle '
+                        f'{i + 1} is a {m.name} vehicle; use kind = "around_truth" or "config"',
+                    )
+            full = ParameterSpace.paper_initial(len(models))
+            lower, upper = full.lower[free], full.upper[free]
+        else:
+            if not 0.0 <= self.lower_factor < 1.0 < self.upper_factor:
+                raise FieldError(
+                    "lower_factor", "factors must satisfy 0 <= lower_factor < 1 < upper_factor, "
+                    f"got ({self.lower_factor}, {self.upper_factor})"
+                )
+            zero = [n for n, t, f in zip(names, theta, free, strict=True) if f and t == 0.0]
+            if zero:
+                raise FieldError(
+                    "known", f"{', '.join(zero)} is 0 in the true vehicles, so around_truth "
+                    f"bounds are empty; list it in known = [...]"
+                )
+            lower, upper = theta[free] * self.lower_factor, theta[free] * self.upper_factor
+        if free.all() and scenario.all_two_dof:
+            return ParameterSpace(lower, upper)
+        fixed = np.where(free, np.nan, theta)
+        return ParameterSpace(lower, upper, ConvoyLayout(models, free, fixed))
+
+    def _config_space(self, scenario: Scenario) -> ParameterSpace:
         from vehid.interfaces.config import load_identification
 
         assert self.path is not None
         _, space = load_identification(self.path)
         if space.n_vehicles != scenario.n_vehicles:
-            raise ValueError(
+            raise FieldError(
+                "path",
                 f"bounds file {self.path} has {space.n_vehicles} vehicle(s) but the scenario "
                 f"has {scenario.n_vehicles}"
             )
-        if not space.layout.free.all():  # the runner rebuilds the space from its bounds
-            known = [n for n, f in zip(space.layout.all_names, space.layout.free, strict=True)
-                     if not f]
-            raise ValueError(
-                f"bounds file {self.path} gives known values ({', '.join(known)}); a study "
-                "identifies every vehicle parameter (known values are not in study specs yet): "
-                "give [low, high] for each"
+        if space.models != scenario.models:
+            raise FieldError(
+                "path",
+                f"bounds file {self.path} has vehicle models "
+                f"({', '.join(m.describe() for m in space.models)}) but the scenario has "
+                f"({', '.join(m.describe() for m in scenario.models)}); they must be the same",
             )
         return space
 
@@ -227,6 +343,9 @@ class ScenarioSpec:
     data : DataSpec
         The record, the model that makes the data and the identification model (all
         undeclared: the inverse crime on the scenario's grid).
+    road : RoadSpec or None
+        The road the runs cross (None: smooth). ``scenario`` itself is on the smooth road;
+        each run puts it on :meth:`RoadSpec.truth_road` of its noise seed.
     """
 
     label: str
@@ -238,10 +357,12 @@ class ScenarioSpec:
     strategies: tuple[str, ...]
     bounds: BoundsSpec
     data: DataSpec = field(default_factory=DataSpec)
+    road: RoadSpec | None = None
 
     def scenario_data(self, scenario: Scenario) -> dict[str, Any]:
-        """:func:`scenario_to_dict` of ``scenario`` plus this scenario's data spec (if any)."""
-        out = scenario_to_dict(scenario)
+        """:func:`scenario_to_dict` of ``scenario`` (with this scenario's road, if any) plus
+        this scenario's data spec (if any)."""
+        out = scenario_to_dict(scenario, self.road)
         if not self.data.is_plain:
             out["data"] = self.data.to_dict()
         return out
@@ -313,23 +434,57 @@ class StudySpec:
 
 
 # ---------------------------------------------------------------------- scenario as data
-def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+def _model_dict(index: int, model: VehicleModel) -> dict[str, Any]:
+    """A vehicle model as data: its registered name and its settings (numbers)."""
+    if VEHICLE_MODELS.get(model.name) is not type(model):
+        raise ValueError(
+            f"vehicle {index + 1}'s model {model.name!r} is not the registered model of that "
+            "name; a study rebuilds vehicle models by name (vehid.register_vehicle_model)"
+        )
+    settings: dict[str, float] = {}
+    for f in dataclasses.fields(model):
+        value = getattr(model, f.name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(
+                f"vehicle {index + 1}'s model setting {f.name} must be a number, got {value!r}"
+            )
+        settings[f.name] = float(value)
+    return {"name": model.name, "settings": settings}
+
+
+def scenario_to_dict(scenario: Scenario, road: RoadSpec | None = None) -> dict[str, Any]:
     """A JSON-friendly description of a scenario with vehicles (plain numbers only).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With vehicle parameters, on the smooth road.
+    road : RoadSpec, optional
+        The road its runs cross (stored as ``"road"``).
+
+    Returns
+    -------
+    dict
+        Bridge, ``vehicles`` (each vehicle's values in its model's θ order), motion, grid;
+        ``models`` (name and settings per vehicle) only when a vehicle is not two_dof,
+        ``damping`` only for a damped bridge and ``road`` only with a road, so that the
+        run keys of two_dof studies on a smooth road are unchanged.
 
     Raises
     ------
     ValueError
-        If the scenario has no vehicle parameters, a vehicle is not two_dof or a bridge
-        property is a callable.
+        If the scenario has no vehicle parameters or carries a road profile itself, a
+        vehicle model is not registered under its name or a bridge property is a callable.
     """
     if not isinstance(scenario, Scenario) or not scenario.has_vehicles:
         raise ValueError("scenario must be a vehid.Scenario with vehicle parameters")
-    for i, model in enumerate(scenario.models):
-        if model != TWO_DOF:  # the runner rebuilds vehicles from their values as two_dof
-            raise ValueError(
-                f"vehicle {i + 1} is a {model.name} vehicle; a study runs two_dof vehicles only "
-                "(other vehicle models are not in study specs yet)"
-            )
+    if scenario.road is not None:
+        raise ValueError(
+            "scenario carries a road profile; a study stores the smooth scenario and the "
+            "road's settings (road = RoadSpec(...))"
+        )
+    if road is not None and not isinstance(road, RoadSpec):
+        raise ValueError(f"road must be a RoadSpec or None, got {type(road).__name__}")
     bridge = scenario.bridge
     props: dict[str, float] = {}
     for name in _BRIDGE_PROPS:
@@ -339,9 +494,10 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
                 f"bridge property {name} is a function of x; a study needs constant properties"
             )
         props[name] = float(value)
-    out = {
+    assert isinstance(scenario.vehicles, tuple)
+    out: dict[str, Any] = {
         "bridge": {"spans": [float(s) for s in bridge.spans], **props},
-        "vehicles": [[float(v) for v in veh.as_array()] for veh in scenario.vehicles],  # type: ignore[union-attr]
+        "vehicles": [[float(v) for v in veh.as_array()] for veh in scenario.vehicles],
         "speed": float(scenario.speed),
         "spacing": float(scenario.spacing),
         "acceleration": float(scenario.acceleration),
@@ -352,21 +508,36 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "gamma": float(scenario.gamma),
         "gravity": float(scenario.gravity),
     }
+    if not scenario.all_two_dof:  # only then: two_dof studies keep their run keys
+        out["models"] = [_model_dict(i, m) for i, m in enumerate(scenario.models)]
     if scenario.damping is not None:  # only then: an undamped scenario keeps its run keys
         d = scenario.damping
         out["damping"] = {
             "kind": d.kind, "ratios": list(d.ratios), "frequencies": list(d.frequencies)
         }
+    if road is not None:
+        out["road"] = road.to_dict()
     return out
 
 
 def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
-    """Rebuild the Scenario described by :func:`scenario_to_dict`."""
+    """Rebuild the Scenario described by :func:`scenario_to_dict`, on the smooth road (its
+    road, if any, is :func:`road_of`; a run puts the scenario on it)."""
     b = data["bridge"]
     bridge = Bridge(
         spans=b["spans"], E=b["E"], density=b["density"], area=b["area"], inertia=b["inertia"]
     )
-    vehicles = tuple(Vehicle.from_array(v) for v in data["vehicles"])
+    models: list[VehicleModel] = [TWO_DOF] * len(data["vehicles"])
+    for i, m in enumerate(data.get("models", ())):
+        if m["name"] not in VEHICLE_MODELS:
+            raise ValueError(
+                f"vehicle {i + 1}'s model {m['name']!r} is not registered in this process; "
+                f"registered: {', '.join(VEHICLE_MODELS)}"
+            )
+        models[i] = VEHICLE_MODELS[m["name"]](**m["settings"])
+    vehicles = tuple(
+        Vehicle.from_array(v, model) for v, model in zip(data["vehicles"], models, strict=True)
+    )
     d = data.get("damping")
     damping = (
         None if d is None else BridgeDamping(d["kind"], tuple(d["ratios"]), tuple(d["frequencies"]))
@@ -385,6 +556,12 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         gravity=data["gravity"],
         damping=damping,
     )
+
+
+def road_of(data: Mapping[str, Any]) -> RoadSpec | None:
+    """The road of a scenario described by :func:`scenario_to_dict` (None: smooth)."""
+    road = data.get("road")
+    return None if road is None else RoadSpec.from_dict(road)
 
 
 # ---------------------------------------------------------------------------- placeholders
@@ -466,7 +643,12 @@ def listed_labels(text: str) -> tuple[list[str], list[str]]:
     tables = doc.get("scenarios")
     for table in tables if isinstance(tables, list) else []:
         if isinstance(table, dict):
-            scenarios.append(str(table.get("label", default_scenario_label(table))))
+            label = str(table.get("label", default_scenario_label(table)))
+            classes = table.get("road_classes")
+            if isinstance(classes, list) and classes:
+                scenarios += [f"{label}/{c}" for c in classes]
+            else:
+                scenarios.append(label)
     tables = doc.get("strategies")
     for table in tables if isinstance(tables, list) else []:
         if not isinstance(table, dict) or "name" not in table:
@@ -599,7 +781,7 @@ class _Loader(Reader):
             "scenarios": [
                 [
                     s.label, s.scenario_data(s.scenario), s.noise_levels, s.station_layouts,
-                    s.strategies, dataclasses.asdict(s.bounds),
+                    s.strategies, s.bounds.to_dict(),
                 ]
                 for s in scenarios
             ],
@@ -702,12 +884,14 @@ class _Loader(Reader):
             )
         out = []
         for i, table in enumerate(value):
-            out.append(
-                self._scenario(
-                    f"[[scenarios]] #{i + 1}", table, strategies, default_noise,
-                    default_layouts, default_bounds,
+            loc = f"[[scenarios]] #{i + 1}"
+            for entry in self._road_classes(f"{loc} road_classes", table):
+                out.append(
+                    self._scenario(
+                        loc, table, strategies, default_noise, default_layouts,
+                        default_bounds, entry,
+                    )
                 )
-            )
         labels = [s.label for s in out]
         for label in labels:
             if labels.count(label) > 1:
@@ -715,6 +899,28 @@ class _Loader(Reader):
                     "[[scenarios]]", f"label {label!r} is used more than once; set label ="
                 )
         return out
+
+    def _road_classes(self, loc: str, table: dict[str, Any]) -> list[Any]:
+        """The entries of ``road_classes`` (``[None]`` without it: one scenario)."""
+        if "road_classes" not in table:
+            return [None]
+        value = table["road_classes"]
+        if not isinstance(value, list) or not value:
+            raise self.error(loc, "must be a non-empty array of road classes (\"smooth\", an "
+                             f"ISO 8608 class \"A\"-\"H\" or G_d(n0) in m³), got {show(value)}")
+        for j, v in enumerate(value):
+            if v == SMOOTH:
+                continue
+            if not (isinstance(v, str) or is_number(v)):
+                raise self.error(f"{loc}[{j}]", "must be \"smooth\", an ISO 8608 class (a "
+                                 f"string A-H) or G_d(n0) in m³ (a number), got {show(v)}")
+            try:
+                RoadSettings(road_class=v)
+            except ValueError as exc:
+                raise self.error(f"{loc}[{j}]", str(exc)) from exc
+        if len({str(v) for v in value}) != len(value):
+            raise self.error(loc, f"repeats a road class: {show(value)}")
+        return list(value)
 
     def _scenario(
         self,
@@ -724,6 +930,7 @@ class _Loader(Reader):
         default_noise: tuple[float, ...] | None,
         default_layouts: Any,
         default_bounds: BoundsSpec,
+        road_class: Any = None,
     ) -> ScenarioSpec:
         self.check_keys(loc, table, _SCENARIO_KEYS)
         if ("case" in table) == ("config" in table):
@@ -740,13 +947,17 @@ class _Loader(Reader):
                 raise self.error(f"{loc} case", str(exc)) from exc
             scenario = pc.scenario
             paper_noise, paper_layouts = pc.noise_levels, pc.station_layouts
-        else:
+        road: RoadSettings | None = None
+        if "case" not in table:
             config = self._resolve(f"{loc} config", table["config"])
-            scenario = self._load_config(f"{loc} config", config)
+            scenario, road = self._load_config(f"{loc} config", config)
         default_label = default_scenario_label(table)
         label = self._str(f"{loc} label", table.get("label", default_label))
+        if road_class is not None:
+            label = f"{label}/{road_class}"
         loc = f"{loc} ({label})"
         scenario = self._overrides(f"{loc} overrides", scenario, table.get("overrides", {}))
+        road_spec = self._road(loc, table, road, road_class)
         if "noise_levels" in table:
             noise = self._noise_levels(f"{loc} noise_levels", table["noise_levels"], paper_noise)
         elif default_noise is not None:
@@ -774,11 +985,41 @@ class _Loader(Reader):
         try:
             bounds.space(scenario)
         except ValueError as exc:
-            raise self.error(f"{loc} bounds", str(exc)) from exc
+            raise self.attribute(exc, f"{loc} bounds", _BOUNDS_KEYS) from exc
+        if road_spec is not None:
+            try:  # the road must cover the march of every layout's crossing
+                on_road(scenario, road_spec.truth_road(0))
+            except OSError as exc:
+                raise self.error(f"{loc} road csv", f"cannot read the profile: {exc}") from exc
+            except ValueError as exc:
+                raise self.error(f"{loc} road", str(exc)) from exc
         data = self._data(loc, table, scenario)
         return ScenarioSpec(
-            label, case_no, config, scenario, noise, layouts, chosen, bounds, data
+            label, case_no, config, scenario, noise, layouts, chosen, bounds, data, road_spec
         )
+
+    def _road(
+        self, loc: str, table: dict[str, Any], road: RoadSettings | None, road_class: Any
+    ) -> RoadSpec | None:
+        """The scenario's road: ``road = {...}`` over the config's ``[road]``, with the class
+        of its ``road_classes`` entry; None for the smooth road."""
+        if "road" in table:
+            road = read_road(self, f"{loc} road", table["road"], self.base)
+        if road_class == SMOOTH:
+            road = None
+        elif road_class is not None:
+            fields = {**dataclasses.asdict(road)} if road is not None else {}
+            fields.update(road_class=road_class, csv=None)
+            road = RoadSettings(**fields)
+        if road is None:
+            if "road_profile" in table and road_class is None:
+                raise self.error(f"{loc} road_profile", "given without a road (set road = "
+                                 "{ class = ... } or use a config with a [road] table)")
+            return None
+        profile = self.choice(
+            f"{loc} road_profile", table.get("road_profile", "per_seed"), ROAD_PROFILES
+        )
+        return RoadSpec(road, profile)
 
     # ---------------------------------------------------------------- records and models
     def _data(self, loc: str, table: dict[str, Any], scenario: Scenario) -> DataSpec:
@@ -847,22 +1088,28 @@ class _Loader(Reader):
                 factors[key] = f
         return ModelSpec(n_modes, r, ext, factors)
 
-    def _load_config(self, loc: str, path: str) -> Scenario:
+    def _load_config(self, loc: str, path: str) -> tuple[Scenario, RoadSettings | None]:
+        """The config's crossing on the smooth road, and its ``[road]`` (None: smooth)."""
+        from vehid.interfaces.config import load_config
+
         try:
-            from vehid.interfaces.config import load_scenario
-        except ImportError as exc:  # pragma: no cover - config module missing
-            raise self.error(
-                loc, f"configuration files need vehid.interfaces.config ({exc})"
-            ) from exc
-        try:
-            scenario = load_scenario(path)
+            cfg = load_config(path)
         except ValueError as exc:
             raise self.error(loc, str(exc)) from exc
+        if cfg.is_identification:
+            raise self.error(
+                loc, f"{path} gives [low, high] search bounds (an identification config); a "
+                "scenario needs a number for every vehicle property (give bounds files as "
+                '[bounds] kind = "config")'
+            )
+        scenario = cfg.scenario
+        if scenario.road is not None:
+            scenario = scenario.replace(road=None, approach=0.0)
         try:
             scenario_to_dict(scenario)
         except ValueError as exc:
             raise self.error(loc, str(exc)) from exc
-        return scenario
+        return scenario, cfg.road
 
     def _overrides(self, loc: str, scenario: Scenario, value: Any) -> Scenario:
         table = dict(self.check_keys(loc, value, _OVERRIDE_KEYS))
@@ -962,9 +1209,21 @@ class _Loader(Reader):
                 f"allowed: {', '.join(_BOUNDS_KINDS)}",
             )
         for key, kinds in (("lower_factor", ("around_truth",)), ("upper_factor", ("around_truth",)),
-                           ("path", ("config",))):
+                           ("path", ("config",)), ("known", ("paper", "around_truth"))):
             if key in table and kind not in kinds:
-                raise self.error(f"{loc} {key}", f"only used with kind = \"{kinds[0]}\"")
+                with_kind = " or ".join(f'kind = "{k}"' for k in kinds)
+                extra = (" (a bounds file gives known values as numbers)" if key == "known"
+                         else "")
+                raise self.error(f"{loc} {key}", f"only used with {with_kind}{extra}")
+        known: tuple[str, ...] = ()
+        if "known" in table:
+            raw = table["known"]
+            if not isinstance(raw, list) or not all(isinstance(v, str) and v for v in raw):
+                raise self.error(f"{loc} known", "must be an array of parameter names (such as "
+                                 f"\"M1_1\"), got {show(raw)}")
+            if len(set(raw)) != len(raw):
+                raise self.error(f"{loc} known", f"repeats a name: {show(raw)}")
+            known = tuple(raw)
         lo = self.number(f"{loc} lower_factor", table.get("lower_factor", 0.5))
         hi = self.number(f"{loc} upper_factor", table.get("upper_factor", 1.5))
         if not 0.0 <= lo < 1.0 < hi:
@@ -981,4 +1240,4 @@ class _Loader(Reader):
                 load_identification(path)
             except ValueError as exc:
                 raise self.error(f"{loc} path", str(exc)) from exc
-        return BoundsSpec(kind, lo, hi, path)
+        return BoundsSpec(kind, lo, hi, path, known)

@@ -330,7 +330,7 @@ def test_damping_override_errors_name_the_key(tmp_path, override, location, need
     assert needle in err.problem, str(err)
 
 
-def test_config_with_other_vehicle_models_is_refused_at_load(tmp_path):
+def test_config_with_other_vehicle_models_loads_and_paper_bounds_name_the_kind(tmp_path):
     text = (CONFIGS / "case1.toml").read_text()
     assert "[[vehicles]]" in text and "model =" not in text
     start = text.index("[[vehicles]]")
@@ -341,16 +341,26 @@ def test_config_with_other_vehicle_models_is_refused_at_load(tmp_path):
     )
     cfg = tmp_path / "quarter.toml"
     cfg.write_text(text[:start] + quarter + text[end:])
-    message = _error(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"'))
-    assert "[[scenarios]] #1 config" in message
-    assert "vehicle 1 is a quarter_car vehicle; a study runs two_dof vehicles only" in message
+    with pytest.raises(SpecError) as info:  # the default bounds are the paper's (two_dof)
+        load_spec(_write(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"')))
+    assert info.value.location == "[[scenarios]] #1 (quarter) bounds kind", str(info.value)
+    assert "vehicle 1 is a quarter_car vehicle" in info.value.problem
+    # around the truth, with the tyre damping (0 in the truth) known: it loads
+    spec = load_spec(_write(tmp_path, BASE.replace("case = 1", f'config = "{cfg}"') +
+                            '\n[bounds]\nkind = "around_truth"\nknown = ["ct_1"]\n'))
+    (task, *_) = plan_runs(spec)
+    assert scenario_from_dict(__import__("json").loads(task["scenario_json"])).models == (
+        vehid.QuarterCar(),)
 
 
-def test_bounds_file_with_known_values_is_refused_at_load(tmp_path):
+def test_bounds_file_with_known_values_gives_the_layout(tmp_path):
+    import json
+
     text = (CONFIGS / "case1_identify.toml").read_text()
     known = tmp_path / "known.toml"
     known.write_text(text.replace("unsprung_mass = [0.0, 10000.0]", "unsprung_mass = 4800.0"))
-    spec = BASE + f'\n[bounds]\nkind = "config"\npath = "{known}"\n'
-    message = _error(tmp_path, spec)
-    assert "[[scenarios]] #1 (case1) bounds" in message
-    assert "gives known values (M1_1)" in message
+    spec = load_spec(_write(tmp_path, BASE + f'\n[bounds]\nkind = "config"\npath = "{known}"\n'))
+    task = plan_runs(spec)[0]
+    assert json.loads(task["bounds_json"])["known"] == {"M1_1": 4800.0}
+    assert json.loads(task["names_json"]) == ["M2_1", "c_1", "k_1"]
+    assert json.loads(task["truth_json"]) == [27000.0, 86000.0, 9.12e6]
