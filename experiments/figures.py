@@ -8,6 +8,7 @@ subset) and the path to write, and returns the path.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -360,9 +361,17 @@ def plot_contact_forces(runs: Any, path: str | os.PathLike[str]) -> Path:
     if ok.empty:
         raise ValueError("plot_contact_forces needs at least one run without error")
     first = ok.iloc[0]
-    scenario = scenario_from_dict(first["scenario_json"])
     from vehid import simulate
 
+    from .records import crossings
+    from .runner import bounds_space
+    from .spec import road_of
+
+    def _crossings(row: Any) -> tuple[Any, Any]:  # on the run's road, if any
+        base = scenario_from_dict(row["scenario_json"])
+        return base, crossings(base, road_of(row["scenario_json"]), int(row["noise_seed"]))
+
+    _, (scenario, _) = _crossings(first)
     truth = simulate(scenario)
     T = scenario.duration
     colors = _colors(_strategies(ok))
@@ -371,7 +380,11 @@ def plot_contact_forces(runs: Any, path: str | os.PathLike[str]) -> Path:
         on = truth.contact_force[s] != 0
         ax.plot(truth.t[on] / T, truth.contact_force[s, on] / 1e3, "k-", lw=2, label="true")
         for _, r in ok.iterrows():
-            ident = simulate(scenario, np.asarray(r["estimate"]))
+            r_base, (_, model) = _crossings(r)
+            bounds = r["bounds_json"]
+            space = bounds_space(json.loads(bounds) if isinstance(bounds, str) else bounds,
+                                 r_base)  # known parameters filled in
+            ident = simulate(model, space.expand(np.asarray(r["estimate"], dtype=float)))
             ax.plot(ident.t[on] / T, ident.contact_force[s, on] / 1e3, "--", lw=1.2,
                     color=colors[r["strategy"]],
                     label=f"{r['strategy']} (max err {r['max_error']:.2g} %)")

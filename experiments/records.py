@@ -46,6 +46,7 @@ __all__ = [
     "RoadSpec",
     "bound_model",
     "clean_record",
+    "crossings",
     "model_road",
     "on_road",
     "road_seed",
@@ -159,6 +160,29 @@ def model_road(truth: RoadSettings | None) -> RoadSettings | None:
 def on_road(scenario: Scenario, road: RoadSettings | None) -> Scenario:
     """``scenario`` on ``road`` (:meth:`RoadSettings.apply`); itself when ``road`` is None."""
     return scenario if road is None else road.apply(scenario)
+
+
+def crossings(
+    base: Scenario, road: RoadSpec | None, noise_seed: int
+) -> tuple[Scenario, Scenario]:
+    """The crossing a run's data are made of and the one its identification model assumes.
+
+    Parameters
+    ----------
+    base : Scenario
+        The run's scenario on the smooth road (:func:`~vehid.experiments.spec.scenario_from_dict`).
+    road : RoadSpec or None
+        Its road (None: both crossings are ``base``).
+    noise_seed : int
+        The run's noise seed (a ``per_seed`` road's profile derives from it).
+
+    Returns
+    -------
+    truth, model : Scenario
+        ``base`` on :meth:`RoadSpec.truth_road` and on :func:`model_road` of it.
+    """
+    truth = None if road is None else road.truth_road(noise_seed)
+    return on_road(base, truth), on_road(base, model_road(truth))
 
 
 @dataclass(frozen=True)

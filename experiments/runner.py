@@ -70,7 +70,7 @@ from vehid.problem.parameters import ConvoyLayout
 from vehid.problem.result import IdentificationResult
 
 from ._faults import InfrastructureError, PlanError, worker_initializer
-from .records import DataSpec, clean_record, model_road, on_road, truth_contact_lost
+from .records import DataSpec, clean_record, crossings, on_road, truth_contact_lost
 from .spec import (
     MAX_PLANNED_RUNS,
     MAX_ROOT_SEED,
@@ -399,13 +399,13 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     scen_data = json.loads(task["scenario_json"])
     base = scenario_from_dict(scen_data)  # the true vehicles on the smooth road
     road = road_of(scen_data)
-    truth_road = None if road is None else road.truth_road(int(task["noise_seed"]))
-    scenario = on_road(base, truth_road)  # the crossing the data are made of
-    model_scenario = on_road(base, model_road(truth_road))  # the one the model assumes
+    # the crossing the data are made of (on the run's road) and the one the model assumes
+    scenario, model_scenario = crossings(base, road, int(task["noise_seed"]))
     truth_model, model = DataSpec.from_dict(scen_data.get("data")).models(
         scenario, model_scenario)
-    key = task["scenario_json"] if truth_road is None else (
-        f"{task['scenario_json']}|road {canonical_json(truth_road.to_dict())}")
+    key = task["scenario_json"] if road is None else (
+        f"{task['scenario_json']}|road "
+        f"{canonical_json(road.truth_road(int(task['noise_seed'])).to_dict())}")
     clean = clean_record(truth_model, scenario, key)
     noise = float(task["noise"])
     measured = (

@@ -72,7 +72,8 @@ well as noise; ``"fixed"`` uses the road's own ``seed`` for every run. The data 
 road; the identification model knows the same profile (the "known road" treatment,
 :func:`~vehid.experiments.records.model_road`). ``road_classes`` is a study axis: one scenario
 per entry (``"smooth"``, an ISO class "A"-"H" or G_d(n0) in m³), labelled ``<label>/<entry>``,
-each with the scenario's road settings and that class. Road class and damping are columns of
+each with the scenario's road settings (its ``road = {...}``, which may then leave out
+``class``, or its config's ``[road]``) and that class. Road class and damping are columns of
 the report's summary. Specs that use none of this keep their run keys.
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
@@ -1004,7 +1005,11 @@ class _Loader(Reader):
         """The scenario's road: ``road = {...}`` over the config's ``[road]``, with the class
         of its ``road_classes`` entry; None for the smooth road."""
         if "road" in table:
-            road = read_road(self, f"{loc} road", table["road"], self.base)
+            raw = table["road"]
+            if road_class is not None and isinstance(raw, dict) and not {"class", "csv"} & set(raw):
+                # road_classes gives the class: the table holds the other settings
+                raw = {**raw, "class": "A" if road_class == SMOOTH else road_class}
+            road = read_road(self, f"{loc} road", raw, self.base)
         if road_class == SMOOTH:
             road = None
         elif road_class is not None:

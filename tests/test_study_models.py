@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import vehid
+from vehid.experiments import records as records_module
 from vehid.experiments import runner as runner_module
 from vehid.experiments.records import RoadSpec, on_road, road_seed
 from vehid.experiments.report import fisher_crlb, load_runs, summary_table
@@ -156,7 +157,7 @@ def test_the_model_knows_the_road_of_the_data(tmp_path: Path, monkeypatch) -> No
     task = plan_runs(spec)[0]
     known = execute_run(task)
     assert "error" not in known and known["max_error"] < 0.1, known["max_error"]
-    monkeypatch.setattr(runner_module, "model_road", lambda truth: None)
+    monkeypatch.setattr(records_module, "model_road", lambda truth: None)
     smooth = execute_run(task)
     assert "error" not in smooth and smooth["max_error"] > 1.0, smooth["max_error"]
 
@@ -164,7 +165,7 @@ def test_the_model_knows_the_road_of_the_data(tmp_path: Path, monkeypatch) -> No
 def test_road_classes_expand_into_labelled_scenarios(tmp_path: Path) -> None:
     text = SPEC.replace('overrides = { n_steps = 100 }',
                         'overrides = { n_steps = 100 }\nroad_classes = ["smooth", "B", "C"]\n'
-                        'road = { class = "A", contact_length = 0.3 }')
+                        'road = { contact_length = 0.3 }')
     path = _write(tmp_path, text)
     spec = load_spec(path)
     assert [s.label for s in spec.scenarios] == ["qc/smooth", "qc/B", "qc/C"]
