@@ -356,7 +356,8 @@ def plot_error_vs_noise(df: Any, path: str | os.PathLike[str]) -> Path:
 
 def plot_contact_forces(runs: Any, path: str | os.PathLike[str]) -> Path:
     """True and identified contact forces (eq. 7) of the given runs (one scenario and station
-    layout), one panel per vehicle, against t / T while the vehicle is on the bridge."""
+    layout), one panel per axle (per vehicle for single-axle vehicles), against t / T while
+    the axle is on the bridge; each run's estimate on its own road, known values filled in."""
     ok = _ok(runs)
     if ok.empty:
         raise ValueError("plot_contact_forces needs at least one run without error")
@@ -375,7 +376,9 @@ def plot_contact_forces(runs: Any, path: str | os.PathLike[str]) -> Path:
     truth = simulate(scenario)
     T = scenario.duration
     colors = _colors(_strategies(ok))
-    fig, _, axes = _grid(scenario.n_vehicles, width=5.5, height=3.5)
+    n_axles = truth.contact_force.shape[0]  # one panel per axle (per vehicle for two_dof)
+    what = "vehicle" if n_axles == scenario.n_vehicles else "axle"
+    fig, _, axes = _grid(n_axles, width=5.5, height=3.5)
     for s, ax in enumerate(axes):
         on = truth.contact_force[s] != 0
         ax.plot(truth.t[on] / T, truth.contact_force[s, on] / 1e3, "k-", lw=2, label="true")
@@ -389,7 +392,7 @@ def plot_contact_forces(runs: Any, path: str | os.PathLike[str]) -> Path:
                     color=colors[r["strategy"]],
                     label=f"{r['strategy']} (max err {r['max_error']:.2g} %)")
         ax.set_xlabel("t / T")
-        ax.set_ylabel(f"contact force, vehicle {s + 1} (kN)")
+        ax.set_ylabel(f"contact force, {what} {s + 1} (kN)")
         ax.grid(True, alpha=0.2)
         ax.legend(fontsize=7)
     fig.suptitle(

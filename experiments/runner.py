@@ -34,7 +34,10 @@ with the spec's root seed as entropy and a spawn key made of stable hashes of th
 
 - the noise seed from (scenario label, noise level, station layout, seed index), so every
   strategy of a condition sees the same noisy measurements (common random numbers);
-- the strategy seed from the same key plus the strategy label.
+- the strategy seed from the same key plus the strategy label;
+- on a ``road_profile = "per_seed"`` road, the road's seed from the noise seed
+  (:func:`~vehid.experiments.records.road_seed`), so every strategy of a condition crosses the
+  same profile.
 
 They do not depend on the order of the spec's tables or on which runs are already stored, so
 a resumed study draws identical seeds, and ``numpy.random.default_rng(seed)`` repeats any

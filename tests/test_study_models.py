@@ -22,7 +22,7 @@ from vehid.experiments.spec import (
     scenario_from_dict,
     scenario_to_dict,
 )
-from vehid.model.vehicle import HalfCar, MovingForce, QuarterCar
+from vehid.model.vehicle import VEHICLE_MODELS, HalfCar, MovingForce, QuarterCar
 
 CONFIGS = Path(vehid.__file__).resolve().parent.parent / "experiments" / "configs"
 QUARTER = CONFIGS / "case1_quarter_car.toml"
@@ -238,3 +238,44 @@ def test_road_seed_is_deterministic_and_checked() -> None:
     assert 0 <= road_seed(2**63 - 1) < 2**63
     with pytest.raises(ValueError, match="noise_seed must be an integer >= 0"):
         road_seed(-1)
+
+
+_VEHICLES = {
+    "quarter_car": 'model = "quarter_car"\nunsprung_mass = 4800.0\nsprung_mass = 27000.0\n'
+                   "damping = 86000.0\nstiffness = 9.12e6\ntyre_stiffness = 2.0e7\n"
+                   "tyre_damping = 5.0e3\n",
+    "half_car": 'model = "half_car"\naxle_spacing = 5.0\ncg_from_front = 2.0\n'
+                "body_mass = 20000.0\npitch_inertia = 8.0e4\nfront_unsprung_mass = 800.0\n"
+                "rear_unsprung_mass = 1200.0\nfront_damping = 3.0e4\nrear_damping = 4.0e4\n"
+                "front_stiffness = 1.5e6\nrear_stiffness = 2.5e6\nfront_tyre_stiffness = 6.0e6\n"
+                "rear_tyre_stiffness = 9.0e6\nfront_tyre_damping = 2.0e3\n"
+                "rear_tyre_damping = 3.0e3\n",
+    "moving_mass": 'model = "moving_mass"\nmass = 30000.0\n',
+    "moving_force": 'model = "moving_force"\nforce = 2.9e5\n',
+    "two_dof": "unsprung_mass = 4800.0\nsprung_mass = 27000.0\ndamping = 86000.0\n"
+               "stiffness = 9.12e6\n",
+}
+
+
+@pytest.mark.parametrize(
+    "convoy", [("quarter_car",), ("half_car",), ("moving_mass",), ("moving_force",),
+               ("two_dof", "half_car", "moving_force")],
+)
+def test_every_vehicle_model_runs_in_a_study(tmp_path: Path, convoy: tuple[str, ...]) -> None:
+    text = (CONFIGS / "case1.toml").read_text()
+    start = text.index("[[vehicles]]")
+    end = text.index("[motion]")
+    tables = "".join(f"[[vehicles]]\n{_VEHICLES[m]}\n" for m in convoy)
+    cfg = tmp_path / "convoy.toml"
+    cfg.write_text(text[:start] + tables + text[end:].replace("spacing = 0.0", "spacing = 15.0"))
+    spec_text = SPEC.replace(str(QUARTER), str(cfg)).replace('known = ["M1_1"]', "")
+    spec = load_spec(_write(tmp_path, spec_text.replace("n_seeds = 2", "n_seeds = 1")))
+    (task,) = plan_runs(spec)
+    row = execute_run(task)
+    assert "error" not in row, row.get("message")
+    models = tuple(m.name for m in spec.scenarios[0].scenario.models)
+    assert models == convoy
+    n = sum(len(VEHICLE_MODELS[m].parameters) for m in convoy)
+    assert len(json.loads(row["estimate_json"])) == n
+    if convoy in (("moving_mass",), ("moving_force",)):  # one parameter: found exactly
+        assert row["max_error"] < 0.1, row["max_error"]
