@@ -279,3 +279,45 @@ def test_every_vehicle_model_runs_in_a_study(tmp_path: Path, convoy: tuple[str, 
     assert len(json.loads(row["estimate_json"])) == n
     if convoy in (("moving_mass",), ("moving_force",)):  # one parameter: found exactly
         assert row["max_error"] < 0.1, row["max_error"]
+
+
+def test_config_road_is_the_default_and_an_override_replaces_it(tmp_path: Path) -> None:
+    cfg = tmp_path / "qc_road.toml"
+    cfg.write_text(QUARTER.read_text() + '\n[road]\nclass = "B"\nseed = 4\napproach = 30.0\n')
+    spec = load_spec(_write(tmp_path, SPEC.replace(str(QUARTER), str(cfg))))
+    road = spec.scenarios[0].road
+    assert road == RoadSpec(vehid.RoadSettings(road_class="B", seed=4, approach=30.0))
+    assert spec.scenarios[0].scenario.road is None  # the spec keeps the smooth crossing
+    over = SPEC.replace(str(QUARTER), str(cfg)).replace(
+        'label = "qc"', 'label = "qc"\nroad = { class = "D" }\nroad_profile = "fixed"')
+    road = load_spec(_write(tmp_path, over, "over.toml")).scenarios[0].road
+    assert road == RoadSpec(vehid.RoadSettings(road_class="D"), "fixed")
+
+
+def test_a_csv_road_is_the_same_profile_for_every_seed(tmp_path: Path) -> None:
+    x = np.arange(-80.0, 200.0, 0.05)
+    elevation = 0.002 * np.sin(2 * np.pi * x / 7.0)
+    (tmp_path / "road.csv").write_text(
+        "x,elevation\n" + "".join(f"{a:.6f},{b:.9f}\n" for a, b in zip(x, elevation, strict=True)))
+    spec = load_spec(_write(tmp_path, SPEC.replace(
+        'label = "qc"', 'label = "qc"\nroad = { csv = "road.csv", contact_length = 0.0 }')))
+    road = spec.scenarios[0].road
+    assert road is not None and road.label == "road.csv"
+    assert road.truth_road(1) == road.truth_road(2) == road.settings
+    tasks = plan_runs(spec)
+    row = execute_run(tasks[0])
+    assert "error" not in row and row["max_error"] < 0.1, row.get("max_error")
+
+
+def test_report_labels_of_road_and_damping() -> None:
+    from vehid.experiments.report import damping_label, road_label
+
+    plain = scenario_to_dict(vehid.paper_case(1).scenario)
+    assert road_label(plain) == "smooth" and damping_label(plain) == "none"
+    damped = vehid.paper_case(1).scenario.replace(
+        damping=vehid.BridgeDamping.rayleigh(2.0, 10.0, 0.02, 0.03))
+    rough = scenario_to_dict(damped, RoadSpec(vehid.RoadSettings(road_class="C"), "fixed"))
+    assert road_label(rough) == "C seed 0"
+    assert damping_label(rough) == "rayleigh 0.02, 0.03 at 2, 10 Hz"
+    with pytest.raises(ValueError, match="carries a road profile"):
+        scenario_to_dict(vehid.RoadSettings(road_class="C").apply(vehid.paper_case(1).scenario))
