@@ -46,7 +46,9 @@ Vehicles and known parameters
 -----------------------------
 A configuration's ``[[vehicles]]`` may be of any registered model (``model = "quarter_car"``,
 ``"half_car"``, ``"moving_mass"``, ``"moving_force"``, mixed in one convoy); the run keeps each
-vehicle's model name, settings (geometry) and values, and the runner rebuilds them. Which
+vehicle's model name, settings (geometry) and values, and the runner rebuilds them by name
+(a model added with ``register_vehicle_model`` must be registered in the worker processes
+too, e.g. by the module that registers the study's strategies). Which
 parameters are identified is said by the bounds:
 
 - ``kind = "paper"``: the §4.2 domains, for two_dof vehicles only;
@@ -68,13 +70,16 @@ A scenario crosses the smooth road unless its config has a ``[road]`` table or t
 has ``road = {...}`` (the same keys; a relative ``csv`` is relative to the spec). With
 ``road_profile = "per_seed"`` (default) every noise seed draws its own generated profile
 (:func:`~vehid.experiments.records.road_seed`), so the seeds sample roads of the class as
-well as noise; ``"fixed"`` uses the road's own ``seed`` for every run. The data are made on the
+well as noise; ``"fixed"`` uses the road's own ``seed`` for every run (a CSV profile is the
+same in every run either way; the run key holds its path, not its content). The data are made on the
 road; the identification model knows the same profile (the "known road" treatment,
 :func:`~vehid.experiments.records.model_road`). ``road_classes`` is a study axis: one scenario
 per entry (``"smooth"``, an ISO class "A"-"H" or G_d(n0) in m³), labelled ``<label>/<entry>``,
 each with the scenario's road settings (its ``road = {...}``, which may then leave out
 ``class``, or its config's ``[road]``) and that class. Road class and damping are columns of
-the report's summary. Specs that use none of this keep their run keys.
+the report's summary; bridge damping is an axis the same way, as ``[[scenarios]]`` tables with
+``overrides = { damping = {...} }`` and their own labels. Specs that use none of this keep
+their run keys.
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
 table and key, and the problem: an unknown key, strategy, case or option, a bad value; the
