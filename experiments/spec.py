@@ -71,8 +71,8 @@ has ``road = {...}`` (the same keys; a relative ``csv`` is relative to the spec)
 ``road_profile = "per_seed"`` (default) every noise seed draws its own generated profile
 (:func:`~vehid.experiments.records.road_seed`), so the seeds sample roads of the class as
 well as noise; ``"fixed"`` uses the road's own ``seed`` for every run (a CSV profile is the
-same in every run either way; the run key holds its path, not its content). The data are made on the
-road; the identification model knows the same profile (the "known road" treatment,
+same in every run either way; the run key holds its path, not its content). The data are
+made on the road; the identification model knows the same profile (the "known road" treatment,
 :func:`~vehid.experiments.records.model_road`). ``road_classes`` is a study axis: one scenario
 per entry (``"smooth"``, an ISO class "A"-"H" or G_d(n0) in m³), labelled ``<label>/<entry>``,
 each with the scenario's road settings (its ``road = {...}``, which may then leave out
