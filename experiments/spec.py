@@ -239,8 +239,8 @@ class BoundsSpec:
         unknown = [n for n in self.known if n not in names]
         if unknown:
             raise FieldError(
-                "known", f"known {', '.join(map(repr, unknown))} not a parameter of the convoy; "
-                f"its parameters: {', '.join(names)}"
+                "known", f"{', '.join(map(repr, unknown))}: not a parameter of the convoy "
+                f"(its parameters: {', '.join(names)})"
             )
         free = np.array([n not in self.known for n in names])
         if not free.any():

@@ -184,7 +184,7 @@ def test_road_classes_expand_into_labelled_scenarios(tmp_path: Path) -> None:
     ("old", "new", "location", "needle"),
     [
         ('known = ["M1_1"]', 'known = ["M9_1"]', "[[scenarios]] #1 (qc) bounds known",
-         "'M9_1' not a parameter of the convoy"),
+         "'M9_1': not a parameter of the convoy (its parameters: M1_1, M2_1"),
         ('known = ["M1_1"]', 'known = "M1_1"', "[bounds] known", "must be an array"),
         ('known = ["M1_1"]', 'known = ["M1_1", "M1_1"]', "[bounds] known", "repeats a name"),
         ('known = ["M1_1"]', 'known = ["M1_1", "M2_1", "c_1", "k_1", "kt_1", "ct_1"]',
