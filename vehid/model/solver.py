@@ -859,7 +859,11 @@ def _initial_states(
         d, A = model.n_dofs, model.n_axles
         if d == 0:
             continue
-        gain = -np.linalg.pinv(K[:, :d, :d]) @ K[:, :d, d:]  # (B, d, A)
+        kii, kic = K[:, :d, :d], K[:, :d, d:]
+        try:
+            gain = -np.linalg.solve(kii, kic)  # (B, d, A)
+        except np.linalg.LinAlgError:  # a free internal DOF (e.g. no suspension spring)
+            gain = -np.linalg.pinv(kii) @ kic
         w0 = road[which, 0, a0 : a0 + A, 0][:, :, None]  # (B, A, 1)
         dw0 = road[which, 0, a0 : a0 + A, 1][:, :, None]
         states[:, 3 * n + z0 : 3 * n + z0 + d] = (gain @ w0)[:, :, 0]
