@@ -152,24 +152,14 @@ def _model_scenarios() -> list[tuple[str, vehid.Scenario]]:
 
 def models_table(repeat: int) -> None:
     """Print the generic kernel's cost per model as a ratio to the two_dof fast path."""
-    from vehid.model.solver import _run_batch
-
     print()
     print(f"{'vehicle model (Case 1 grid)':<34}{'batch':>7}{'us/eval':>12}{'x two_dof fast':>16}")
     fast_sc = vehid.paper_case(1).scenario
     for label, sc in _model_scenarios():
         for batch in (30, 1000):
-            theta = np.ascontiguousarray(np.repeat(sc.theta()[None], batch, axis=0))
-            _run_batch(sc, theta, path="generic")
-            n_calls = max(1, int(3000 / batch))
-            best = np.inf
-            for _ in range(repeat):
-                t0 = time.perf_counter()
-                for _ in range(n_calls):
-                    _run_batch(sc, theta, path="generic")
-                best = min(best, (time.perf_counter() - t0) / (n_calls * batch))
+            us = _generic_us(sc, batch, repeat)
             fast = _per_eval_us(fast_sc, batch, repeat)
-            print(f"{label:<34}{batch:>7}{best * 1e6:>12.2f}{best * 1e6 / fast:>15.2f}x")
+            print(f"{label:<34}{batch:>7}{us:>12.2f}{us / fast:>15.2f}x")
 
 
 def _road_scenarios() -> list[tuple[str, vehid.Scenario]]:
@@ -178,6 +168,8 @@ def _road_scenarios() -> list[tuple[str, vehid.Scenario]]:
 
 
 def _generic_us(sc: vehid.Scenario, batch: int, repeat: int) -> float:
+    """Microseconds per evaluation of ``sc``'s own vehicles on the generic kernel, best of
+    ``repeat``."""
     from vehid.model.solver import _run_batch
 
     theta = np.ascontiguousarray(np.repeat(sc.theta()[None], batch, axis=0))
