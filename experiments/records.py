@@ -16,8 +16,11 @@ report can say which model made the data.
 A scenario may also cross a rough road (:class:`RoadSpec`: the
 :class:`~vehid.model.road_settings.RoadSettings` of a ``[road]`` table and how its profile
 varies over the runs). The data are made on the road of the run (:meth:`RoadSpec.truth_road`);
-the identification model is put on the road :func:`model_road` gives, today the same profile
-(the "known road" treatment: the model knows the profile the vehicles crossed).
+the identification model is put on the road :func:`model_road` gives for the run's road
+treatment: the same profile for ``"known"`` (the model knows the profile the vehicles
+crossed), the smooth road for the others (``"ignored"`` stops there; ``"profiled"`` and
+``"marginal"`` add the road's basis to the smooth model,
+:class:`~vehid.problem.road_objective.RoadObjective`).
 """
 
 from __future__ import annotations
@@ -147,14 +150,31 @@ class RoadSpec:
                                                                           "per_seed")))
 
 
-def model_road(truth: RoadSettings | None) -> RoadSettings | None:
-    """The road the identification model assumes, given the road the data crossed.
+def model_road(truth: RoadSettings | None, treatment: str = "known") -> RoadSettings | None:
+    """The road the identification model crosses, given the road the data crossed.
 
-    The "known road" treatment: the model crosses the very profile of the data (the profile
-    is measured). This is the one place where the identification model gets its road; other
-    treatments (an unknown road, a road of the right class but other phases) go here.
+    This is the one place where the identification model gets its road.
+
+    Parameters
+    ----------
+    truth : RoadSettings or None
+        The road of the data (None: smooth).
+    treatment : str
+        One of :data:`vehid.problem.road_objective.TREATMENTS`. ``"known"``: the model crosses
+        the very profile of the data (the profile is measured); the others: the smooth road
+        (an unknown road is either ignored or, for ``"profiled"`` / ``"marginal"``, enters
+        through the road basis of :class:`~vehid.problem.road_objective.RoadObjective`, which
+        extends the smooth model).
+
+    Returns
+    -------
+    RoadSettings or None
     """
-    return truth
+    from vehid.problem.road_objective import TREATMENTS
+
+    if treatment not in TREATMENTS:
+        raise ValueError(f"treatment must be one of {', '.join(TREATMENTS)}, got {treatment!r}")
+    return truth if treatment == "known" else None
 
 
 def on_road(scenario: Scenario, road: RoadSettings | None) -> Scenario:
@@ -163,7 +183,7 @@ def on_road(scenario: Scenario, road: RoadSettings | None) -> Scenario:
 
 
 def crossings(
-    base: Scenario, road: RoadSpec | None, noise_seed: int
+    base: Scenario, road: RoadSpec | None, noise_seed: int, treatment: str = "known"
 ) -> tuple[Scenario, Scenario]:
     """The crossing a run's data are made of and the one its identification model assumes.
 
@@ -175,6 +195,8 @@ def crossings(
         Its road (None: both crossings are ``base``).
     noise_seed : int
         The run's noise seed (a ``per_seed`` road's profile derives from it).
+    treatment : str
+        The run's road treatment (:func:`model_road`).
 
     Returns
     -------
@@ -182,7 +204,10 @@ def crossings(
         ``base`` on :meth:`RoadSpec.truth_road` and on :func:`model_road` of it.
     """
     truth = None if road is None else road.truth_road(noise_seed)
-    return on_road(base, truth), on_road(base, model_road(truth))
+    # the known road calls model_road(truth) as before, so a replaced model_road of one
+    # argument (tests/test_study_models.py) still decides it
+    model = model_road(truth) if treatment == "known" else model_road(truth, treatment)
+    return on_road(base, truth), on_road(base, model)
 
 
 @dataclass(frozen=True)

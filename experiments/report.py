@@ -2,8 +2,10 @@
 
 Every table is a pandas DataFrame and is written as CSV (full precision), Markdown and LaTeX
 (booktabs ``tabular``; formatted by this module, so neither ``tabulate`` nor ``jinja2`` is
-needed). A *condition* is (scenario, station layout, noise level); a *strategy* is a strategy
-label of the spec (a strategy with particular options).
+needed). A *condition* is (scenario, station layout, noise level, road treatment); a
+*strategy* is a strategy label of the spec (a strategy with particular options). The road
+treatment (``treatment`` column: ``"known"`` unless the spec's ``road_treatments`` say
+otherwise) is a column of every table of runs loaded by :func:`load_runs`.
 
 Definitions
 -----------
@@ -75,13 +77,24 @@ TARGETS: tuple[float, ...] = (10.0, 5.0, 2.0, 1.0)
 #: so minimisers of either cost form count; an error the search adds stays below half the
 #: bound's standard deviation.
 AT_OPTIMUM = 0.5
-#: Columns that identify a condition and a strategy in every table.
+#: Columns that identify a condition and a strategy in every table (a table of runs with a
+#: ``treatment`` column, as :func:`load_runs` gives, adds it before ``strategy``).
 CONDITION: tuple[str, ...] = ("scenario", "n_stations", "stations", "noise", "strategy")
+#: The road treatment of runs that do not name one.
+KNOWN = "known"
+
+
+def _keys(df: Any) -> tuple[str, ...]:
+    """The condition and strategy columns of ``df``: :data:`CONDITION`, with ``treatment``
+    before ``strategy`` when ``df`` has that column."""
+    if "treatment" in getattr(df, "columns", ()):
+        return (*CONDITION[:4], "treatment", CONDITION[4])
+    return CONDITION
 
 #: A CRLB provider: given a condition (keys ``scenario_json``, ``stations``, ``noise``,
-#: ``truth``, ``names``, ``cost_form``, ``bounds`` and ``noise_seed`` of the condition's first
-#: run) it returns the bound on the relative standard deviation of every identified parameter,
-#: % (array of shape (p,)).
+#: ``truth``, ``names``, ``cost_form``, ``bounds``, ``noise_seed`` and ``treatment`` of the
+#: condition's first run) it returns the bound on the relative standard deviation of every
+#: identified parameter, % (array of shape (p,)).
 CrlbProvider = Callable[[Mapping[str, Any]], ArrayLike]
 
 
@@ -95,11 +108,20 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     road the bound is that of the profile of the condition's first run (``noise_seed``): the
     road is θ-independent, but the vehicles' response to it is not. A noise-free condition has
     no bound (NaN).
+
+    For a road treatment other than ``"known"`` (``condition["treatment"]``) the road is
+    unknown to the identification: the bound is the marginal one, the road a nuisance with its
+    class's prior (:func:`vehid.uncertainty.road_fisher.road_crlb`), at the noise σ of the
+    first run's noise-free record on its road. It holds for every estimator of that
+    information, so ``ignored`` runs get it too.
     """
     from vehid.uncertainty.fisher import crlb as _crlb
 
     from .records import DataSpec, bound_model, on_road
     from .spec import road_of, scenario_from_dict
+
+    if str(condition.get("treatment") or KNOWN) != KNOWN:
+        return _marginal_crlb(condition)
 
     noise = float(condition["noise"])
     truth = np.asarray(_maybe_json(condition["truth"]), dtype=np.float64)
@@ -118,6 +140,50 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     model: Any = scenario if data.is_plain else bound_model(data, scenario)
     res = _crlb(model, theta=scenario.theta(), noise_level=noise, known=known)
     return np.asarray(res.relative_std, dtype=np.float64) * 100.0
+
+
+def _marginal_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
+    """The road-as-nuisance bound of :func:`fisher_crlb` (a treatment other than known), %."""
+    from vehid import noise_sigma
+    from vehid.model.road_basis import RoadBasis
+    from vehid.model.solver import simulate
+    from vehid.problem.parameters import ConvoyLayout
+    from vehid.uncertainty.road_fisher import road_crlb
+
+    from .records import DataSpec, on_road
+    from .spec import road_of, scenario_from_dict
+
+    noise = float(condition["noise"])
+    truth = np.asarray(_maybe_json(condition["truth"]), dtype=np.float64)
+    if noise <= 0.0:
+        return np.full(truth.size, np.nan)
+    scen_data = _maybe_json(condition["scenario_json"])
+    road = road_of(scen_data)
+    if road is None or not DataSpec.from_dict(scen_data.get("data")).is_plain:
+        raise ValueError("a road treatment other than 'known' needs a rough road and the plain "
+                         "data (no record, truth or model)")
+    stations = _maybe_json(condition["stations"])
+    smooth = scenario_from_dict(scen_data).replace(stations=tuple(float(x) for x in stations))
+    settings = road.truth_road(int(condition.get("noise_seed") or 0))
+    clean = simulate(on_road(smooth, settings)).acceleration
+    sigma = noise_sigma(clean, noise)
+    bounds = _maybe_json(condition.get("bounds")) or {}
+    known = dict(bounds.get("known") or {})
+    layout = None
+    if known:
+        names = ConvoyLayout.all_names_of(smooth.models)
+        free = np.array([n not in known for n in names])
+        fixed = np.array([known.get(n, math.nan) for n in names], dtype=float)
+        layout = ConvoyLayout(smooth.models, free, fixed)
+    res = road_crlb(smooth, RoadBasis.from_settings(settings, smooth), sigma, layout=layout)
+    return np.asarray(res.relative_std, dtype=np.float64) * 100.0
+
+
+def treatment_label(scen_data: Any) -> str:
+    """The road treatment of a stored scenario: ``"known"`` unless it names another."""
+    from .spec import treatment_of
+
+    return treatment_of(_maybe_json(scen_data))
 
 
 def road_label(scen_data: Any) -> str:
@@ -160,7 +226,10 @@ def data_table(df: Any) -> Any:
         text = DataSpec.from_dict(scen_data.get("data")).describe(scenario)
         road = road_of(scen_data)
         if road is not None:
-            text += f"; {road.describe()}, known to the model"
+            treatments = list(dict.fromkeys(g["scenario_json"].map(treatment_label)))
+            how = ("known to the model" if treatments == [KNOWN]
+                   else f"treated as {', '.join(treatments)}")
+            text += f"; {road.describe()}, {how}"
         rows.append({
             "scenario": label,
             "vehicles": ", ".join(m.describe() for m in scenario.models),
@@ -360,6 +429,7 @@ def load_runs(
         if isinstance(e, dict) else False
     )
     df["road"] = df["scenario_json"].map(road_label)
+    df["treatment"] = df["scenario_json"].map(treatment_label)
     df["damping"] = df["scenario_json"].map(damping_label)
     df["success"] = df["success"].astype(bool)
     df["nfev"] = pd.to_numeric(df["nfev"]).fillna(0).astype(int)
@@ -411,21 +481,31 @@ def _ordered(
         known = [v for v in dict.fromkeys(order) if v in present]
         rest = sorted(present - set(known), key=_natural_key)
         out[col] = pd.Categorical(out[col], categories=known + rest)
-    out = out.sort_values(["scenario", "n_stations", "stations", "noise", "strategy", "seed_index"],
-                          kind="stable")
-    for col in ("scenario", "strategy"):
+    by = ["scenario", "n_stations", "stations", "noise", "strategy", "seed_index"]
+    cols = ["scenario", "strategy"]
+    if "treatment" in out.columns:  # in the order of TREATMENTS, then any other
+        from vehid.problem.road_objective import TREATMENTS
+
+        present = set(out["treatment"])
+        order = [t for t in TREATMENTS if t in present] + sorted(present - set(TREATMENTS))
+        out["treatment"] = pd.Categorical(out["treatment"], categories=order)
+        by.insert(4, "treatment")
+        cols.append("treatment")
+    out = out.sort_values(by, kind="stable")
+    for col in cols:
         out[col] = out[col].astype(str)
     return out.reset_index(drop=True)
 
 
-def _groups(df: Any, keys: Sequence[str] = CONDITION) -> Any:
-    return df.groupby(list(keys), sort=False, observed=True)
+def _groups(df: Any, keys: Sequence[str] | None = None) -> Any:
+    return df.groupby(list(_keys(df) if keys is None else keys), sort=False, observed=True)
 
 
 def _long_errors(df: Any) -> Any:
     """One row per (run, parameter) of the runs without error."""
     pd = _pandas()
     ok = df[~df["failed"]]
+    keys = _keys(df)
     records = []
     for _, r in ok.iterrows():
         lower, upper = r["lower"], r["upper"]
@@ -435,7 +515,7 @@ def _long_errors(df: Any) -> Any:
                 None if lower is None or upper is None else bool(lower[i] <= t <= upper[i])
             )
             records.append({
-                **{k: r[k] for k in CONDITION},
+                **{k: r[k] for k in keys},
                 "seed_index": r["seed_index"],
                 "parameter": name,
                 "index": i,
@@ -461,7 +541,8 @@ def _iqr(values: Any) -> float:
 def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
     """Per condition and strategy: runs, failures, max error, RMSE, success rates, cost.
 
-    Columns: the :data:`CONDITION` columns, ``road`` (``"smooth"`` or the road class,
+    Columns: the :data:`CONDITION` columns (with ``treatment``, the road treatment, when the
+    runs have it), ``road`` (``"smooth"`` or the road class,
     :func:`road_label`) and ``damping`` (:func:`damping_label`) of the scenario, ``runs``,
     ``failed`` (runs that raised),
     ``converged`` (fraction whose strategy reported success), ``max_err_median`` and
@@ -477,10 +558,11 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
     pd = _pandas()
     targets = _check_targets(targets)
     out = []
+    keys = _keys(df)
     for key, g in _groups(df):
         ok = g[~g["failed"]]
         errs = np.array([e for e in ok["errors"]], dtype=np.float64).ravel()
-        row: dict[str, Any] = dict(zip(CONDITION, key, strict=True))
+        row: dict[str, Any] = dict(zip(keys, key, strict=True))
         row.update(
             road=str(g["road"].iloc[0]) if "road" in g else "smooth",
             damping=str(g["damping"].iloc[0]) if "damping" in g else "none",
@@ -513,7 +595,9 @@ def summary_table(df: Any, targets: Sequence[float] = TARGETS) -> Any:
 
 
 def _condition_label(row: Mapping[str, Any]) -> str:
-    return f"{row['scenario']} {row['noise']:.0%} {int(row['n_stations'])} st"
+    label = f"{row['scenario']} {row['noise']:.0%} {int(row['n_stations'])} st"
+    treatment = row.get("treatment", KNOWN)
+    return label if treatment in (KNOWN, None) else f"{label} {treatment}"
 
 
 def comparison_table(summary: Any, value: str = "max_err_median") -> Any:
@@ -531,12 +615,13 @@ def comparison_table(summary: Any, value: str = "max_err_median") -> Any:
     -------
     pandas.DataFrame
         Column ``strategy`` then one column per condition, labelled
-        ``"<scenario> <noise %> <n> st"`` in the summary's order; a strategy not run on a
-        condition gets NaN.
+        ``"<scenario> <noise %> <n> st"`` (and the road treatment when it is not ``known``)
+        in the summary's order; a strategy not run on a condition gets NaN.
     """
     pd = _pandas()
-    if value not in summary.columns or value in CONDITION:
-        options = [c for c in summary.columns if c not in CONDITION]
+    keys = _keys(summary)
+    if value not in summary.columns or value in keys:
+        options = [c for c in summary.columns if c not in keys]
         raise ValueError(f"value must be a summary column, one of {options}, got {value!r}")
     if summary.empty:
         return _captioned(pd.DataFrame({"strategy": []}), summary)
@@ -579,9 +664,10 @@ def accuracy_table(df: Any, crlb: CrlbProvider | None = None) -> Any:
     if long.empty:
         return _captioned(pd.DataFrame(), df)
     bounds = _crlb_lookup(df, crlb) if crlb is not None else {}
+    keys = _keys(long)
     out = []
-    for key, g in _groups(long, (*CONDITION, "parameter")):
-        row: dict[str, Any] = dict(zip((*CONDITION, "parameter"), key, strict=True))
+    for key, g in _groups(long, (*keys, "parameter")):
+        row: dict[str, Any] = dict(zip((*keys, "parameter"), key, strict=True))
         cov = g["covered"].dropna()
         k, n = int(cov.sum()), len(cov)
         lo, hi = _clopper_pearson(k, n)
@@ -599,7 +685,7 @@ def accuracy_table(df: Any, crlb: CrlbProvider | None = None) -> Any:
             coverage_hi=hi,
         )
         if crlb is not None:
-            cond = tuple(key[:4])
+            cond = tuple(key[:len(keys) - 1])  # the condition without the strategy
             b = bounds.get(cond)
             value = float(b[int(g["index"].iloc[0])]) if b is not None else math.nan
             row["crlb"] = value
@@ -609,9 +695,11 @@ def accuracy_table(df: Any, crlb: CrlbProvider | None = None) -> Any:
 
 
 def _crlb_lookup(df: Any, crlb: CrlbProvider) -> dict[tuple[Any, ...], Any]:
-    """CRLB (% per parameter) of every condition (scenario, n_stations, stations, noise)."""
+    """CRLB (% per parameter) of every condition (scenario, n_stations, stations, noise and,
+    when the runs have it, treatment), one call of ``crlb`` at its first run each."""
     out: dict[tuple[Any, ...], Any] = {}
-    for key, g in _groups(df, CONDITION[:4]):
+    shared: dict[str, Any] = {}  # fisher_crlb: one marginal bound for all unknown-road treatments
+    for key, g in _groups(df, _keys(df)[:-1]):
         r = g.iloc[0]
         cond = {
             "scenario_json": r["scenario_json"],
@@ -622,7 +710,18 @@ def _crlb_lookup(df: Any, crlb: CrlbProvider) -> dict[tuple[Any, ...], Any]:
             "cost_form": r["cost_form"],
             "bounds": r.get("bounds_json"),
             "noise_seed": r.get("noise_seed"),
+            "treatment": r.get("treatment", KNOWN),
         }
+        if crlb is fisher_crlb:
+            scen = _maybe_json(r["scenario_json"])
+            scen = {k: v for k, v in scen.items() if k != "treatment"}
+            tag = json.dumps([scen, r["stations_json"], float(r["noise"]), cond["bounds"],
+                              cond["noise_seed"], cond["treatment"] == KNOWN], sort_keys=True,
+                             default=str)
+            if tag not in shared:
+                shared[tag] = np.asarray(crlb(cond), dtype=np.float64)
+            out[tuple(key)] = shared[tag]
+            continue
         out[tuple(key)] = np.asarray(crlb(cond), dtype=np.float64)
     return out
 
@@ -646,6 +745,7 @@ def ert_table(
     if isinstance(n_boot, bool) or not isinstance(n_boot, int) or n_boot < 1:
         raise ValueError(f"n_boot must be an integer >= 1, got {n_boot!r}")
     rng = np.random.default_rng(seed)
+    keys = _keys(df)
     out = []
     for key, g in _groups(df):
         nfev = g["nfev"].to_numpy(dtype=np.float64)
@@ -659,7 +759,7 @@ def ert_table(
             boot = np.where(k > 0, total / np.maximum(k, 1), np.inf)
             lo, hi = np.quantile(boot, [0.025, 0.975], method="inverted_cdf")
             out.append({
-                **dict(zip(CONDITION, key, strict=True)),
+                **dict(zip(keys, key, strict=True)),
                 "target": tau,
                 "runs": len(g),
                 "successes": int(succ.sum()),

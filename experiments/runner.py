@@ -39,6 +39,9 @@ with the spec's root seed as entropy and a spawn key made of stable hashes of th
   (:func:`~vehid.experiments.records.road_seed`), so every strategy of a condition crosses the
   same profile.
 
+The road treatment (``road_treatments``) is not part of the seeds' key: every treatment of a
+condition identifies from the same record made on the same road.
+
 They do not depend on the order of the spec's tables or on which runs are already stored, so
 a resumed study draws identical seeds, and ``numpy.random.default_rng(seed)`` repeats any
 single run.
@@ -85,6 +88,7 @@ from .spec import (
     resolve_placeholders,
     road_of,
     scenario_from_dict,
+    treatment_of,
 )
 from .store import COLUMNS, ResultStore
 
@@ -93,6 +97,10 @@ from .store import COLUMNS, ResultStore
 PLAN_BATCH = 100
 #: Default seconds a Dask study waits for a worker (at start, and while none is connected).
 DEFAULT_WORKER_TIMEOUT = 60.0
+#: The road treatment of runs without one.
+KNOWN = "known"
+#: Road treatments whose objective carries the road as a nuisance (cost form "sse", σ needed).
+NUISANCE_TREATMENTS: tuple[str, ...] = ("profiled", "marginal")
 
 __all__ = [
     "DEFAULT_WORKER_TIMEOUT",
@@ -175,9 +183,11 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
 
     A task is a JSON-friendly dict: the metadata columns of its row plus ``strategy_target``
     and ``trace_points``. Its ``run_key`` hashes everything that determines the result (the
-    scenario as physical data, the layout, the noise level, the bounds, the strategy and its
-    options, the cost form and both seeds), so editing a spec re-runs exactly the runs whose
-    definition changed.
+    scenario as physical data with its road treatment, the layout, the noise level, the
+    bounds, the strategy and its options, the cost form and both seeds), so editing a spec
+    re-runs exactly the runs whose definition changed. The treatment is in the scenario JSON
+    only when it is not ``"known"`` (so specs without ``road_treatments`` keep their keys);
+    runs of ``"profiled"`` and ``"marginal"`` have the ``"sse"`` cost form whatever the spec's.
     """
     if not isinstance(spec, StudySpec):
         raise ValueError(f"spec must be a StudySpec, got {type(spec).__name__}")
@@ -205,13 +215,19 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
                 }
             truth = scenario.theta()[np.asarray(layout_of.free)]
             for noise in sc.noise_levels:
-                for label in sc.strategies:
-                    conditions.append(
-                        (sc, scenario, layout, scen_json, bounds, noise, label, space, truth)
-                    )
+                for treatment in sc.treatments:
+                    # a treatment other than "known" goes in the scenario JSON (and the key)
+                    json_t = scen_json if treatment == KNOWN else canonical_json(
+                        sc.scenario_data(scenario, treatment))
+                    # profiled / marginal need the sse cost (their residual is not per station)
+                    cost_form = "sse" if treatment in NUISANCE_TREATMENTS else spec.cost_form
+                    for label in sc.strategies:
+                        conditions.append((sc, scenario, layout, json_t, bounds, noise, label,
+                                           space, truth, cost_form))
     tasks = []
     for seed_index in range(spec.n_seeds):
-        for sc, scenario, layout, scen_json, bounds, noise, label, space, truth in conditions:
+        for (sc, scenario, layout, scen_json, bounds, noise, label, space, truth,
+             cost_form) in conditions:
             strat = spec.strategy(label)
             noise_seed, strategy_seed = run_seeds(
                 spec.root_seed, sc.label, noise, layout, seed_index, label
@@ -223,7 +239,7 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
                 "bounds": bounds,
                 "strategy": strat.name,
                 "options": options_json,
-                "cost_form": spec.cost_form,
+                "cost_form": cost_form,
                 "seeds": [noise_seed, strategy_seed],
             }
             tasks.append({
@@ -242,7 +258,7 @@ def plan_runs(spec: StudySpec) -> list[dict[str, Any]]:
                 "n_stations": len(layout),
                 "n_vehicles": scenario.n_vehicles,
                 "bounds_json": canonical_json(bounds),
-                "cost_form": spec.cost_form,
+                "cost_form": cost_form,
                 "root_seed": spec.root_seed,
                 "seed_index": seed_index,
                 "noise_seed": noise_seed,
@@ -402,12 +418,16 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     scen_data = json.loads(task["scenario_json"])
     base = scenario_from_dict(scen_data)  # the true vehicles on the smooth road
     road = road_of(scen_data)
+    treatment = treatment_of(scen_data)
     # the crossing the data are made of (on the run's road) and the one the model assumes
-    scenario, model_scenario = crossings(base, road, int(task["noise_seed"]))
+    scenario, model_scenario = crossings(base, road, int(task["noise_seed"]), treatment)
     truth_model, model = DataSpec.from_dict(scen_data.get("data")).models(
         scenario, model_scenario)
-    key = task["scenario_json"] if road is None else (
-        f"{task['scenario_json']}|road "
+    # the record does not depend on the treatment: one cache entry for all of them
+    data_json = task["scenario_json"] if treatment == KNOWN else canonical_json(
+        {k: v for k, v in scen_data.items() if k != "treatment"})
+    key = data_json if road is None else (
+        f"{data_json}|road "
         f"{canonical_json(road.truth_road(int(task['noise_seed'])).to_dict())}")
     clean = clean_record(truth_model, scenario, key)
     noise = float(task["noise"])
@@ -416,7 +436,7 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     )
     bounds = json.loads(task["bounds_json"])
     space = bounds_space(bounds, base)
-    objective = Objective(model, measured, space, task["cost_form"])
+    objective = _objective(task, treatment, model, measured, space, road, clean)
     cls = _load_class(task["strategy_target"], task["strategy"])
     options = _tupled(json.loads(task["options_json"]))
     if any(isinstance(v, str) and v in PLACEHOLDERS for v in options.values()):
@@ -432,7 +452,10 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     truth = np.array(json.loads(task["truth_json"]))
     errors = res.errors(truth)
     extras = dict(res.extras)
-    extras["optimum_distance"] = _optimum_distance(model, measured, space, task, res.x, clean)
+    extras["optimum_distance"] = (
+        _optimum_distance(model, measured, space, task, res.x, clean)
+        if treatment not in NUISANCE_TREATMENTS else math.nan  # not a plain least squares
+    )
     # the model assumes contact: say when the data's crossing or the estimate's loses it
     extras["truth_contact_loss"] = truth_contact_lost(truth_model, scenario)
     extras["contact_loss"] = res.contact_lost
@@ -459,6 +482,33 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
             interval_source=interval[2],
         )
     return out
+
+
+def _objective(
+    task: Mapping[str, Any], treatment: str, model: Any, measured: Any, space: ParameterSpace,
+    road: Any, clean: Any,
+) -> Objective:
+    """The objective of a run: a plain :class:`~vehid.Objective` of the model for the known
+    road, a :class:`~vehid.problem.road_objective.RoadObjective` of the smooth model for the
+    others (``profiled`` / ``marginal`` with the run's road settings as the prior and σ of
+    the run's noise-free record, eq. 27)."""
+    if treatment == KNOWN:
+        return Objective(model, measured, space, task["cost_form"])
+    from vehid.problem.road_objective import RoadObjective
+
+    if not isinstance(model, vehid.Scenario):
+        raise ValueError(f"road treatment {treatment!r} needs the plain data (a Scenario model), "
+                         f"got a {type(model).__name__}")
+    if treatment == "ignored":
+        return RoadObjective(model, measured, space, treatment=treatment,
+                             cost_form=task["cost_form"])
+    noise = float(task["noise"])
+    if noise <= 0.0 or road is None:
+        raise ValueError(f"road treatment {treatment!r} needs a rough road and a noise level > 0 "
+                         f"(the record's σ), got noise {noise:g}")
+    return RoadObjective(model, measured, space, treatment=treatment,
+                         road=road.truth_road(int(task["noise_seed"])),
+                         sigma=noise_sigma(clean, noise), cost_form="sse")
 
 
 def _optimum_distance(

@@ -34,6 +34,7 @@ A spec describes the grid scenarios × strategies × noise levels × station lay
                                   # config's [road]
     road_profile = "per_seed"     # "per_seed" (default): a new profile per noise seed; "fixed"
     road_classes = ["smooth", "B", "C"]   # one scenario per class, labelled "<label>/<class>"
+    road_treatments = ["known", "marginal"]   # how the identification treats the road
 
     [[strategies]]
     name = "least_squares"        # registry name
@@ -80,6 +81,21 @@ each with the scenario's road settings (its ``road = {...}``, which may then lea
 the report's summary; bridge damping is an axis the same way, as ``[[scenarios]]`` tables with
 ``overrides = { damping = {...} }`` and their own labels. Specs that use none of this keep
 their run keys.
+
+``road_treatments`` (default ``["known"]``) is a condition like a noise level: how the
+identification model treats the road (:data:`vehid.problem.road_objective.TREATMENTS`,
+docs/roads.md). ``"known"``: the model crosses the data's profile; ``"ignored"``: the smooth
+road; ``"profiled"`` / ``"marginal"``: the road's coefficients solved for or integrated out
+(:class:`~vehid.problem.road_objective.RoadObjective` with the run's road settings as the prior
+and σ = :func:`vehid.noise_sigma` of the run's noise-free record). Every treatment of a
+condition sees the same record on the same road (the seeds do not depend on it). A treatment
+other than ``"known"`` is stored in the run's scenario JSON (``"treatment"``), so runs of the
+known road keep their keys. ``profiled`` and ``marginal`` use the ``"sse"`` cost form whatever
+the spec's ``cost_form`` (their residual is not per station; the run's row says ``sse``), need a
+noise level > 0 and a generated road (a class, the spectral method). Treatments other than
+``"known"`` need the plain data (no ``record``, ``truth`` or ``model`` table: the road
+treatments do not yet run through a record's measurement chain) and are refused on a smooth
+road. A strategy that refuses a road (the Kalman filters) gives failed runs.
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
 table and key, and the problem: an unknown key, strategy, case or option, a bad value; the
@@ -130,6 +146,7 @@ __all__ = [
     "road_of",
     "scenario_from_dict",
     "scenario_to_dict",
+    "treatment_of",
 ]
 
 _TOP_KEYS = (
@@ -140,6 +157,7 @@ _TOP_KEYS = (
 _SCENARIO_KEYS = (
     "case", "config", "label", "noise_levels", "station_layouts", "strategies", "bounds",
     "overrides", "record", "truth", "model", "road", "road_profile", "road_classes",
+    "road_treatments",
 )
 _RECORD_KEYS = ("rate_hz", "lead", "tail", "filter")
 _FILTER_KEYS = ("order", "cutoff_hz", "zero_phase")
@@ -163,6 +181,8 @@ MAX_ROOT_SEED = 2**63 - 1
 _BRIDGE_PROPS = ("E", "density", "area", "inertia")
 #: The ``road_classes`` entry of a scenario on the smooth road.
 SMOOTH = "smooth"
+#: The road treatment of a run without one (the model crosses the data's profile).
+KNOWN = "known"
 
 
 class SpecError(ConfigError):
@@ -341,6 +361,9 @@ class ScenarioSpec:
     road : RoadSpec or None
         The road the runs cross (None: smooth). ``scenario`` itself is on the smooth road;
         each run puts it on :meth:`RoadSpec.truth_road` of its noise seed.
+    treatments : tuple of str
+        How the identification treats the road, one condition each
+        (:data:`vehid.problem.road_objective.TREATMENTS`; default ``("known",)``).
     """
 
     label: str
@@ -353,13 +376,17 @@ class ScenarioSpec:
     bounds: BoundsSpec
     data: DataSpec = field(default_factory=DataSpec)
     road: RoadSpec | None = None
+    treatments: tuple[str, ...] = (KNOWN,)
 
-    def scenario_data(self, scenario: Scenario) -> dict[str, Any]:
+    def scenario_data(self, scenario: Scenario, treatment: str = KNOWN) -> dict[str, Any]:
         """:func:`scenario_to_dict` of ``scenario`` (with this scenario's road, if any) plus
-        this scenario's data spec (if any)."""
+        this scenario's data spec (if any) and the road ``treatment`` (only when it is not
+        ``"known"``, so runs of the known road keep their keys)."""
         out = scenario_to_dict(scenario, self.road)
         if not self.data.is_plain:
             out["data"] = self.data.to_dict()
+        if treatment != KNOWN:
+            out["treatment"] = treatment
         return out
 
 
@@ -423,7 +450,8 @@ class StudySpec:
     def n_runs(self) -> int:
         """Number of identifications the spec plans."""
         return sum(
-            len(s.noise_levels) * len(s.station_layouts) * len(s.strategies) * self.n_seeds
+            len(s.noise_levels) * len(s.station_layouts) * len(s.strategies) * len(s.treatments)
+            * self.n_seeds
             for s in self.scenarios
         )
 
@@ -557,6 +585,12 @@ def road_of(data: Mapping[str, Any]) -> RoadSpec | None:
     """The road of a scenario described by :func:`scenario_to_dict` (None: smooth)."""
     road = data.get("road")
     return None if road is None else RoadSpec.from_dict(road)
+
+
+def treatment_of(data: Mapping[str, Any]) -> str:
+    """The road treatment of a run's scenario JSON (:meth:`ScenarioSpec.scenario_data`):
+    ``"known"`` unless it says otherwise."""
+    return str(data.get("treatment", KNOWN))
 
 
 # ---------------------------------------------------------------------------- placeholders

@@ -17,8 +17,10 @@ from vehid._toml import Reader, is_number, show, suggest, type_name
 from vehid.interfaces.config import read_damping, read_road
 from vehid.model.measurement import Butterworth
 from vehid.model.record_model import RecordModel
+from vehid.model.road_basis import RoadBasis
 from vehid.model.road_settings import RoadSettings
 from vehid.problem.cases import STATION_LAYOUTS
+from vehid.problem.road_objective import TREATMENTS
 from vehid.problem.strategy import strategy_class
 
 from .records import (
@@ -42,6 +44,7 @@ from .spec import (
     _STRATEGY_KEYS,
     _TOP_KEYS,
     _TRUTH_KEYS,
+    KNOWN,
     MAX_PLANNED_RUNS,
     MAX_ROOT_SEED,
     SMOOTH,
@@ -120,7 +123,8 @@ class _Loader(Reader):
             top["scenarios"], strategies, default_noise, default_layouts, default_bounds
         )
         n_runs = n_seeds * sum(
-            len(s.noise_levels) * len(s.station_layouts) * len(s.strategies) for s in scenarios
+            len(s.noise_levels) * len(s.station_layouts) * len(s.strategies) * len(s.treatments)
+            for s in scenarios
         )
         if n_runs > MAX_PLANNED_RUNS:
             raise self.error(
@@ -151,6 +155,8 @@ class _Loader(Reader):
                 [
                     s.label, s.scenario_data(s.scenario), s.noise_levels, s.station_layouts,
                     s.strategies, s.bounds.to_dict(),
+                    # only when given: specs without road treatments keep their hash
+                    *([list(s.treatments)] if s.treatments != (KNOWN,) else []),
                 ]
                 for s in scenarios
             ],
@@ -363,9 +369,58 @@ class _Loader(Reader):
             except ValueError as exc:
                 raise self.error(f"{loc} road", str(exc)) from exc
         data = self._data(loc, table, scenario)
-        return ScenarioSpec(
-            label, case_no, config, scenario, noise, layouts, chosen, bounds, data, road_spec
+        treatments = self._treatments(
+            f"{loc} road_treatments", table, scenario, road_spec, noise, data, road_class
         )
+        return ScenarioSpec(
+            label, case_no, config, scenario, noise, layouts, chosen, bounds, data, road_spec,
+            treatments,
+        )
+
+    def _treatments(
+        self, loc: str, table: dict[str, Any], scenario: Scenario, road: RoadSpec | None,
+        noise: tuple[float, ...], data: DataSpec, road_class: Any = None,
+    ) -> tuple[str, ...]:
+        """The scenario's ``road_treatments`` (default ``("known",)``), checked against its
+        road, noise levels and data; the ``"smooth"`` entry of ``road_classes`` has only the
+        known road (there is no road to treat)."""
+        if "road_treatments" not in table:
+            return (KNOWN,)
+        value = table["road_treatments"]
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise self.error(loc, "must be a non-empty array of treatments "
+                             f"({', '.join(TREATMENTS)}), got {show(value)}")
+        for j, v in enumerate(value):
+            if v not in TREATMENTS:
+                raise self.error(f"{loc}[{j}]", f"unknown road treatment {v!r}"
+                                 f"{suggest(v, TREATMENTS)}; allowed: {', '.join(TREATMENTS)}")
+        if len(set(value)) != len(value):
+            raise self.error(loc, f"repeats a treatment: {show(value)}")
+        if road is None and road_class == SMOOTH:
+            return (KNOWN,)
+        if road is None:
+            raise self.error(loc, "given on a smooth road (a treatment says how an unknown road "
+                             "is handled; set road = { class = ... })")
+        if value == [KNOWN]:
+            return (KNOWN,)
+        if not data.is_plain:
+            raise self.error(loc, "a treatment other than \"known\" needs the plain data (no "
+                             "record, truth or model table): the road treatments do not yet run "
+                             "through a record's measurement chain")
+        nuisance = [v for v in value if v in ("profiled", "marginal")]
+        if nuisance:
+            what = f"{' and '.join(nuisance)} {'needs' if len(nuisance) == 1 else 'need'}"
+            zero = [lvl for lvl in noise if lvl <= 0.0]
+            if zero:
+                raise self.error(loc, f"{what} the record's noise σ > 0, but "
+                                 f"the noise levels include {zero[0]:g}; give them on a "
+                                 "scenario without a noise-free level")
+            try:
+                RoadBasis.from_settings(road.settings, scenario)
+            except ValueError as exc:
+                raise self.error(loc, f"{what} the road's class as a prior: "
+                                 f"{exc}") from exc
+        return tuple(value)
 
     def _road(
         self, loc: str, table: dict[str, Any], road: RoadSettings | None, road_class: Any
