@@ -73,14 +73,14 @@ has ``road = {...}`` (the same keys; a relative ``csv`` is relative to the spec)
 (:func:`~vehid.experiments.records.road_seed`), so the seeds sample roads of the class as
 well as noise; ``"fixed"`` uses the road's own ``seed`` for every run (a CSV profile is the
 same in every run either way; the run key holds its path, not its content). The data are
-made on the road; the identification model knows the same profile (the "known road" treatment,
-:func:`~vehid.experiments.records.model_road`). ``road_classes`` is a study axis: one scenario
-per entry (``"smooth"``, an ISO class "A"-"H" or G_d(n0) in m³), labelled ``<label>/<entry>``,
-each with the scenario's road settings (its ``road = {...}``, which may then leave out
-``class``, or its config's ``[road]``) and that class. Road class and damping are columns of
-the report's summary; bridge damping is an axis the same way, as ``[[scenarios]]`` tables with
-``overrides = { damping = {...} }`` and their own labels. Specs that use none of this keep
-their run keys.
+made on the road; by default the identification model knows the same profile (the "known
+road" treatment, :func:`~vehid.experiments.records.model_road`; ``road_treatments`` below).
+``road_classes`` is a study axis: one scenario per entry (``"smooth"``, an ISO class "A"-"H" or
+G_d(n0) in m³), labelled ``<label>/<entry>``, each with the scenario's road settings (its
+``road = {...}``, which may then leave out ``class``, or its config's ``[road]``) and that
+class. Road class and damping are columns of the report's summary; bridge damping is an axis
+the same way, as ``[[scenarios]]`` tables with ``overrides = { damping = {...} }`` and their
+own labels. Specs that use none of this keep their run keys.
 
 ``road_treatments`` (default ``["known"]``) is a condition like a noise level: how the
 identification model treats the road (:data:`vehid.problem.road_objective.TREATMENTS`,
@@ -95,7 +95,9 @@ the spec's ``cost_form`` (their residual is not per station; the run's row says 
 noise level > 0 and a generated road (a class, the spectral method). Treatments other than
 ``"known"`` need the plain data (no ``record``, ``truth`` or ``model`` table: the road
 treatments do not yet run through a record's measurement chain) and are refused on a smooth
-road. A strategy that refuses a road (the Kalman filters) gives failed runs.
+road (the ``"smooth"`` entry of ``road_classes`` runs the known road only). A strategy that
+refuses a road (the Kalman filters) gives failed runs. The report's ``treatment`` column and
+CRLB follow (:func:`vehid.experiments.report.fisher_crlb`).
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
 table and key, and the problem: an unknown key, strategy, case or option, a bad value; the
