@@ -90,10 +90,9 @@ def test_rows_carry_the_treatment_and_share_the_record(study) -> None:
     # common random numbers: seed i of every treatment has the same noise (and road) seed
     seeds = df.pivot(index="seed_index", columns="treatment", values="noise_seed")
     assert (seeds.nunique(axis=1) == 1).all()
-    for treatment, g in df.groupby("treatment"):
-        data = json.loads(g["scenario_json"].iloc[0]) if isinstance(
-            g["scenario_json"].iloc[0], str) else g["scenario_json"].iloc[0]
-        assert data.get("treatment", "known") == treatment
+    for treatment, scen in zip(df["treatment"], df["scenario_json"], strict=True):
+        data = json.loads(scen) if isinstance(scen, str) else scen
+        assert data.get("treatment", "known") == treatment  # stored only when not known
 
 
 def test_ignoring_the_road_is_far_worse_than_knowing_it(study) -> None:
@@ -129,12 +128,12 @@ def test_known_runs_keep_the_keys_of_the_spec_without_treatments(tmp_path: Path)
     plain = load_spec(_write(tmp_path, _spec(treatments=""), "b.toml"))
     only_known = load_spec(_write(tmp_path, _spec(treatments='road_treatments = ["known"]'),
                                   "c.toml"))
-    keys = {t: [r["run_key"] for r in plan_runs(with_axis)
-                if "treatment" not in json.loads(r["scenario_json"])] for t in ("known",)}
-    assert keys["known"] == [r["run_key"] for r in plan_runs(plain)]
-    assert len(plan_runs(with_axis)) == 3 * len(plan_runs(plain))
+    runs = plan_runs(with_axis)
+    known = [r["run_key"] for r in runs if "treatment" not in json.loads(r["scenario_json"])]
+    assert known == [r["run_key"] for r in plan_runs(plain)]
+    assert len(runs) == 3 * len(known) == 6
     assert plain.spec_hash == only_known.spec_hash != with_axis.spec_hash
-    others = {r["run_key"] for r in plan_runs(with_axis)} - set(keys["known"])
+    others = {r["run_key"] for r in runs} - set(known)
     assert len(others) == 4  # ignored and marginal, two seeds each, all distinct
 
 
