@@ -430,18 +430,32 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "scenario"
 
 
+def _with_treatment_labels(df: Any) -> Any:
+    """``df`` with a strategy's runs under another road treatment than "known" labelled
+    ``"<strategy> (<treatment>)"``, so a figure draws each treatment as its own line."""
+    if "treatment" not in df.columns or (df["treatment"] == "known").all():
+        return df
+    out = df.copy()
+    other = out["treatment"] != "known"
+    out.loc[other, "strategy"] = out.loc[other, "strategy"] + " (" + out.loc[other,
+                                                                          "treatment"] + ")"
+    return out
+
+
 def write_figures(
     df: Any, out_dir: str | os.PathLike[str], targets: Sequence[float] = TARGETS
 ) -> list[Path]:
     """Every figure of every scenario of ``df`` into ``out_dir``; the paths written.
 
     The contact forces are drawn for the largest noise level of the scenario's first station
-    layout, for each strategy's run with the median max error there.
+    layout, for each strategy's run with the median max error there. Runs under a road
+    treatment other than "known" are drawn as strategies of their own (``"ls (marginal)"``).
     """
     out = Path(out_dir)
     written: list[Path] = []
     for scen, g in df.groupby("scenario", sort=False):
         name = _safe(str(scen))
+        g = _with_treatment_labels(g)
         written.append(plot_accuracy_vs_cost(g, out / f"accuracy_vs_cost_{name}.png"))
         written.append(plot_ecdf(g, out / f"ecdf_{name}.png", targets))
         if any(t for t in _ok(g)["trace"]):

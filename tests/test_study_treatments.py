@@ -177,3 +177,16 @@ def test_the_smooth_entry_of_road_classes_has_only_the_known_road(tmp_path: Path
     assert [(s.label, s.treatments) for s in spec.scenarios] == [
         ("qc/smooth", ("known",)), ("qc/B", ("known", "ignored", "marginal"))]
     assert spec.n_runs == 2 * (1 + 3)
+
+
+def test_figures_draw_each_treatment_as_its_own_line() -> None:
+    import pandas as pd
+
+    from vehid.experiments.figures import _with_treatment_labels
+
+    df = pd.DataFrame({"strategy": ["ls", "ls", "de"],
+                       "treatment": ["known", "marginal", "ignored"]})
+    assert list(_with_treatment_labels(df)["strategy"]) == ["ls", "ls (marginal)",
+                                                            "de (ignored)"]
+    plain = pd.DataFrame({"strategy": ["ls"], "treatment": ["known"]})
+    assert _with_treatment_labels(plain) is plain
