@@ -830,7 +830,8 @@ def run_memory(spec: StudySpec) -> list[tuple[str, int]]:
     """Estimated peak memory of one run of each scenario
     (:func:`vehid.model.limits.run_memory_bytes` of its vehicle models, with its largest
     station layout, the steps over a road's approach and a batch of :data:`PLAN_BATCH`
-    candidates), bytes."""
+    candidates, each with its J basis roads under the profiled and marginal treatments),
+    bytes."""
     from vehid.model.limits import run_memory_bytes
 
     out = []
@@ -838,11 +839,19 @@ def run_memory(spec: StudySpec) -> list[tuple[str, int]]:
         n_stations = max(len(layout) for layout in sc.station_layouts)
         need = 0
         scenario = sc.scenario if sc.road is None else on_road(sc.scenario, sc.road.truth_road(0))
+        # profiled / marginal candidates each ride J basis roads in one batch
+        roads = 1
+        if sc.road is not None and set(sc.treatments) & {"profiled", "marginal"}:
+            from vehid.model.road_basis import RoadBasis
+
+            basis = RoadBasis.from_settings(sc.road.truth_road(0), sc.scenario)
+            roads = 1 + basis.n_coefficients
         for model in sc.data.models(scenario):  # the data model and the identifying one
             s = model.simulation if isinstance(model, RecordModel) else model
             factor = 3 if isinstance(model, RecordModel) and model.extrapolate else 1
             need = max(need, factor * run_memory_bytes(
-                s.n_steps + s.n_approach_steps, s.n_modes, s.models, n_stations, PLAN_BATCH))
+                s.n_steps + s.n_approach_steps, s.n_modes, s.models, n_stations,
+                PLAN_BATCH * roads))
         out.append((sc.label, need))
     return out
 
