@@ -68,7 +68,9 @@ __all__ = [
     "class_gd_n0",
     "iso8608_profile",
     "iso8608_psd",
+    "moving_average_transfer",
     "read_profile_csv",
+    "spectral_frequencies",
     "write_profile_csv",
 ]
 
@@ -345,9 +347,9 @@ class RoadProfile:
 
         A centred average over m = 2h + 1 grid points, m the odd number nearest to
         ``contact_length / dx`` (effective length ``m · dx``); at the ends the first and last
-        values are repeated. Its transfer function is ``sin(π n m dx) / (m sin(π n dx))``,
-        ``≈ sinc(n · m dx)`` (``sinc(u) = sin(πu)/(πu)``) for wavelengths much longer than
-        ``dx``.
+        values are repeated. Its transfer function (:func:`moving_average_transfer`) is
+        ``sin(π n m dx) / (m sin(π n dx))``, ``≈ sinc(n · m dx)`` (``sinc(u) = sin(πu)/(πu)``)
+        for wavelengths much longer than ``dx``.
 
         Parameters
         ----------
@@ -465,6 +467,51 @@ def _grid(length: float, approach: float, exit: float, dx: float) -> NDArray[np.
     return -approach + dx * np.arange(n, dtype=np.float64)
 
 
+def spectral_frequencies(
+    band: tuple[float, float], span: float, n_waves: int | None = None
+) -> tuple[NDArray[np.float64], float]:
+    """The cosines of the spectral method: midpoints of ``n_waves`` equal parts of ``band``.
+
+    Parameters
+    ----------
+    band : (float, float)
+        (n_min, n_max), cycle/m (already checked).
+    span : float
+        Length the profile spans, m (its grid's points times dx).
+    n_waves : int, optional
+        Number of cosines (default: enough for Δn <= 1 / span, so the sum does not repeat
+        within the span).
+
+    Returns
+    -------
+    n_i : ndarray, shape (n_waves,)
+        Frequencies, cycle/m.
+    dn : float
+        Their spacing Δn, cycle/m.
+    """
+    lo, hi = band
+    if n_waves is None:
+        k = max(math.ceil((hi - lo) * span), 1)
+    else:
+        k = check_int("n_waves", n_waves, minimum=1)
+    if k > MAX_POINTS:
+        raise ValueError(f"n_waves must be at most {MAX_POINTS}, got {k}")
+    dn = (hi - lo) / k
+    return np.asarray(lo + (np.arange(k) + 0.5) * dn, dtype=np.float64), dn
+
+
+def moving_average_transfer(n: ArrayLike, window: int, dx: float) -> NDArray[np.float64]:
+    """Transfer function of the centred moving average of :meth:`RoadProfile.smoothed`.
+
+    ``sin(π n m dx) / (m sin(π n dx))`` for a window of m grid points of step dx, at spatial
+    frequencies n (cycle/m, below the grid's Nyquist frequency); 1 for m = 1.
+    """
+    f = np.asarray(n, dtype=np.float64)
+    if window == 1:
+        return np.ones_like(f)
+    return np.sin(np.pi * f * window * dx) / (window * np.sin(np.pi * f * dx))
+
+
 def iso8608_profile(
     road_class: str | float,
     length: float,
@@ -557,16 +604,9 @@ def iso8608_profile(
         spec[inside] = 0.5 * size * amp[inside] * np.exp(1j * phase)
         r = np.fft.irfft(spec, n=size)
         return RoadProfile(x, np.asarray(r, dtype=np.float64))
-    if n_waves is None:
-        k = max(math.ceil((hi - lo) * span), 1)
-    else:
-        k = check_int("n_waves", n_waves, minimum=1)
-    if k > MAX_POINTS:
-        raise ValueError(f"n_waves must be at most {MAX_POINTS}, got {k}")
-    dn = (hi - lo) / k
-    n_i = lo + (np.arange(k) + 0.5) * dn
+    n_i, dn = spectral_frequencies((lo, hi), span, n_waves)
     amp = np.sqrt(2.0 * gd0 * (n_i / N0) ** (-w) * dn)
-    phase = rng.uniform(0.0, 2.0 * np.pi, size=k)
+    phase = rng.uniform(0.0, 2.0 * np.pi, size=n_i.size)
     r = _cosine_sum(amp, n_i, phase, x[0], dx, x.size)
     return RoadProfile(x, r)
 

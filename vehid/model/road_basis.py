@@ -34,8 +34,15 @@ from numpy.typing import NDArray
 
 from .._validation import as_finite_array, show
 from .kernel import _march_generic, damping_arg, vehicle_coefficients
-from .road import N0, RoadProfile, _grid, class_gd_n0
-from .road_settings import _MARGIN, RoadSettings
+from .road import (
+    N0,
+    RoadProfile,
+    _grid,
+    class_gd_n0,
+    moving_average_transfer,
+    spectral_frequencies,
+)
+from .road_settings import RoadSettings
 from .scenario import Scenario
 from .solver import NonFiniteResponse, _initial_states, road_kinematics
 
@@ -90,6 +97,9 @@ class RoadBasis:
         for name, arr in (("frequencies", n), ("variances", s), ("transfer", h)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+        # the flat road of :meth:`scenario`, one object, so a prepared scenario is recognised
+        object.__setattr__(self, "_flat",
+                           RoadProfile(np.array([self.start, self.end]), np.zeros(2)))
 
     @classmethod
     def from_settings(cls, settings: RoadSettings, scenario: Scenario) -> RoadBasis:
@@ -106,24 +116,16 @@ class RoadBasis:
             raise ValueError(
                 f"settings.method must be 'spectral' for a road basis, got {settings.method!r}"
             )
-        lo_x, hi_x = settings.reach(scenario)
-        length = scenario.bridge.length
-        x = _grid(length, max(-lo_x, 0.0) + _MARGIN, max(hi_x - length, 0.0) + _MARGIN,
-                  settings.dx)
-        span = x[-1] - x[0] + settings.dx
-        lo, hi = settings.band
-        k = max(math.ceil((hi - lo) * span), 1)
-        dn = (hi - lo) / k
-        n_i = lo + (np.arange(k) + 0.5) * dn
+        approach, exit = settings.extent(scenario)
+        x = _grid(scenario.bridge.length, approach, exit, settings.dx)
+        n_i, dn = spectral_frequencies(settings.band, x[-1] - x[0] + settings.dx)
         g = class_gd_n0(settings.road_class) * (n_i / N0) ** (-settings.waviness)
         s = np.concatenate([g * dn, g * dn])
         if settings.contact_length > 0.0:
             m = RoadProfile(x, np.zeros(x.size)).contact_window(settings.contact_length)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                h = np.sin(np.pi * n_i * m * settings.dx) / (m * np.sin(np.pi * n_i
-                                                                     * settings.dx))
+            h = moving_average_transfer(n_i, m, settings.dx)
         else:
-            h = np.ones(k)
+            h = np.ones(n_i.size)
         return cls(n_i, s, h, float(x[0]), float(x[-1]), settings.approach,
                    class_gd_n0(settings.road_class))
 
@@ -135,8 +137,11 @@ class RoadBasis:
 
     def scenario(self, scenario: Scenario) -> Scenario:
         """``scenario`` on a flat road over the window with this basis' approach: its march
-        grid is the basis roads' (its own response is the smooth road's)."""
-        flat = RoadProfile(np.array([self.start, self.end]), np.zeros(2))
+        grid is the basis roads' (its own response is the smooth road's). A scenario this
+        method made is returned as it is (its geometry is built once)."""
+        flat: RoadProfile = self._flat  # type: ignore[attr-defined]
+        if scenario.road is flat and scenario.approach == self.approach:
+            return scenario
         return scenario.replace(road=flat, approach=self.approach)
 
     # ------------------------------------------------------------------ roads

@@ -134,18 +134,23 @@ class RoadSettings:
         x = probe.axle_positions(probe.march_time)
         return float(x.min()), float(x.max())
 
+    def extent(self, scenario: Scenario) -> tuple[float, float]:
+        """(approach, exit) of a generated profile for ``scenario``, m: the reach of its march
+        before the bridge and beyond it, each with a margin of :data:`_MARGIN`."""
+        lo, hi = self.reach(scenario)
+        length = scenario.bridge.length
+        return max(-lo, 0.0) + _MARGIN, max(hi - length, 0.0) + _MARGIN
+
     def profile(self, scenario: Scenario) -> RoadProfile:
         """The profile (smoothed as the tyre sees it) covering the march of ``scenario``."""
-        lo, hi = self.reach(scenario)
         if self.csv is not None:
             prof = read_profile_csv(self.csv)
         else:
-            length = scenario.bridge.length
             assert self.road_class is not None
+            approach, exit = self.extent(scenario)
             prof = iso8608_profile(
-                self.road_class, length, approach=max(-lo, 0.0) + _MARGIN,
-                exit=max(hi - length, 0.0) + _MARGIN, dx=self.dx, band=self.band,
-                waviness=self.waviness, method=self.method,
+                self.road_class, scenario.bridge.length, approach=approach, exit=exit,
+                dx=self.dx, band=self.band, waviness=self.waviness, method=self.method,
                 rng=np.random.default_rng(self.seed),
             )
         if self.contact_length > 0.0:
