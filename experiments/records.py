@@ -62,6 +62,7 @@ BRIDGE_FACTORS = ("E", "density", "area", "inertia")
 #: the same for every noise seed and strategy of a condition).
 _CACHE_SIZE = 8
 _cache: OrderedDict[str, Array] = OrderedDict()
+_contact_cache: OrderedDict[str, bool] = OrderedDict()
 #: How a study's road profile varies over its runs: ``"per_seed"``, a new profile (phases) for
 #: every noise seed; ``"fixed"``, the RoadSettings' own seed for every run.
 ROAD_PROFILES = ("per_seed", "fixed")
@@ -451,25 +452,37 @@ def clean_record(model: Scenario | RecordModel, scenario: Scenario, key: str) ->
     ndarray, shape (Q, K)
         Station accelerations, m/s² (a copy; the cache keeps its own).
     """
-    if key in _cache:
-        _cache.move_to_end(key)
-        return _cache[key].copy()
-    if isinstance(model, RecordModel):
-        out = model.predict_batch(scenario.theta()[None, :])[0]
-    else:
+    def make() -> Array:
+        if isinstance(model, RecordModel):
+            return model.predict_batch(scenario.theta()[None, :])[0]
         from vehid.model.solver import simulate
 
-        out = simulate(model).acceleration
-    _cache[key] = out
-    while len(_cache) > _CACHE_SIZE:
-        _cache.popitem(last=False)
-    return out.copy()
+        return simulate(model).acceleration
+
+    return _cached(_cache, key, make).copy()
 
 
-def truth_contact_lost(model: Scenario | RecordModel, scenario: Scenario) -> bool:
+def truth_contact_lost(model: Scenario | RecordModel, scenario: Scenario, key: str) -> bool:
     """Whether a wheel loses contact in the crossing the data model makes of ``scenario``'s
-    vehicles (:meth:`vehid.Response.contact_losses`)."""
-    from vehid.model.solver import simulate
+    vehicles (:meth:`vehid.Response.contact_losses`), cached by ``key`` as
+    :func:`clean_record` (the runs of one record share it)."""
 
-    sim = model.simulation if isinstance(model, RecordModel) else model
-    return simulate(sim, scenario.theta()).contact_lost
+    def make() -> bool:
+        from vehid.model.solver import simulate
+
+        sim = model.simulation if isinstance(model, RecordModel) else model
+        return simulate(sim, scenario.theta()).contact_lost
+
+    return _cached(_contact_cache, key, make)
+
+
+def _cached(cache: OrderedDict[str, Any], key: str, make: Any) -> Any:
+    """``cache[key]``, made by ``make()`` when missing; the :data:`_CACHE_SIZE` most recent
+    keys are kept."""
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    cache[key] = value = make()
+    while len(cache) > _CACHE_SIZE:
+        cache.popitem(last=False)
+    return value

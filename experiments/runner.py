@@ -457,7 +457,7 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
         if treatment not in NUISANCE_TREATMENTS else math.nan  # not a plain least squares
     )
     # the model assumes contact: say when the data's crossing or the estimate's loses it
-    extras["truth_contact_loss"] = truth_contact_lost(truth_model, scenario)
+    extras["truth_contact_loss"] = truth_contact_lost(truth_model, scenario, key)
     extras["contact_loss"] = res.contact_lost
     out: dict[str, Any] = {
         "estimate_json": json.dumps([float(v) for v in res.x]),

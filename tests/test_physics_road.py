@@ -11,15 +11,13 @@ bridge with the vehicle quasi-static on the road in both.
 
 from __future__ import annotations
 
-import itertools
 import warnings
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
-from scipy.integrate import solve_ivp
-from test_physics_vehicle_models import QC, SPEED, STATIONS
+from test_physics_vehicle_models import QC, SPEED, STATIONS, _integrate
 
 import vehid
 from vehid.model.reference import reference_simulate
@@ -101,23 +99,12 @@ def _quarter_car_truth(sc: vehid.Scenario, road: Road, t: NDArray[np.float64]
         rates = np.concatenate([dq, [dy2, dy1], ddq, [-susp / m2, (susp + tyre) / m1]])
         return rates, ddq, f
 
-    def rhs(tt: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
-        return parts(np.array([tt]), y[:, None])[0][:, 0]
-
     t0 = -APPROACH / SPEED
     r0, r10, _ = road(np.array([SPEED * t0]))
     state = np.zeros(2 * n + 4)
     state[n : n + 2] = r0[0]  # quasi-static: body and axle at the road's height
     state[2 * n + 2 : 2 * n + 4] = SPEED * r10[0]
-    hist = np.empty((state.size, t.size))
-    cuts = np.concatenate([[t0], np.array(sc.bridge.supports) / SPEED, [t[-1]]])
-    for a, b in itertools.pairwise(cuts):
-        sol = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-10, atol=1e-13,
-                        dense_output=True)
-        assert sol.success, sol.message
-        inside = (t >= a) & (t <= b)
-        hist[:, inside] = sol.sol(t[inside])
-        state = sol.y[:, -1]
+    hist = _integrate(parts, state.size, t, np.array(sc.bridge.supports) / SPEED, state, t0)
     _, ddq, f = parts(t, hist)
     return sc.basis.phi(np.asarray(sc.stations), 0) @ ddq, f
 

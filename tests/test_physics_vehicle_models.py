@@ -62,15 +62,20 @@ def _integrate(
     n_state: int,
     t: NDArray[np.float64],
     breaks: NDArray[np.float64],
+    state0: NDArray[np.float64] | None = None,
+    t0: float | None = None,
 ) -> NDArray[np.float64]:
-    """DOP853 (rtol 1e-10) piecewise between ``breaks``; history (n_state, K) on ``t``."""
+    """DOP853 (rtol 1e-10) piecewise between ``breaks`` from ``state0`` at ``t0`` (default:
+    rest at ``t[0]``); history (n_state, K) on ``t``."""
 
     def rhs(tt: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
         return rates(np.array([tt]), y[:, None])[0][:, 0]
 
-    state = np.zeros(n_state)
+    state = np.zeros(n_state) if state0 is None else np.asarray(state0, dtype=np.float64)
+    start = float(t[0]) if t0 is None else float(t0)
     history = np.empty((n_state, t.size))
-    cuts = np.unique(np.concatenate([[t[0]], breaks[(breaks > t[0]) & (breaks < t[-1])], [t[-1]]]))
+    cuts = np.unique(np.concatenate([[start], breaks[(breaks > start) & (breaks < t[-1])],
+                                     [t[-1]]]))
     for a, b in itertools.pairwise(cuts):
         sol = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-10, atol=1e-13,
                         dense_output=True)

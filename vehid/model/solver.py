@@ -799,6 +799,12 @@ def _generic_args(scenario: Scenario, theta: NDArray[np.float64]) -> tuple[Any, 
     return (c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, *ka[:3], *ka[4:])
 
 
+def _fast_path(scenario: Scenario) -> bool:
+    """Whether ``scenario`` runs on the two_dof fast kernel: every vehicle two_dof, smooth
+    road (the generic kernel takes everything else)."""
+    return scenario.all_two_dof and scenario.road is None
+
+
 def _run_batch(
     scenario: Scenario, theta: NDArray[np.float64], path: str = "auto"
 ) -> NDArray[np.float64]:
@@ -809,7 +815,7 @@ def _run_batch(
     """
     g = scenario.geometry
     out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size - g.k_out))
-    if path == "auto" and scenario.all_two_dof and scenario.road is None:
+    if path == "auto" and _fast_path(scenario):
         bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
     else:
         bad = _march_generic(*_generic_args(scenario, theta), out, False, _EMPTY3, _EMPTY3,
@@ -944,7 +950,7 @@ def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -
         theta = np.concatenate([v.as_array() for v in vs])
     else:
         theta = np.asarray(vehicles, dtype=np.float64).ravel()
-    fast = _path == "auto" and scenario.all_two_dof and scenario.road is None
+    fast = _path == "auto" and _fast_path(scenario)
     theta = _check_theta(theta[None, :], scenario.n_vehicles if fast else scenario.models)[0]
     g = scenario.geometry
     ko = g.k_out

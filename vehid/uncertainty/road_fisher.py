@@ -35,6 +35,22 @@ __all__ = ["road_crlb", "road_fisher_information"]
 Array = NDArray[np.float64]
 
 
+def _point(
+    scenario: Scenario, theta: Any, layout: ConvoyLayout | None
+) -> tuple[Array, NDArray[np.bool_]]:
+    """The full parameter vector of the bound (known values from ``layout``) and the free
+    mask."""
+    th = np.asarray(scenario.theta() if theta is None else theta, dtype=np.float64).ravel()
+    if th.size != scenario.n_params or not np.all(np.isfinite(th)):
+        raise ValueError(f"theta must hold {scenario.n_params} finite values, got {th.size}")
+    free = np.ones(th.size, dtype=bool) if layout is None else np.asarray(layout.free)
+    if layout is not None:  # the known values are the layout's
+        th = np.where(free, th, layout.fixed)
+    if np.any(th[free] <= 0.0):
+        raise ValueError("theta's free parameters must be > 0 (the bound is in log-parameters)")
+    return th, free
+
+
 def _derivatives(
     scenario: Scenario, basis: RoadBasis, theta: Array, free: NDArray[np.bool_], step: float
 ) -> tuple[Array, Array, Array, Array]:
@@ -98,14 +114,7 @@ def road_fisher_information(
     h = check_number("step", step, positive=True)
     if h > 0.1:
         raise ValueError(f"step must be <= 0.1, got {h:g}")
-    th = np.asarray(scenario.theta() if theta is None else theta, dtype=np.float64).ravel()
-    if th.size != scenario.n_params or not np.all(np.isfinite(th)):
-        raise ValueError(f"theta must hold {scenario.n_params} finite values, got {th.size}")
-    free = np.ones(th.size, dtype=bool) if layout is None else np.asarray(layout.free)
-    if layout is not None:  # the known values are the layout's
-        th = np.where(free, th, layout.fixed)
-    if np.any(th[free] <= 0.0):
-        raise ValueError("theta's free parameters must be > 0 (the bound is in log-parameters)")
+    th, free = _point(scenario, theta, layout)
     _, g, mu, gi = _derivatives(scenario, basis, th, free, h)
     svar = basis.variances
     cov = s2 * np.eye(g.shape[0]) + (g * svar) @ g.T
@@ -141,8 +150,7 @@ def road_crlb(
     the convoy's). Returns a :class:`~vehid.CRLBResult` (``sigma`` the record's noise).
     """
     fisher = road_fisher_information(scenario, basis, sigma, theta, layout=layout, **kwargs)
-    th = np.asarray(scenario.theta() if theta is None else theta, dtype=np.float64).ravel()
-    free = np.ones(th.size, dtype=bool) if layout is None else np.asarray(layout.free)
+    th, free = _point(scenario, theta, layout)
     if names is None:
         all_names = ConvoyLayout.all_names_of(scenario.models)
         names = [n for n, f in zip(all_names, free, strict=True) if f]
