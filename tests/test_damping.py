@@ -21,13 +21,13 @@ RAYLEIGH = BridgeDamping.rayleigh(3.0, 6.5, 0.02, 0.04)
 _SAME = object()
 
 
-def _free_decay_error(damping, n_steps, path="auto", truth=_SAME):
+def _free_decay_error(damping, n_steps, truth=_SAME):
     """Max error of the modal histories after the vehicle has left, relative to each mode's
     peak, against the exact damped solution (with the ratios of ``truth``, default
     ``damping``) from the state when it left; shape (n,)."""
     sc = vehid.paper_case(1).scenario
     sc = sc.replace(damping=damping, t_end=sc.duration + 1.5, n_steps=n_steps)
-    r = vehid.simulate(sc, _path=path)
+    r = vehid.simulate(sc)
     g = sc.geometry
     k0 = int(np.flatnonzero(~g.on.any(axis=1) & (g.t > 0))[0])  # first step with no axle on
     back = g.psi.T @ sc.basis.mass  # η = Ψᵀ m q
@@ -56,11 +56,6 @@ def test_free_decay_matches_the_exact_damped_modal_solution(damping):
     # >= 0.45 of the peak per mode), and the undamped bridge matches it (measured <= 4.2e-4)
     assert np.all(_free_decay_error(damping, 40000, truth=None) > 0.1)
     assert np.all(_free_decay_error(None, 40000) < 1e-3)
-
-
-def test_free_decay_through_the_generic_kernel():
-    # measured 3.0e-5, 4.1e-5, 2.9e-5 (as the fast path)
-    assert np.all(_free_decay_error(MODAL, 40000, path="generic") < 1.5e-4)
 
 
 def test_rayleigh_ratios_at_the_two_frequencies_and_between():
@@ -108,10 +103,11 @@ def test_zero_damping_is_the_undamped_model_bit_for_bit():
         reference_simulate(zero, sc.theta())["acceleration"],
         reference_simulate(sc, sc.theta())["acceleration"],
     )
-    # today's results: Case 1's peak and one sample, measured before damping existed
+    # today's results: Case 1's peak and one sample, measured before damping existed (by the
+    # two_dof kernel that the lane kernels replaced: the same equations, rounding 4e-14 apart)
     a = vehid.simulate(vehid.paper_case(1).scenario).acceleration
-    assert float(np.abs(a).max()) == pytest.approx(0.05941005497371847, rel=1e-15, abs=0)
-    assert float(a[0, 100]) == pytest.approx(-0.028068616217265727, rel=1e-15, abs=0)
+    assert float(np.abs(a).max()) == pytest.approx(0.05941005497371847, rel=1e-13, abs=0)
+    assert float(a[0, 100]) == pytest.approx(-0.028068616217265727, rel=1e-13, abs=0)
 
 
 @pytest.mark.parametrize(

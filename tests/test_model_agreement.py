@@ -114,11 +114,12 @@ def test_state_space_validates_inputs():
     assert np.all(np.isnan(nonfinite[ss.dynamic]))
 
 
-# ---------------------------------------------------------------------- generic vs fast path
+# ---------------------------------------------------------------------- lane vs pivoting kernel
 @pytest.mark.parametrize("case", [1, 5])
-def test_generic_kernel_matches_two_dof_fast_path(case):
-    # the generic step of vehid.model.kernel, reduced to two_dof, is the fast path's step: this pins
-    # the derivation of the generalised equations to the paper's model
+@pytest.mark.parametrize("path", ["auto", "looped"])
+def test_lane_kernels_match_the_pivoting_kernel(case, path):
+    # the lane kernels (straight-line and looped) solve the pivoting kernel's equations,
+    # reorganised: the same discrete solution up to rounding (measured <= 7e-14)
     from vehid.model.solver import _run_batch
 
     sc = vehid.paper_case(case).scenario
@@ -126,14 +127,8 @@ def test_generic_kernel_matches_two_dof_fast_path(case):
         sc = sc.replace(stations=(18.0, 60.0, 100.0), acceleration=0.4)
     rng = np.random.default_rng(7)
     thetas = np.ascontiguousarray(sc.theta() * rng.uniform(0.5, 1.5, size=(8, sc.n_params)))
-    fast = _run_batch(sc, thetas)
     generic = _run_batch(sc, thetas, path="generic")
-    assert _rel(generic, fast) < 1e-13
-    r_fast = vehid.simulate(sc)
-    r_gen = vehid.simulate(sc, _path="generic")
-    for name in ("contact_force", "dof_displacement", "dof_acceleration", "modal_displacement",
-                 "unsprung_acceleration"):
-        assert _rel(getattr(r_gen, name), getattr(r_fast, name)) < 1e-13, name
+    assert _rel(_run_batch(sc, thetas, path=path), generic) < 1e-13
 
 
 def test_state_space_reproduces_the_generic_kernel_for_a_mixed_convoy():
@@ -187,7 +182,7 @@ def test_damped_kernel_matches_reference(case, kind):
 
 
 @pytest.mark.parametrize(("case", "kind"), [(1, "rayleigh"), (5, "modal")])
-def test_damped_generic_kernel_matches_fast_path(case, kind):
+def test_damped_lane_kernel_matches_the_pivoting_kernel(case, kind):
     # measured <= 3.8e-14
     from vehid.model.solver import _run_batch
 
@@ -195,9 +190,6 @@ def test_damped_generic_kernel_matches_fast_path(case, kind):
     rng = np.random.default_rng(7)
     thetas = np.ascontiguousarray(sc.theta() * rng.uniform(0.5, 1.5, size=(8, sc.n_params)))
     assert _rel(_run_batch(sc, thetas, path="generic"), _run_batch(sc, thetas)) < 1e-13
-    r_fast, r_gen = vehid.simulate(sc), vehid.simulate(sc, _path="generic")
-    for name in ("contact_force", "dof_displacement", "modal_displacement"):
-        assert _rel(getattr(r_gen, name), getattr(r_fast, name)) < 1e-13, name
 
 
 @pytest.mark.parametrize(("case", "kind"), [(1, "modal"), (5, "rayleigh")])

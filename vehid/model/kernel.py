@@ -1,8 +1,10 @@
 r"""The generic Newmark step for any convoy of vehicle models (derivation and batched kernel).
 
-The two_dof-only fast path (:func:`vehid.model.solver._kernel_impl`) stays untouched and is used
-when every vehicle is the paper's model; this module marches any mix of :mod:`vehid.model.vehicle`
-models. :func:`test_generic_kernel_matches_two_dof_fast_path` pins this derivation to the fast path.
+This module derives the step for any mix of :mod:`vehid.model.vehicle` models and marches it one
+candidate at a time, with partial pivoting in the capacitance solve: the recording march of
+:func:`vehid.simulate`, the Kalman filters' step and the fallback of the batched lane kernels
+(:mod:`vehid.model.lanes`, which solve the same equations with the candidates in the SIMD lanes;
+``tests/test_model_agreement.py`` pins the two to each other and both to the reference).
 
 Derivation
 ----------
@@ -73,7 +75,7 @@ equations are
 (the damping term :math:`C_\eta\dot\eta = C_\eta(\tilde v_\eta + \gamma h\ddot\eta)` splits
 between the diagonal, ``Geometry.dg``, and the right-hand side; the bridge damping touches the
 beam rows only) a diagonal plus one rank-one term per axle on the bridge, solved by the
-Woodbury identity over the on-bridge axles exactly as the fast path does per vehicle. Then
+Woodbury identity over the on-bridge axles. Then
 :math:`\ddot z = D^{-1}b - (D^{-1}C_{ic})\omega - \beta h^2(D^{-1}K_{ic})\psi`. An axle off the
 bridge has :math:`\tilde w = \dot{\tilde w} = \tilde h = \omega = \psi = 0`, no beam term and a
 recorded force of 0 (the rigid road carries it). D, E, :math:`\hat C`, :math:`\hat K` do not
@@ -84,7 +86,8 @@ sizes of the grid (h = 0 at k = 0, where D = M_ii and S = E = 0, and h = dt) by
 Reduction to two_dof (d = A = 1, :math:`M_{cc} = M_1`, :math:`C_{cc} = -C_{ic} = c`,
 :math:`K_{cc} = -K_{ic} = k`): :math:`D = M_2 + \gamma hc + \beta h^2k = D_s`,
 :math:`1 + S/D = M_2/D`, hence :math:`\alpha = (M_1+M_2)g + M_1\tilde h + (M_2/D)b_s` and
-:math:`p = M_1g + (M_2/D)(c\,\mathrm w + \beta h^2k\phi)`: the fast path's equations.
+:math:`p = M_1g + (M_2/D)(c\,\mathrm w + \beta h^2k\phi)`: the equations written in
+:mod:`vehid.model.solver`.
 A moving force (d = 0, zero matrices) gives :math:`\alpha = F`, p = 0; a moving mass
 :math:`\alpha = Mg + M\tilde h`, p = Mg.
 

@@ -63,7 +63,7 @@ Newmark-β with constant step h: for every unknown :math:`u_{k+1} = \tilde u + \
 (1-\gamma)h\ddot u_k`; the equations of motion are enforced at :math:`t_{k+1}` with the matrices
 of :math:`t_{k+1}`. The initial accelerations solve the same equations at :math:`t_0` (h = 0).
 
-The fast kernel solves exactly these discrete equations, reorganised (Newmark commutes with a
+The kernels solve exactly these discrete equations, reorganised (Newmark commutes with a
 constant change of coordinates and with row operations at one instant, so the discrete solution
 is the same up to rounding):
 
@@ -93,12 +93,13 @@ is the same up to rounding):
    (on-bridge N)² system.
 
 All theta-independent vectors (:math:`\phi_s, g_s, \dots` per step) are computed once per
-scenario (:func:`build_geometry`); per candidate and step the kernel does O(nN + N³) work.
-This is the **two_dof fast path**, taken when every vehicle is the paper's model. Any other
-convoy (quarter cars, half cars, moving masses and forces, mixes) runs the generic step of
-:mod:`vehid.model.kernel`, derived there for any :class:`vehid.model.vehicle.VehicleModel` over the
-same per-axle geometry (for two_dof one axle per vehicle, so the arrays below are the same), which
-reduces to the steps above for two_dof (tested to 1e-13).
+scenario (:func:`build_geometry`). The steps above are the paper's model's case of the generic
+step of :mod:`vehid.model.kernel`, derived there for any :class:`vehid.model.vehicle.VehicleModel`
+over the same per-axle geometry (for two_dof one axle per vehicle). Batches run on the lane
+kernels of :mod:`vehid.model.lanes` (candidates in the SIMD lanes, every model, road and
+damping); :func:`simulate` records one crossing with the generic step, which also marches any
+candidate whose capacitance needs pivoting. Per candidate and step the work is
+O(nA + nA² + A³) with A axles on the bridge (the A² term assembles the capacitance matrix).
 Station accelerations are eq. (26), :math:`\sum_j \ddot q_j\Phi_j(x)`.
 
 Sanity bound
@@ -124,12 +125,12 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import as_finite_array
 from .kernel import _march_generic, damping_arg, vehicle_coefficients
+from .lanes import march_lanes
 from .scenario import Scenario
 from .vehicle import TWO_DOF, Vehicle, VehicleModel
 
@@ -312,193 +313,6 @@ def road_kinematics(
     vv = v[:, None]
     aa = a[:, None]
     return np.ascontiguousarray(np.stack([r, vv * r1, vv * vv * r2 + aa * r1], axis=-1))
-
-
-# ---------------------------------------------------------------------------------- kernel
-def _kernel_impl(
-    theta, h, beta, gamma, grav, omega2, cdamp, dg, vec, on, station_phi, bound, out, record,
-    rec_q, rec_v,
-):
-    """Newmark march of every candidate (rows of theta); see the module docstring.
-
-    ``cdamp`` holds 2ζ_jω_j of a damped bridge, shape (n,), or nothing (shape (0,)) for the
-    undamped one, whose arithmetic is then exactly the undamped march's.
-
-    ``vec[k, s, i, :]`` packs the per-step vectors (i = 0..6: φ, g, e1, e2, w, vφ', φ/dg) so
-    that the call unboxes few arrays. ``out[b, q, k]`` receives station accelerations. With
-    ``record`` true (one candidate) ``rec_q[k] = (η, η̇, η̈)`` and ``rec_v[k] = (y2, ẏ2, ÿ2, f)``.
-    Returns -1, or the first candidate whose |acceleration| exceeds ``bound`` × its weight
-    Σ (M1 + M2) g or is NaN (its march stops there; the output is then incomplete).
-    """
-    B = theta.shape[0]
-    K1 = h.shape[0]
-    n = omega2.shape[0]
-    N = on.shape[1]
-    Q = station_phi.shape[0]
-    u = np.zeros(n)
-    v = np.zeros(n)
-    acc = np.zeros(n)
-    ut = np.zeros(n)
-    vt = np.zeros(n)
-    rhs = np.zeros(n)
-    y = np.zeros(N)
-    yd = np.zeros(N)
-    ydd = np.zeros(N)
-    alpha = np.zeros(N)
-    bvec = np.zeros(N)
-    dden = np.zeros(N)
-    zz = np.zeros(N)
-    pvec = np.zeros((N, n))
-    dvec = np.zeros((N, n))
-    cap = np.zeros((N, N))
-    onidx = np.zeros(N, dtype=np.int64)
-    m1 = np.empty(N)
-    m2 = np.empty(N)
-    cc = np.empty(N)
-    kk = np.empty(N)
-    for b in range(B):
-        weight = 0.0
-        for s in range(N):
-            m1[s] = theta[b, 4 * s]
-            m2[s] = theta[b, 4 * s + 1]
-            cc[s] = theta[b, 4 * s + 2]
-            kk[s] = theta[b, 4 * s + 3]
-            weight += (m1[s] + m2[s]) * grav
-            y[s] = 0.0
-            yd[s] = 0.0
-            ydd[s] = 0.0
-        limit = bound * weight
-        for j in range(n):
-            u[j] = 0.0
-            v[j] = 0.0
-            acc[j] = 0.0
-        for k in range(K1):
-            hk = h[k]
-            hb = beta * hk * hk
-            hg = gamma * hk
-            c1 = (0.5 - beta) * hk * hk
-            c2 = (1.0 - gamma) * hk
-            for j in range(n):
-                ut[j] = u[j] + hk * v[j] + c1 * acc[j]
-                vt[j] = v[j] + c2 * acc[j]
-                rhs[j] = -omega2[j] * ut[j]
-            if cdamp.shape[0] > 0:
-                for j in range(n):
-                    rhs[j] -= cdamp[j] * vt[j]
-            m_on = 0
-            for s in range(N):
-                yts = y[s] + hk * yd[s] + c1 * ydd[s]
-                ydts = yd[s] + c2 * ydd[s]
-                ds = m2[s] + cc[s] * hg + kk[s] * hb
-                dden[s] = ds
-                if on[k, s]:
-                    y1p = 0.0
-                    y1dp = 0.0
-                    hh = 0.0
-                    for j in range(n):
-                        y1p += vec[k, s, 0, j] * ut[j]
-                        y1dp += vec[k, s, 0, j] * vt[j] + vec[k, s, 5, j] * ut[j]
-                        hh += vec[k, s, 2, j] * vt[j] + vec[k, s, 3, j] * ut[j]
-                    bs = cc[s] * (y1dp - ydts) + kk[s] * (y1p - yts)
-                    r = m2[s] / ds
-                    al = (m1[s] + m2[s]) * grav + m1[s] * hh + r * bs
-                    alpha[s] = al
-                    for j in range(n):
-                        dj = cc[s] * vec[k, s, 4, j] + kk[s] * hb * vec[k, s, 0, j]
-                        dvec[s, j] = dj
-                        pvec[s, j] = m1[s] * vec[k, s, 1, j] + r * dj
-                        rhs[j] -= vec[k, s, 0, j] * al
-                    onidx[m_on] = s
-                    m_on += 1
-                else:
-                    bs = -cc[s] * ydts - kk[s] * yts
-                    alpha[s] = 0.0
-                bvec[s] = bs
-                y[s] = yts  # predictor; corrected below
-                yd[s] = ydts
-            # Woodbury: (diag(dg) + sum_s phi_s p_s^T)^{-1} rhs
-            for j in range(n):
-                acc[j] = rhs[j] / dg[k, j]
-            if m_on == 1:
-                s0 = onidx[0]
-                num = 0.0
-                den = 1.0
-                for j in range(n):
-                    num += pvec[s0, j] * acc[j]
-                    den += pvec[s0, j] * vec[k, s0, 6, j]
-                z0 = num / den
-                for j in range(n):
-                    acc[j] -= vec[k, s0, 6, j] * z0
-            elif m_on > 1:
-                for r_ in range(m_on):
-                    sr = onidx[r_]
-                    z = 0.0
-                    for j in range(n):
-                        z += pvec[sr, j] * acc[j]
-                    zz[r_] = z
-                    for c_ in range(m_on):
-                        sc = onidx[c_]
-                        val = 1.0 if r_ == c_ else 0.0
-                        for j in range(n):
-                            val += pvec[sr, j] * vec[k, sc, 6, j]
-                        cap[r_, c_] = val
-                # Gaussian elimination without pivoting: cap = I + small, well conditioned
-                for i in range(m_on):
-                    piv = cap[i, i]
-                    for r_ in range(i + 1, m_on):
-                        f = cap[r_, i] / piv
-                        for c_ in range(i, m_on):
-                            cap[r_, c_] -= f * cap[i, c_]
-                        zz[r_] -= f * zz[i]
-                for i in range(m_on - 1, -1, -1):
-                    sacc = zz[i]
-                    for c_ in range(i + 1, m_on):
-                        sacc -= cap[i, c_] * zz[c_]
-                    zz[i] = sacc / cap[i, i]
-                for r_ in range(m_on):
-                    sr = onidx[r_]
-                    for j in range(n):
-                        acc[j] -= vec[k, sr, 6, j] * zz[r_]
-            for j in range(n):
-                u[j] = ut[j] + hb * acc[j]
-                v[j] = vt[j] + hg * acc[j]
-            for s in range(N):
-                a2 = bvec[s]
-                if on[k, s]:
-                    for j in range(n):
-                        a2 += dvec[s, j] * acc[j]
-                a2 /= dden[s]
-                ydd[s] = a2
-                y[s] += hb * a2
-                yd[s] += hg * a2
-            for q in range(Q):
-                sq = 0.0
-                for j in range(n):
-                    sq += station_phi[q, j] * acc[j]
-                out[b, q, k] = sq
-                mag = abs(sq)
-                if not mag <= limit or mag == np.inf:
-                    return b
-            if record:
-                for j in range(n):
-                    rec_q[k, 0, j] = u[j]
-                    rec_q[k, 1, j] = v[j]
-                    rec_q[k, 2, j] = acc[j]
-                for s in range(N):
-                    rec_v[k, 0, s] = y[s]
-                    rec_v[k, 1, s] = yd[s]
-                    rec_v[k, 2, s] = ydd[s]
-                    f = 0.0
-                    if on[k, s]:
-                        f = alpha[s]
-                        for j in range(n):
-                            f += pvec[s, j] * acc[j]
-                    rec_v[k, 3, s] = f
-    return -1
-
-
-_kernel: Any = numba.njit(cache=True)(_kernel_impl)
-_EMPTY3 = np.zeros((0, 0, 0))
 
 
 # ---------------------------------------------------------------------------------- public
@@ -799,34 +613,64 @@ def _generic_args(scenario: Scenario, theta: NDArray[np.float64]) -> tuple[Any, 
     return (c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, *ka[:3], *ka[4:])
 
 
-def _fast_path(scenario: Scenario) -> bool:
-    """Whether ``scenario`` runs on the two_dof fast kernel: every vehicle two_dof, smooth
-    road (the generic kernel takes everything else)."""
-    return scenario.all_two_dof and scenario.road is None
-
-
 def _run_batch(
-    scenario: Scenario, theta: NDArray[np.float64], path: str = "auto"
+    scenario: Scenario,
+    theta: NDArray[np.float64],
+    path: str = "auto",
+    measured: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """:func:`simulate_batch` without input checks (theta already validated, C-contiguous).
 
-    ``path`` (private, for tests and benchmarks): ``"auto"`` takes the two_dof fast path when
-    every vehicle is two_dof, ``"generic"`` forces the generic kernel of :mod:`vehid.model.kernel`.
+    The lane kernel (:mod:`vehid.model.lanes`) marches the batch; a candidate whose
+    capacitance needs pivoting is marched again by the pivoting kernel of
+    :mod:`vehid.model.kernel`, and one the lane kernel refuses is marched again there to name
+    its offending value. With ``measured`` (Q, K) the result is the per-station sum of squared
+    residuals, shape (B, Q), and no prediction is stored.
+
+    ``path`` (private, for tests and benchmarks): ``"auto"`` as above, ``"looped"`` the lane
+    kernel with loops (no straight-line kernel), ``"generic"`` the per-candidate kernel only.
     """
     g = scenario.geometry
-    out = np.empty((theta.shape[0], g.station_phi.shape[0], g.t.size - g.k_out))
-    if path == "auto" and _fast_path(scenario):
-        bad = _kernel(theta, *g.kernel_args, out, False, _EMPTY3, _EMPTY3)
-    else:
-        bad = _march_generic(*_generic_args(scenario, theta), out, False, _EMPTY3, _EMPTY3,
-                             _EMPTY2, 0, g.t.size, _initial_states(scenario, theta), _EMPTY2,
-                             g.road, g.k_out)
-    if bad >= 0:
-        _refuse(scenario, theta, out, bad)
+    if path == "generic":
+        return _finish(_generic_batch(scenario, theta, None), measured)
+    out, flags = march_lanes(scenario.models, theta, g, scenario.dt,
+                             _initial_states(scenario, theta),
+                             RESPONSE_BOUND_FACTOR * g.accel_scale, measured,
+                             looped=path == "looped")
+    if flags.any():
+        redo = np.flatnonzero(flags)
+        out[redo] = _finish(_generic_batch(scenario, theta, redo), measured)
     return out
 
 
+def _generic_batch(
+    scenario: Scenario, theta: NDArray[np.float64], rows: NDArray[np.int64] | None
+) -> NDArray[np.float64]:
+    """Station accelerations of ``theta[rows]`` (all rows if None) by the pivoting kernel;
+    refuses a response the sanity bound rejects (:class:`NonFiniteResponse`)."""
+    th = theta if rows is None else np.ascontiguousarray(theta[rows])
+    g = scenario.geometry
+    out = np.empty((th.shape[0], g.station_phi.shape[0], g.t.size - g.k_out))
+    bad = _march_generic(*_generic_args(scenario, th), out, False, _EMPTY3, _EMPTY3,
+                         _EMPTY2, 0, g.t.size, _initial_states(scenario, th), _EMPTY2,
+                         g.road, g.k_out)
+    if bad >= 0:
+        _refuse(scenario, th, out, bad)
+    return out
+
+
+def _finish(
+    out: NDArray[np.float64], measured: NDArray[np.float64] | None
+) -> NDArray[np.float64]:
+    """``out`` (B, Q, K), or its per-station squared misfit to ``measured`` (B, Q)."""
+    if measured is None:
+        return out
+    res = out - measured[None]
+    return np.einsum("bqk,bqk->bq", res, res)
+
+
 _EMPTY2 = np.zeros((0, 0))
+_EMPTY3 = np.zeros((0, 0, 0))
 
 
 def _vehicle_matrices(
@@ -907,7 +751,7 @@ def _dof_names(scenario: Scenario) -> tuple[str, ...]:
     return tuple(f"{d}_{s + 1}" for s, m in enumerate(scenario.models) for d in m.dofs)
 
 
-def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -> Response:
+def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
     """Simulate one crossing and return every response history.
 
     Parameters
@@ -950,24 +794,20 @@ def simulate(scenario: Scenario, vehicles: Any = None, *, _path: str = "auto") -
         theta = np.concatenate([v.as_array() for v in vs])
     else:
         theta = np.asarray(vehicles, dtype=np.float64).ravel()
-    fast = _path == "auto" and _fast_path(scenario)
-    theta = _check_theta(theta[None, :], scenario.n_vehicles if fast else scenario.models)[0]
+    theta = _check_theta(
+        theta[None, :], scenario.n_vehicles if scenario.all_two_dof else scenario.models
+    )[0]
     g = scenario.geometry
     ko = g.k_out
     K1, n, N = g.t.size - ko, g.omega2.size, g.on.shape[1]
     rec_q = np.empty((K1, 3, n))
     acc_st = np.empty((1, g.station_phi.shape[0], K1))
-    if fast:
-        rec_v = np.empty((K1, 4, N))
-        bad = _kernel(theta[None, :], *g.kernel_args, acc_st, True, rec_q, rec_v)
-        rec_z, rec_f = rec_v[:, :3], rec_v[:, 3]
-    else:
-        D = sum(m.n_dofs for m in scenario.models)
-        rec_z = np.empty((K1, 3, D))
-        rec_f = np.empty((K1, N))
-        bad = _march_generic(*_generic_args(scenario, theta[None, :]), acc_st, True, rec_q,
-                             rec_z, rec_f, 0, g.t.size, _initial_states(scenario, theta[None, :]),
-                             _EMPTY2, g.road, ko)
+    D = sum(m.n_dofs for m in scenario.models)
+    rec_z = np.empty((K1, 3, D))
+    rec_f = np.empty((K1, N))
+    bad = _march_generic(*_generic_args(scenario, theta[None, :]), acc_st, True, rec_q,
+                         rec_z, rec_f, 0, g.t.size, _initial_states(scenario, theta[None, :]),
+                         _EMPTY2, g.road, ko)
     if bad >= 0 or not (
         np.isfinite(rec_q).all() and np.isfinite(rec_z).all() and np.isfinite(rec_f).all()
     ):

@@ -1,0 +1,367 @@
+"""Source of the straight-line lane kernels: one per convoy structure, written once, cached.
+
+:mod:`vehid.model.lanes` marches any convoy with loops over modes, axles and DOFs around its
+loops over the candidates. For small structures (:func:`supported`) this module writes the
+same step with every such loop unrolled, so the loop over the candidates of a block is the
+only loop of a time step and the compiler vectorises it whole: one candidate per SIMD lane,
+the θ-independent geometry of the step loaded once into scalars. Axles off the bridge need no
+branch: their geometry vectors are exactly zero, so they add exact zeros (their capacitance
+row is the identity's).
+
+The source is keyed by the structure (:func:`structure_key`), written atomically to a cache
+directory (``$VEHID_CACHE_DIR``, else ``$XDG_CACHE_HOME/vehid`` or ``~/.cache/vehid``, else the
+temporary directory) and imported from there, so numba's on-disk cache applies to it like to
+any module: a structure is compiled once per machine, not once per process.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+__all__ = ["MAX_AXLES", "MAX_MODES", "kernel_for", "source", "structure_key", "supported"]
+
+#: Largest structures given a straight-line kernel (beyond them the looped kernel runs).
+MAX_MODES = 16
+MAX_AXLES = 6
+MAX_DOFS = 12
+MAX_STATIONS = 16
+#: Candidates per block of the straight-line kernels.
+BLOCK = 32
+_VERSION = 6
+
+
+def structure_key(
+    vehicles: tuple[tuple[int, int], ...], n: int, Q: int, damped: bool, roads: int,
+    fused: bool,
+) -> tuple[Any, ...]:
+    """The structure a kernel is specialised to: ((d, A) per vehicle), modes, stations,
+    whether the bridge is damped, the roads (0: smooth, 1: one road, 2: one per candidate
+    modulo R) and whether the misfit is fused."""
+    return (tuple(vehicles), int(n), int(Q), bool(damped), min(int(roads), 2), bool(fused))
+
+
+def supported(key: tuple[Any, ...]) -> bool:
+    """Whether ``key`` is small enough for a straight-line kernel."""
+    vehicles, n, Q = key[0], key[1], key[2]
+    NA = sum(a for _, a in vehicles)
+    ND = sum(d for d, _ in vehicles)
+    return n <= MAX_MODES and 0 < NA <= MAX_AXLES and ND <= MAX_DOFS and Q <= MAX_STATIONS
+
+
+def _block(d: int, A: int) -> int:
+    return 3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A
+
+
+def source(key: tuple[Any, ...]) -> str:
+    """Python source (numba) of the kernel ``march`` for structure ``key``."""
+    vehicles, n, Q, damped, road, fused = key
+    NA = sum(a for _, a in vehicles)
+    ND = sum(d for d, _ in vehicles)
+    NS = 3 * n + 3 * ND  # state rows: u, v, a (modes), z, zd, zdd
+    NC = sum(2 * _block(d, A) for d, A in vehicles)
+    # rows of the block's work array st[row * BLOCK + lane]: the states, then per lane the
+    # sanity flag, smallest pivot, load limit, the Q misfit sums and the NC coefficients
+    R_BAD, R_PIV, R_LIM, R_SACC = NS, NS + 1, NS + 2, NS + 3
+    R_COEF = R_SACC + Q
+    R_ROAD = R_COEF + NC  # road == 2: (r, ṙ, r̈) under every axle for each lane
+    ROWS = R_ROAD + (3 * NA if road == 2 else 0)
+
+    def S(row: int) -> str:
+        return f"st[{row * BLOCK} + ln]"
+    offs = []
+    at = a_at = z_at = 0
+    for d, A in vehicles:
+        offs.append((at, a_at, z_at))
+        at += 2 * _block(d, A)
+        a_at += A
+        z_at += d
+    J = range(n)
+    lines: list[str] = []
+    w = lines.append
+
+    def step(output: bool, ind: str) -> None:
+        """Emit one time step's lane loop (``output``: stations written/accumulated)."""
+        p = ind
+        w(f"{p}hk = h[k]")
+        w(f"{p}hb = beta * hk * hk")
+        w(f"{p}hg = gamma * hk")
+        w(f"{p}c1 = (0.5 - beta) * hk * hk")
+        w(f"{p}c2 = (1.0 - gamma) * hk")
+        w(f"{p}co = 0 if hk == 0.0 else 1")
+        for half in sorted({_block(d, A) for d, A in vehicles}):
+            w(f"{p}co_{half} = co * {half}")
+        for j in J:
+            w(f"{p}idg{j} = 1.0 / dg[k, {j}]")
+        for a in range(NA):
+            for i in range(7):
+                for j in J:
+                    w(f"{p}g{a}_{i}_{j} = vec[k, {a}, {i}, {j}]")
+        if road == 1:
+            for a in range(NA):
+                for i in range(3):
+                    w(f"{p}r{a}_{i} = road[0, k, {a}, {i}]")
+        elif road == 2:  # the lanes' roads gathered into the work array
+            w(f"{p}for ln in range(L):")
+            w(f"{p}    r_ = rho[ln]")
+            for a in range(NA):
+                for i in range(3):
+                    w(f"{p}    {S(R_ROAD + 3 * a + i)} = road[r_, k, {a}, {i}]")
+        if output and fused:
+            for qq in range(Q):
+                w(f"{p}mq{qq} = measured[{qq}, ko]")
+        w(f"{p}for ln in range(nl):")
+        q = p + "    "
+        # predictors
+        for j in J:
+            w(f"{q}a_ = {S(2 * n + j)}")
+            w(f"{q}ut{j} = {S(j)} + hk * {S(n + j)} + c1 * a_")
+            w(f"{q}vt{j} = {S(n + j)} + c2 * a_")
+            rhs = f"-w2_{j} * ut{j}"
+            if damped:
+                rhs += f" - cd{j} * vt{j}"
+            w(f"{q}rhs{j} = {rhs}")
+        for i in range(ND):
+            w(f"{q}zt{i} = {S(3 * n + i)} + hk * {S(3 * n + ND + i)} "
+              f"+ c1 * {S(3 * n + 2 * ND + i)}")
+            w(f"{q}zdt{i} = {S(3 * n + ND + i)} + c2 * {S(3 * n + 2 * ND + i)}")
+        for a in range(NA):
+            w0 = " + ".join(f"g{a}_0_{j} * ut{j}" for j in J)
+            w1 = " + ".join(f"g{a}_0_{j} * vt{j} + g{a}_5_{j} * ut{j}" for j in J)
+            w2 = " + ".join(f"g{a}_2_{j} * vt{j} + g{a}_3_{j} * ut{j}" for j in J)
+            if road == 1:
+                w0 += f" + r{a}_0"
+                w1 += f" + r{a}_1"
+                w2 += f" + r{a}_2"
+            elif road == 2:
+                w0 += f" + {S(R_ROAD + 3 * a)}"
+                w1 += f" + {S(R_ROAD + 3 * a + 1)}"
+                w2 += f" + {S(R_ROAD + 3 * a + 2)}"
+            w(f"{q}wt{a} = {w0}")
+            w(f"{q}wdt{a} = {w1}")
+            w(f"{q}ht{a} = {w2}")
+        for s, (d, A) in enumerate(vehicles):
+            c0, a0, z0 = offs[s]
+            half = _block(d, A)
+            o_cii = d * d
+            o_kii = o_cii + d * d
+            o_cic = o_kii + d * d
+            o_kic = o_cic + d * A
+            o_xc = o_kic + d * A
+            o_xk = o_xc + d * A
+            o_mcc = o_xk + d * A
+            o_chat = o_mcc + A * A
+            o_ka = o_chat + A * A
+            o_khat = o_ka + A * A
+            o_cz = o_khat + A * A
+            o_kz = o_cz + A * d
+            o_load = o_kz + A * d
+
+            def c(off: int, base: int = R_COEF + c0, half: int = half) -> str:
+                return f"st[(co_{half} + {base + off}) * {BLOCK} + ln]"
+
+            for i in range(d):
+                terms = [f"{c(o_cii + i * d + jd)} * zdt{z0 + jd} + "
+                         f"{c(o_kii + i * d + jd)} * zt{z0 + jd}" for jd in range(d)]
+                terms += [f"{c(o_cic + i * A + ia)} * wdt{a0 + ia} + "
+                          f"{c(o_kic + i * A + ia)} * wt{a0 + ia}" for ia in range(A)]
+                w(f"{q}bz{z0 + i} = -({' + '.join(terms)})")
+            for ia in range(A):
+                a = a0 + ia
+                terms = [c(o_load + ia)]
+                terms += [f"{c(o_mcc + ia * A + ib)} * ht{a0 + ib} + "
+                          f"{c(o_chat + ia * A + ib)} * wdt{a0 + ib} + "
+                          f"{c(o_ka + ia * A + ib)} * wt{a0 + ib}" for ib in range(A)]
+                terms += [f"{c(o_cz + ia * d + jd)} * zdt{z0 + jd} + "
+                          f"{c(o_kz + ia * d + jd)} * zt{z0 + jd}" for jd in range(d)]
+                w(f"{q}al{a} = {' + '.join(terms)}")
+                for ib in range(A):
+                    w(f"{q}m{a}_{ib} = {c(o_mcc + ia * A + ib)}")
+                    w(f"{q}h{a}_{ib} = {c(o_chat + ia * A + ib)}")
+                    w(f"{q}k{a}_{ib} = {c(o_khat + ia * A + ib)}")
+                for j in J:
+                    terms = [f"m{a}_{ib} * g{a0 + ib}_1_{j} + h{a}_{ib} * g{a0 + ib}_4_{j} + "
+                             f"k{a}_{ib} * g{a0 + ib}_0_{j}" for ib in range(A)]
+                    w(f"{q}p{a}_{j} = {' + '.join(terms)}")
+                for j in J:
+                    w(f"{q}rhs{j} -= g{a}_0_{j} * al{a}")
+            for i in range(d):
+                for jd in range(d):
+                    w(f"{q}di{z0 + i}_{jd} = {c(i * d + jd)}")
+                for ia in range(A):
+                    w(f"{q}xc{z0 + i}_{ia} = {c(o_xc + i * A + ia)}")
+                    w(f"{q}xk{z0 + i}_{ia} = {c(o_xk + i * A + ia)}")
+        # Woodbury over every axle (an axle off the bridge has an identity row)
+        for j in J:
+            w(f"{q}x{j} = rhs{j} * idg{j}")
+        for r in range(NA):
+            w(f"{q}zz{r} = {' + '.join(f'p{r}_{j} * x{j}' for j in J)}")
+            for cc in range(NA):
+                one = "1.0 + " if r == cc else ""
+                w(f"{q}cap{r}_{cc} = {one}{' + '.join(f'p{r}_{j} * g{cc}_6_{j}' for j in J)}")
+        w(f"{q}mp = {S(R_PIV)}")
+        for i in range(NA):
+            w(f"{q}mp = min(mp, abs(cap{i}_{i}))")
+            w(f"{q}iv{i} = 1.0 / cap{i}_{i}")
+            for r in range(i + 1, NA):
+                w(f"{q}f_ = cap{r}_{i} * iv{i}")
+                for cc in range(i + 1, NA):
+                    w(f"{q}cap{r}_{cc} -= f_ * cap{i}_{cc}")
+                w(f"{q}zz{r} -= f_ * zz{i}")
+        w(f"{q}{S(R_PIV)} = mp")
+        for i in range(NA - 1, -1, -1):
+            rest = "".join(f" - cap{i}_{cc} * zz{cc}" for cc in range(i + 1, NA))
+            w(f"{q}zz{i} = (zz{i}{rest}) * iv{i}")
+        for j in J:
+            corr = " - ".join(f"g{r}_6_{j} * zz{r}" for r in range(NA))
+            w(f"{q}ac{j} = x{j} - {corr}")
+            w(f"{q}{S(j)} = ut{j} + hb * ac{j}")
+            w(f"{q}{S(n + j)} = vt{j} + hg * ac{j}")
+            w(f"{q}{S(2 * n + j)} = ac{j}")
+        if ND:
+            for a in range(NA):
+                w(f"{q}om{a} = {' + '.join(f'g{a}_4_{j} * ac{j}' for j in J)}")
+                w(f"{q}ps{a} = {' + '.join(f'g{a}_0_{j} * ac{j}' for j in J)}")
+        for s, (d, A) in enumerate(vehicles):
+            _, a0, z0 = offs[s]
+            for i in range(d):
+                plus = " + ".join(f"di{z0 + i}_{jd} * bz{z0 + jd}" for jd in range(d))
+                minus = "".join(f" - xc{z0 + i}_{ia} * om{a0 + ia} - xk{z0 + i}_{ia} * ps{a0 + ia}"
+                                for ia in range(A))
+                w(f"{q}zdd_ = {plus}{minus}")
+                w(f"{q}{S(3 * n + z0 + i)} = zt{z0 + i} + hb * zdd_")
+                w(f"{q}{S(3 * n + ND + z0 + i)} = zdt{z0 + i} + hg * zdd_")
+                w(f"{q}{S(3 * n + 2 * ND + z0 + i)} = zdd_")
+        if output:
+            w(f"{q}lim = {S(R_LIM)}")
+            w(f"{q}bd = {S(R_BAD)}")
+            for qq in range(Q):
+                w(f"{q}y_ = {' + '.join(f'sp{qq}_{j} * ac{j}' for j in J)}")
+                w(f"{q}m_ = abs(y_)")
+                w(f"{q}bd += 0.0 if (m_ <= lim) & (m_ < np.inf) else 1.0")
+                if fused:
+                    w(f"{q}e_ = y_ - mq{qq}")
+                    w(f"{q}{S(R_SACC + qq)} += e_ * e_")
+                else:
+                    w(f"{q}ob[ko * {Q * BLOCK} + {qq * BLOCK} + ln] = y_")
+            w(f"{q}{S(R_BAD)} = bd")
+
+    w('"""Generated by vehid.model.lane_source; do not edit (rewritten when it changes)."""')
+    w("import numba")
+    w("import numpy as np")
+    w("")
+    w("")
+    w("@numba.njit(cache=True, fastmath={'contract'}, error_model='numpy')")
+    w("def march(cl, weight, h, beta, gamma, omega2, cdamp, dg, vec, station_phi, bound, road,")
+    w("          k_out, s_in, measured, out, ssq, flags):")
+    w(f"    L = {BLOCK}")
+    w("    B = flags.shape[0]")
+    w("    K1 = h.shape[0]")
+    for j in J:
+        w(f"    w2_{j} = omega2[{j}]")
+        if damped:
+            w(f"    cd{j} = cdamp[{j}]")
+    for qq in range(Q):
+        for j in J:
+            w(f"    sp{qq}_{j} = station_phi[{qq}, {j}]")
+    w(f"    st = np.zeros({ROWS * BLOCK})")
+    w(f"    ob = np.zeros({0 if fused else 1} * max(K1 - k_out, 0) * {Q * BLOCK})")
+    w("    rho = np.zeros(L, dtype=np.int64)")
+    w("    n_road = road.shape[0]")
+    w("    for b0 in range(0, B, L):")
+    w("        nl = min(L, B - b0)")
+    w("        for ln in range(L):")
+    w("            bb = min(b0 + ln, B - 1)")
+    w("            lim = bound * weight[bb]")
+    w(f"            {S(R_LIM)} = np.inf if bound == np.inf else lim")
+    w(f"            {S(R_BAD)} = 0.0")
+    w(f"            {S(R_PIV)} = np.inf")
+    w("            if n_road > 0:")
+    w("                rho[ln] = bb % n_road")
+    w(f"            for i in range({NS}):")
+    w(f"                st[i * {BLOCK} + ln] = s_in[bb, i] if s_in.shape[0] > 0 else 0.0")
+    w(f"            for i in range({Q}):")
+    w(f"                st[({R_SACC} + i) * {BLOCK} + ln] = 0.0")
+    w(f"            for i in range({NC}):")
+    w(f"                st[({R_COEF} + i) * {BLOCK} + ln] = cl[i, bb]")
+    w("        for k in range(min(k_out, K1)):")
+    step(False, "            ")
+    w("        for ko in range(max(K1 - k_out, 0)):")
+    w("            k = ko + k_out")
+    step(True, "            ")
+    if not fused:  # the block's outputs, lane-major, to (candidate, station, time)
+        w("        for kk in range(max(K1 - k_out, 0)):")
+        w(f"            for qq in range({Q}):")
+        w(f"                o_ = kk * {Q * BLOCK} + qq * {BLOCK}")
+        w("                for ln in range(nl):")
+        w("                    out[b0 + ln, qq, kk] = ob[o_ + ln]")
+    w("        for ln in range(nl):")
+    w("            b = b0 + ln")
+    w(f"            if {S(R_BAD)} != 0.0:")
+    w("                flags[b] = 1")
+    w(f"            elif {S(R_PIV)} < {_PIVOT_FLOOR!r}:")
+    w("                flags[b] = 2")
+    w("            else:")
+    w("                flags[b] = 0")
+    if fused:
+        w(f"            for qq in range({Q}):")
+        w(f"                ssq[b, qq] = st[({R_SACC} + qq) * {BLOCK} + ln]")
+
+    w("    return 0")
+    return "\n".join(lines) + "\n"
+
+
+_PIVOT_FLOOR = 1e-3
+
+
+def _cache_dir() -> Path:
+    env = os.environ.get("VEHID_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "vehid"
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError:
+        return False
+    return True
+
+
+@functools.lru_cache(maxsize=128)
+def kernel_for(key: tuple[Any, ...]) -> Any:
+    """The compiled ``march`` of structure ``key`` (written and imported on first use)."""
+    text = source(key)
+    digest = hashlib.sha256(f"{_VERSION}\n{text}".encode()).hexdigest()[:16]
+    base = _cache_dir() / "kernels"
+    if not _writable(base):
+        base = Path(tempfile.gettempdir()) / f"vehid-kernels-{os.getuid()}"
+        base.mkdir(parents=True, exist_ok=True)
+    path = base / f"lanes_{digest}.py"
+    if not path.exists() or path.read_text() != text:
+        tmp = base / f".lanes_{digest}.{os.getpid()}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, path)  # atomic: concurrent workers see one whole file
+    name = f"vehid_lanes_{digest}"
+    if name not in sys.modules:  # numba's cache re-imports the module by name when loading
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+    return sys.modules[name].march
