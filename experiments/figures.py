@@ -1,9 +1,11 @@
 """Figures of a results database (matplotlib, Agg backend, PNG).
 
 One set per scenario: accuracy vs cost, ECDF of the evaluations to reach the error targets,
-convergence (best cost vs evaluations), error vs noise level, and true vs identified contact
-forces. Every function takes the DataFrame of :func:`vehid.experiments.report.load_runs` (or a
-subset) and the path to write, and returns the path.
+convergence (best cost vs evaluations), the fixed-budget anytime curves beside the fixed-target
+ERT, error vs noise level, and true vs identified contact forces; one critical-difference
+diagram per condition (:func:`plot_cd_diagram`, from :mod:`vehid.experiments.stats`). Every
+function takes the DataFrame of :func:`vehid.experiments.report.load_runs` (or a subset) and
+the path to write, and returns the path.
 """
 
 from __future__ import annotations
@@ -26,11 +28,14 @@ from .spec import scenario_from_dict
 
 __all__ = [
     "plot_accuracy_vs_cost",
+    "plot_anytime",
+    "plot_cd_diagram",
     "plot_contact_forces",
     "plot_convergence",
     "plot_ecdf",
     "plot_error_vs_noise",
     "plot_run_contact_force",
+    "write_cd_diagrams",
     "write_figures",
 ]
 
@@ -415,6 +420,181 @@ def plot_run_contact_force(
     return plot_contact_forces(sel, path)
 
 
+def _plain_log_ticks(ax: Any) -> None:
+    """Log axes labelled 10, 100, 5 instead of 10^1, 5x10^0."""
+    from matplotlib.ticker import LogFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):  # minor ticks labelled only on a short axis
+        axis.set_major_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(1, 0.5)))
+        axis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(1, 0.5)))
+
+
+def _anytime_conditions(df: Any) -> list[tuple[Any, Any]]:
+    """Conditions of the anytime figure: with the road treatment, whose cost differs."""
+    cols = list(CONDITION[:4]) + (["treatment"] if "treatment" in df.columns else [])
+    return list(df.groupby(cols, sort=False, observed=True))
+
+
+def plot_anytime(
+    df: Any, path: str | os.PathLike[str], targets: Sequence[float] = TARGETS,
+    n_boot: int = 200,
+) -> Path:
+    """Fixed-budget anytime curves beside the fixed-target ERT, one row per condition.
+
+    Left: per strategy, the median over the records of the best cost after n evaluations ÷
+    the lowest final cost any strategy reached on that record
+    (:func:`vehid.experiments.stats.anytime_curves`; the traces hold the cost, not the
+    parameter error, so this is the honest fixed-budget view: 1 = the best end point). Right:
+    ERT (:func:`vehid.experiments.report.ert_table`, evaluations) against the error target,
+    with its bootstrap 95 % interval; a target no run reached is left out.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Runs as :func:`vehid.experiments.report.load_runs` returns them.
+    path : path
+        PNG to write.
+    targets : sequence of float
+        Error targets of the ERT, %.
+    n_boot : int
+        Bootstrap resamples of the ERT intervals.
+
+    Returns
+    -------
+    Path
+    """
+    from .report import ert_table
+    from .stats import anytime_curves
+
+    styles = _styles(_strategies(df))
+    conds, title = _limited(_anytime_conditions(df),
+                            "Fixed budget (left) and fixed target (right)")
+    plt = _plt()
+    fig, axes = plt.subplots(len(conds), 2, figsize=(9.0, 3.3 * len(conds)), squeeze=False)
+    flat = []
+    for (key, g), (ax_b, ax_t) in zip(conds, axes, strict=True):
+        ok = _ok(g)
+        traces = [t for t in ok["trace"] if t]
+        top = max((t[-1][0] for t in traces), default=1.0)
+        grid = np.geomspace(1.0, max(1.5 * top, 2.0), 200)  # past the last run's end
+        for strat, curve in anytime_curves(g, grid).items():
+            st = styles[strat]
+            ax_b.plot(grid, np.maximum(curve, 1.0), color=st["color"], ls=st["ls"], lw=2,
+                      label=strat)
+        ax_b.set_xscale("log")
+        ax_b.set_yscale("log")
+        ax_b.set_xlabel("forward evaluations")
+        ax_b.set_ylabel("median best cost ÷ record's best")
+        ax_b.set_title(_cond_title(key[:4]) + ("" if len(key) < 5 or key[4] == "known"
+                                                else f", {key[4]}"), fontsize=9)
+        ax_b.grid(True, which="both", alpha=0.2)
+        ert = ert_table(g, targets, n_boot=n_boot)
+        for strat, e in ert.groupby("strategy", sort=False):
+            e = e[np.isfinite(e["ert"])]
+            if e.empty:
+                continue
+            st = styles[strat]
+            y = e["ert"].to_numpy(dtype=float)
+            lo = np.where(np.isfinite(e["ert_lo"]), e["ert_lo"], y)
+            hi = np.where(np.isfinite(e["ert_hi"]), e["ert_hi"], np.nan)
+            ax_t.errorbar(e["target"].to_numpy(dtype=float), y,
+                          yerr=[y - lo, np.nan_to_num(hi - y, nan=0.0)], marker=st["marker"],
+                          ls=st["ls"], color=st["color"], capsize=3, label=strat)
+        ax_t.set_xscale("log")
+        ax_t.set_yscale("log")
+        ax_t.invert_xaxis()
+        ax_t.set_xlabel("target: max parameter error (%)")
+        ax_t.set_ylabel("ERT (forward evaluations)")
+        ax_t.grid(True, which="both", alpha=0.2)
+        for ax in (ax_b, ax_t):
+            _plain_log_ticks(ax)
+        flat += [ax_b, ax_t]
+    _figure_legend(fig, flat)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_cd_diagram(test: Any, path: str | os.PathLike[str], alpha: float = 0.05,
+                    dpi: int = 110) -> Path:
+    """Critical-difference diagram of one condition (scikit-posthocs).
+
+    The mean ranks of the strategies on an axis (1 = best); strategies joined by a bar do
+    not differ at ``alpha`` by the post-hoc test: Nemenyi for three or more strategies
+    (the Nemenyi critical difference is given in the title), the Wilcoxon signed-rank test
+    for two.
+
+    Parameters
+    ----------
+    test : vehid.experiments.stats.ConditionTest
+        A comparison that was not skipped.
+    path : path
+        PNG to write.
+    alpha : float
+        Significance level of the bars.
+    dpi : int
+        Resolution of the PNG.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ValueError
+        A skipped comparison (nothing to draw).
+    """
+    from vehid._optional import require
+
+    if getattr(test, "skipped", None) or not getattr(test, "mean_ranks", None):
+        raise ValueError(f"plot_cd_diagram needs a comparison that was not skipped, got "
+                         f"{getattr(test, 'skipped', test)!r}")
+    require("scikit_posthocs", "experiments")
+    import scikit_posthocs as sp
+    from scipy.stats import studentized_range
+
+    pd = _pd()
+    plt = _plt()
+    names = list(test.strategies)
+    ranks = pd.Series({s: test.mean_ranks[s] for s in names})
+    k, n = len(names), test.n_blocks
+    if test.nemenyi is not None:
+        sig = test.nemenyi.loc[names, names]
+        q = float(studentized_range.ppf(1.0 - alpha, k, np.inf)) / math.sqrt(2.0)
+        cd = q * math.sqrt(k * (k + 1) / (6 * n))
+        how = f"Friedman p = {test.p_value:.3g}; Nemenyi CD = {cd:.2f}"
+    else:
+        sig = pd.DataFrame(np.ones((k, k)), index=names, columns=names)
+        sig.iloc[0, 1] = sig.iloc[1, 0] = test.p_value
+        how = f"Wilcoxon p = {test.p_value:.3g}"
+    fig, ax = plt.subplots(figsize=(7.0, 0.9 + 0.32 * k))
+    # scikit-posthocs < 0.10 joins strategies at p >= 0.05 (no alpha argument): scale the
+    # p-values so that its 0.05 is our alpha, for every version alike
+    scaled = np.minimum(sig.to_numpy(dtype=float) * (0.05 / alpha), 1.0)
+    sp.critical_difference_diagram(ranks, pd.DataFrame(scaled, index=names, columns=names),
+                                   ax=ax)
+    ax.set_title(f"{test.label}: mean rank of {test.metric} over {n} records\n{how} "
+                 f"(bar: no difference at {alpha:g})", fontsize=9)
+    return _save(fig, path, dpi)
+
+
+def write_cd_diagrams(
+    tests: Sequence[Any], out_dir: str | os.PathLike[str], alpha: float = 0.05
+) -> dict[int, Path]:
+    """:func:`plot_cd_diagram` of every comparison that was not skipped, as
+    ``cd_<scenario>_<n>.png`` in ``out_dir`` (n counts the scenario's conditions from 1);
+    index in ``tests`` -> path."""
+    out = Path(out_dir)
+    written: dict[int, Path] = {}
+    count: dict[str, int] = {}
+    for i, t in enumerate(tests):
+        name = _safe(str(t.condition.get("scenario", "scenario")))
+        count[name] = count.get(name, 0) + 1
+        if t.skipped:
+            continue
+        written[i] = plot_cd_diagram(t, out / f"cd_{name}_{count[name]}.png", alpha=alpha)
+    return written
+
+
 def _median_runs(g: Any) -> Any:
     """Per strategy, the run with the median max error of a condition."""
     picks = []
@@ -460,6 +640,7 @@ def write_figures(
         written.append(plot_ecdf(g, out / f"ecdf_{name}.png", targets))
         if any(t for t in _ok(g)["trace"]):
             written.append(plot_convergence(g, out / f"convergence_{name}.png"))
+            written.append(plot_anytime(g, out / f"anytime_{name}.png", targets))
         if g["noise"].nunique() > 1:
             written.append(plot_error_vs_noise(g, out / f"error_vs_noise_{name}.png"))
         ok = _ok(g)

@@ -949,6 +949,9 @@ def write_report(
     spec_hash: str | None = None,
     n_boot: int = 1000,
     spec: str | None = "latest",
+    metric: str = "max_error",
+    baseline: str | None = None,
+    alpha: float = 0.05,
 ) -> list[Path]:
     """Write every table (CSV, Markdown, LaTeX) and figure (PNG) of a results database.
 
@@ -973,6 +976,14 @@ def write_report(
         Which runs (:func:`select_runs`): ``"latest"`` (default) the spec run last, ``"all"``
         every spec pooled, or a spec hash (unique prefix). The choice heads every Markdown and
         LaTeX table. The database is only read (SQLite ``mode=ro``).
+    metric : str
+        The per-run value the comparison statistics rank
+        (:data:`vehid.experiments.stats.METRICS`; default ``"max_error"``, %).
+    baseline : str, optional
+        Strategy label the Wilcoxon signed-rank tests compare every other strategy with
+        (Holm-corrected); default the first strategy of each condition.
+    alpha : float
+        Significance level of the statistics tables and of the CD diagrams' bars.
 
     Returns
     -------
@@ -980,9 +991,30 @@ def write_report(
         The files written: ``summary``, ``comparison_error`` and ``comparison_nfev`` (strategies
         × conditions: median max error %, median forward evaluations), ``accuracy``, ``ert``
         and ``paper_case<K>`` tables,
-        ``runs.csv`` (one row per run, flat) and the figures.
+        ``runs.csv`` (one row per run, flat) and the figures; the comparison statistics
+        (:mod:`vehid.experiments.stats`): ``statistics.md`` (every condition's Friedman test,
+        mean ranks and post-hoc p-values, or why it was skipped, or one line saying that
+        scikit-posthocs is not installed), the tables ``friedman``, ``mean_ranks``,
+        ``nemenyi`` and ``wilcoxon_baseline``, ``fixed_budget`` (best cost ÷ the record's
+        best at 100, 1 000 and 10 000 evaluations) and one CD diagram per condition
+        (``figures/cd_<scenario>_<n>.png``).
+
+    Raises
+    ------
+    ValueError
+        A bad ``metric``, ``baseline`` (not a strategy of the runs) or ``alpha``, besides the
+        errors of :func:`load_runs`.
     """
+    from . import stats
+
+    if metric not in stats.METRICS:
+        raise ValueError(f"metric must be one of {sorted(stats.METRICS)}, got {metric!r}")
+    stats._check_alpha(alpha)
     df = load_runs(db_path, spec_hash or spec)
+    strategies = list(dict.fromkeys(df["strategy"]))
+    if baseline is not None and baseline not in strategies:
+        raise ValueError(f"baseline must be a strategy label of the runs, one of {strategies}, "
+                         f"got {baseline!r}")
     out = Path(out_dir)
     written: list[Path] = []
     summary = summary_table(df, targets)
@@ -1001,6 +1033,40 @@ def write_report(
         from .figures import write_figures
 
         written += write_figures(df, out / "figures", targets=targets)
+    written += _write_statistics(df, out, metric, baseline, alpha, figures)
+    return written
+
+
+def _write_statistics(df: Any, out: Path, metric: str, baseline: str | None, alpha: float,
+                      figures: bool) -> list[Path]:
+    """The comparison statistics of :func:`write_report` (tables, CD diagrams, Markdown)."""
+    from . import stats
+
+    written: list[Path] = []
+    budget = stats.fixed_budget_table(df)
+    if not budget.empty:
+        written += write_table(_captioned(budget, df), out, "fixed_budget")
+    path = out / "statistics.md"
+    missing = stats.missing_library()
+    if missing is not None:
+        _atomic(path, missing + "\n")
+        return [*written, path]
+    tests = stats.compare_strategies(df, metric, baseline)
+    for stem, table in (("friedman", stats.friedman_table(tests)),
+                        ("mean_ranks", stats.ranks_table(tests)),
+                        ("nemenyi", stats.nemenyi_table(tests, alpha)),
+                        ("wilcoxon_baseline", stats.baseline_table(tests, alpha))):
+        if not table.empty:
+            written += write_table(_captioned(table, df), out, stem)
+    links: dict[int, str] = {}
+    if figures:
+        from .figures import write_cd_diagrams
+
+        cd = write_cd_diagrams(tests, out / "figures", alpha)
+        written += list(cd.values())
+        links = {i: p.relative_to(out).as_posix() for i, p in cd.items()}
+    _atomic(path, stats.statistics_markdown(tests, _caption(df), alpha, links))
+    written.append(path)
     return written
 
 

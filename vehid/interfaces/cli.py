@@ -585,6 +585,12 @@ def _report_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true", help="tables only")
     p.add_argument("--no-crlb", action="store_true",
                    help="skip the Cramer-Rao bound columns")
+    p.add_argument("--baseline", default=None, metavar="STRATEGY",
+                   help="strategy label the Holm-corrected Wilcoxon tests compare every other "
+                        "strategy with (default: the first of each condition)")
+    p.add_argument("--metric", default="max_error",
+                   choices=("max_error", "mean_error", "nfev", "fun"),
+                   help="per-run value the Friedman test ranks (default max_error, %%)")
 
 
 def _report_run(args: argparse.Namespace) -> int:
@@ -594,6 +600,7 @@ def _report_run(args: argparse.Namespace) -> int:
     files = write_report(
         args.db, args.out, figures=not args.no_figures,
         crlb=None if args.no_crlb else fisher_crlb, spec=args.spec,
+        metric=args.metric, baseline=args.baseline,
     )
     print(f"wrote {len(files)} files to {args.out}: {selection.caption}")
     return 0
