@@ -550,6 +550,7 @@ def plot_cd_diagram(test: Any, path: str | os.PathLike[str], alpha: float = 0.05
                          f"{getattr(test, 'skipped', test)!r}")
     require("scikit_posthocs", "experiments")
     import scikit_posthocs as sp
+    from matplotlib.colors import to_hex as matplotlib_hex
     from scipy.stats import studentized_range
 
     pd = _pd()
@@ -570,8 +571,9 @@ def plot_cd_diagram(test: Any, path: str | os.PathLike[str], alpha: float = 0.05
     # scikit-posthocs < 0.10 joins strategies at p >= 0.05 (no alpha argument): scale the
     # p-values so that its 0.05 is our alpha, for every version alike
     scaled = np.minimum(sig.to_numpy(dtype=float) * (0.05 / alpha), 1.0)
+    colours = {s: matplotlib_hex(c) for s, c in _colors(names).items()}  # as other figures
     sp.critical_difference_diagram(ranks, pd.DataFrame(scaled, index=names, columns=names),
-                                   ax=ax)
+                                   ax=ax, color_palette=colours)
     ax.set_title(f"{test.label}: mean rank of {test.metric} over {n} records\n{how} "
                  f"(bar: no difference at {alpha:g})", fontsize=9)
     return _save(fig, path, dpi)

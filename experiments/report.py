@@ -952,6 +952,7 @@ def write_report(
     metric: str = "max_error",
     baseline: str | None = None,
     alpha: float = 0.05,
+    tie_rtol: float = 1e-3,
 ) -> list[Path]:
     """Write every table (CSV, Markdown, LaTeX) and figure (PNG) of a results database.
 
@@ -984,6 +985,9 @@ def write_report(
         (Holm-corrected); default the first strategy of each condition.
     alpha : float
         Significance level of the statistics tables and of the CD diagrams' bars.
+    tie_rtol : float
+        Metric values of one record within this relative distance are tied in the ranks
+        (:func:`vehid.experiments.stats.tie_within`).
 
     Returns
     -------
@@ -1010,6 +1014,7 @@ def write_report(
     if metric not in stats.METRICS:
         raise ValueError(f"metric must be one of {sorted(stats.METRICS)}, got {metric!r}")
     stats._check_alpha(alpha)
+    stats.tie_within(np.zeros((1, 1)), tie_rtol)  # checks tie_rtol
     df = load_runs(db_path, spec_hash or spec)
     strategies = list(dict.fromkeys(df["strategy"]))
     if baseline is not None and baseline not in strategies:
@@ -1033,12 +1038,12 @@ def write_report(
         from .figures import write_figures
 
         written += write_figures(df, out / "figures", targets=targets)
-    written += _write_statistics(df, out, metric, baseline, alpha, figures)
+    written += _write_statistics(df, out, metric, baseline, alpha, figures, tie_rtol)
     return written
 
 
 def _write_statistics(df: Any, out: Path, metric: str, baseline: str | None, alpha: float,
-                      figures: bool) -> list[Path]:
+                      figures: bool, tie_rtol: float = 1e-3) -> list[Path]:
     """The comparison statistics of :func:`write_report` (tables, CD diagrams, Markdown)."""
     from . import stats
 
@@ -1051,7 +1056,7 @@ def _write_statistics(df: Any, out: Path, metric: str, baseline: str | None, alp
     if missing is not None:
         _atomic(path, missing + "\n")
         return [*written, path]
-    tests = stats.compare_strategies(df, metric, baseline)
+    tests = stats.compare_strategies(df, metric, baseline, tie_rtol)
     for stem, table in (("friedman", stats.friedman_table(tests)),
                         ("mean_ranks", stats.ranks_table(tests)),
                         ("nemenyi", stats.nemenyi_table(tests, alpha)),
@@ -1065,7 +1070,7 @@ def _write_statistics(df: Any, out: Path, metric: str, baseline: str | None, alp
         cd = write_cd_diagrams(tests, out / "figures", alpha)
         written += list(cd.values())
         links = {i: p.relative_to(out).as_posix() for i, p in cd.items()}
-    _atomic(path, stats.statistics_markdown(tests, _caption(df), alpha, links))
+    _atomic(path, stats.statistics_markdown(tests, _caption(df), alpha, links, tie_rtol))
     written.append(path)
     return written
 

@@ -16,7 +16,10 @@ Design
   condition sees (the runner's noise seed does not depend on the strategy). The *treatments*
   are the strategies (labels of the spec).
 - The value compared is a :data:`METRICS` column per run (default ``max_error``, %); lower is
-  better, rank 1 is the best, tied values share their mean rank.
+  better, rank 1 is the best, tied values share their mean rank. Values of one record within
+  a relative ``tie_rtol`` (default :data:`TIE_RTOL`) of the lowest of their group count as
+  tied: methods that reach the same optimum differ in the last digits of their error, which
+  would otherwise rank them at random.
 - A failed run has no value. A block without a value for every strategy of its condition is
   *incomplete* and dropped (the test needs complete blocks); the tables say how many.
 - With two strategies the Friedman test (scipy needs three) is replaced by the Wilcoxon
@@ -47,6 +50,7 @@ __all__ = [
     "ALPHA",
     "BUDGETS",
     "METRICS",
+    "TIE_RTOL",
     "ConditionTest",
     "anytime_curves",
     "baseline_table",
@@ -58,10 +62,13 @@ __all__ = [
     "nemenyi_table",
     "ranks_table",
     "statistics_markdown",
+    "tie_within",
 ]
 
 #: Significance level of the tables' ``significant`` columns and of the CD diagrams' bars.
 ALPHA = 0.05
+#: Values of one record closer than this (relative) count as tied (see the module notes).
+TIE_RTOL = 1e-3
 #: Evaluation budgets of :func:`fixed_budget_table`.
 BUDGETS: tuple[int, ...] = (100, 1000, 10000)
 #: Per-run values that can be compared (lower is better for every one).
@@ -179,6 +186,31 @@ def _pct(noise: Any) -> str:
         return str(noise)
 
 
+def tie_within(values: NDArray[np.float64], rtol: float = TIE_RTOL) -> NDArray[np.float64]:
+    """``values`` (blocks × strategies) with the values of a block that lie within ``rtol``
+    (relative) of the lowest value of their group replaced by that value.
+
+    Groups are formed in increasing order: a value starts a new group when it exceeds the
+    group's first value by more than ``rtol`` times the larger magnitude (no chaining).
+    """
+    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 0 <= rtol < 1:
+        raise ValueError(f"tie_rtol must be a number in [0, 1), got {rtol!r}")
+    out = np.array(values, dtype=np.float64, copy=True)
+    if rtol == 0:
+        return out
+    for row in out:
+        order = np.argsort(row, kind="stable")
+        v = row[order]
+        start = v[0]
+        for i in range(1, v.size):
+            if v[i] - start <= rtol * max(abs(start), abs(v[i])):
+                v[i] = start
+            else:
+                start = v[i]
+        row[order] = v
+    return out
+
+
 def _check_alpha(alpha: float) -> float:
     if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0 < alpha < 1:
         raise ValueError(f"alpha must be a number in (0, 1), got {alpha!r}")
@@ -192,6 +224,7 @@ def compare_condition(
     *,
     condition: Mapping[str, Any] | None = None,
     strategies: Sequence[str] | None = None,
+    tie_rtol: float = TIE_RTOL,
 ) -> ConditionTest:
     """Friedman test and post-hoc tests of the strategies of one condition's runs.
 
@@ -209,6 +242,9 @@ def compare_condition(
         The condition's columns, for the tables (default: taken from the first run).
     strategies : sequence of str, optional
         The strategies in report order (default: order of appearance).
+    tie_rtol : float
+        Values of one record within this relative distance count as tied (:func:`tie_within`);
+        0 for exact ties only.
 
     Returns
     -------
@@ -266,11 +302,13 @@ def compare_condition(
             "at least 2"), notes=tuple(notes))
     from scipy.stats import friedmanchisquare, rankdata
 
-    values = complete.to_numpy(dtype=np.float64)
+    raw = complete.to_numpy(dtype=np.float64)
+    values = tie_within(raw, tie_rtol)
     ranks = rankdata(values, axis=1, method="average")
     mean_ranks = {s: float(r) for s, r in zip(names, ranks.mean(axis=0), strict=True)}
-    medians = {s: float(m) for s, m in zip(names, np.median(values, axis=0), strict=True)}
+    medians = {s: float(m) for s, m in zip(names, np.median(raw, axis=0), strict=True)}
     base.update(mean_ranks=mean_ranks, medians=medians, blocks=complete)
+    tied = pd.DataFrame(values, index=complete.index, columns=complete.columns)
     if np.all(values == values[:, :1]):
         return ConditionTest(**base, skipped=(
             f"every strategy has the same {metric} on every record: no ranking"),
@@ -279,13 +317,13 @@ def compare_condition(
         baseline = names[0]
     versus = None
     if baseline in names:
-        versus = _versus_baseline(complete, baseline)
+        versus = _versus_baseline(tied, baseline)
     else:
         notes.append(f"baseline {baseline!r} not run on this condition: no Wilcoxon tests")
         baseline = None
     if len(names) == 2:
         row = versus.iloc[0] if versus is not None else _versus_baseline(
-            complete, names[0]).iloc[0]
+            tied, names[0]).iloc[0]
         return ConditionTest(**base, test="wilcoxon", statistic=float(row["statistic"]),
                              p_value=float(row["p_value"]), baseline=baseline,
                              versus_baseline=versus, notes=tuple(notes))
@@ -331,7 +369,8 @@ def _versus_baseline(complete: Any, baseline: str) -> Any:
 
 
 def compare_strategies(
-    df: Any, metric: str = "max_error", baseline: str | None = None
+    df: Any, metric: str = "max_error", baseline: str | None = None,
+    tie_rtol: float = TIE_RTOL,
 ) -> list[ConditionTest]:
     """:func:`compare_condition` of every condition of ``df`` (in report order).
 
@@ -343,6 +382,8 @@ def compare_strategies(
         A key of :data:`METRICS`.
     baseline : str, optional
         Strategy label of the Wilcoxon tests (default: the first strategy of each condition).
+    tie_rtol : float
+        Relative tie tolerance (:func:`tie_within`).
 
     Raises
     ------
@@ -361,7 +402,8 @@ def compare_strategies(
     tests = []
     for key, g in _groups(df, keys):
         cond = dict(zip(keys, key, strict=True))
-        tests.append(compare_condition(g, metric, baseline, condition=cond, strategies=order))
+        tests.append(compare_condition(g, metric, baseline, condition=cond, strategies=order,
+                                       tie_rtol=tie_rtol))
     return tests
 
 
@@ -437,7 +479,7 @@ def baseline_table(tests: Sequence[ConditionTest], alpha: float = ALPHA) -> Any:
 
 def statistics_markdown(
     tests: Sequence[ConditionTest], caption: str | None = None, alpha: float = ALPHA,
-    figures: Mapping[int, str] | None = None,
+    figures: Mapping[int, str] | None = None, tie_rtol: float = TIE_RTOL,
 ) -> str:
     """The statistics section as Markdown: per condition the omnibus test, the mean ranks and
     the post-hoc p-values, or the reason it was skipped.
@@ -451,6 +493,8 @@ def statistics_markdown(
         Significance level of the words "significant" and "differ".
     figures : mapping of int to str, optional
         Index of a test in ``tests`` -> relative path of its CD diagram.
+    tie_rtol : float
+        The tie tolerance the tests used (stated in the text).
     """
     from .report import to_markdown
 
@@ -462,8 +506,9 @@ def statistics_markdown(
         lines += [f"Runs: {caption}", ""]
     lines += [
         f"Per condition, blocks are records (noise seeds) and treatments strategies; the value "
-        f"is `{metric}` ({METRICS.get(metric, metric)}), lower is better, rank 1 the best, ties "
-        "share their mean rank. Friedman test (scipy, tie-corrected; the Wilcoxon signed-rank "
+        f"is `{metric}` ({METRICS.get(metric, metric)}), lower is better, rank 1 the best; "
+        f"values of a record within {tie_rtol:g} (relative) of each other are tied and share "
+        "their mean rank. Friedman test (scipy, tie-corrected; the Wilcoxon signed-rank "
         "test for two strategies), Nemenyi post-hoc (scikit-posthocs), Wilcoxon signed-rank "
         f"against the baseline with Holm's correction (scipy, statsmodels); alpha = {alpha:g}. "
         "Read the post-hoc p-values only where the omnibus test rejects.",

@@ -252,3 +252,22 @@ options = {{ n_points = 4 }}
     assert main(["report", str(db), "--out", str(out), "--baseline", "nope"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "baseline must be a strategy label of the runs" in err[0]
+
+
+def test_values_equal_to_a_relative_tolerance_are_ties():
+    # a and b reach the same optimum up to 1e-7 relative; c is worse; b's last digits "win"
+    a = [4.5, 3.2, 6.1, 5.0, 2.2]
+    b = [v * (1 - 1e-7) for v in a]
+    c = [v * 1.5 for v in a]
+    t = compare_condition(_table({"a": a, "b": b, "c": c}))
+    assert t.mean_ranks == {"a": 1.5, "b": 1.5, "c": 3.0}
+    n, k = 5, 3  # one tie of two in every block: chi² = n (k - 1) ... by the closed form
+    raw = 12.0 / (n * k * (k + 1)) * (2 * (1.5 * n) ** 2 + (3.0 * n) ** 2) - 3.0 * n * (k + 1)
+    assert t.statistic == pytest.approx(raw / (1.0 - n * 6 / (n * (k**3 - k))))
+    assert t.versus_baseline.set_index("strategy").loc["b", "p_value"] == 1.0
+    exact = compare_condition(_table({"a": a, "b": b, "c": c}), tie_rtol=0.0)
+    assert exact.mean_ranks == {"a": 2.0, "b": 1.0, "c": 3.0}
+    np.testing.assert_array_equal(stats.tie_within(np.array([[1.0, 1.0005, 1.0015, 3.0]])),
+                                  [[1.0, 1.0, 1.0015, 3.0]])  # no chaining past the first
+    with pytest.raises(ValueError, match="tie_rtol must be a number in"):
+        stats.tie_within(np.ones((1, 2)), -1.0)
