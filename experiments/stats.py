@@ -291,8 +291,9 @@ def compare_condition(
         which = ", ".join(f"{s} {n}" for s, n in missing.items())
         notes.append(f"{n_dropped} of {n_records} records dropped: a strategy has no value "
                      f"there (failed or not stored; per strategy: {which})")
-    base = dict(condition=dict(condition), metric=metric, strategies=names,
-                n_records=n_records, n_blocks=len(complete), n_dropped=n_dropped)
+    base: dict[str, Any] = dict(condition=dict(condition), metric=metric, strategies=names,
+                                n_records=n_records, n_blocks=len(complete),
+                                n_dropped=n_dropped)
     if len(names) < 2:
         return ConditionTest(**base, skipped=f"only {len(names)} strategy: nothing to compare",
                              notes=tuple(notes))
