@@ -1,18 +1,24 @@
-"""Forward-model speed: microseconds per evaluation of the batched kernel vs the plain reference.
+"""Forward-model speed: microseconds per evaluation of the batched kernels, as ratios measured
+in the same run.
 
-Run: python benchmarks/bench_forward.py [--repeat R] [--no-records] [--no-models] [--no-roads]
-[--no-treatments]
+Run: python benchmarks/bench_forward.py [--repeat R] [--no-scaling] [--no-records]
+[--no-models] [--no-roads] [--no-treatments]
 
-Absolute times drift on shared machines, so every figure is also given as the ratio to the
-plain per-time-step NumPy reference (vehid.model.reference), which solves the same equations. The
-one-off numba compile cost is measured in a fresh process with an empty cache directory, and
-the warm start (cache hit) in a second fresh process.
+Absolute times drift on shared machines, so every figure is also a ratio to a reference timed
+in the same run, interleaved. The one-off numba compile cost is measured in a fresh process
+with an empty cache directory, and the warm start (cache hit) in a second fresh process.
 
-The second table prices the vehicle models of the generic kernel (quarter car, half car, and
-the paper's model forced onto the generic path) against the paper's two_dof fast path.
-The road table prices a class-C road (with a 20 m approach) and 2 % modal bridge damping
-against the same vehicle on the smooth, undamped bridge, both on the generic kernel (target:
-at most 1.3x).
+The first table times the lane kernel (vehid.model.lanes) for the paper's Cases 1 and 5: its
+prediction (``lanes``) and its fused misfit, the cost path of ``Objective.cost_batch``
+(``fused``), beside the 0.2 two_dof kernel (``benchmarks/_previous_kernel.py``, one candidate at
+a time; targets: Case 1 <= 1.0 µs at batch >= 256 and <= 1.5 µs at batch 30, Case 5 <= 4 µs at
+batch 256), the pivoting per-candidate kernel of vehid.model.kernel and the plain per-time-step
+NumPy reference (vehid.model.reference), which solves the same equations.
+The scaling table gives the fused cost per candidate and step against modes and axles, with
+the least-squares fit of a cost model, for the straight-line and the looped lane kernels.
+The models table prices the quarter and the half car against the paper's two_dof, all on the
+lane kernel. The road table prices a class-C road (with a 20 m approach) and 2 % modal bridge
+damping against the same vehicle on the smooth, undamped bridge (target: at most 1.3x).
 The treatments table prices one objective evaluation of the unknown-road treatments
 (``profiled``, ``marginal``: the smooth response plus J basis responses and a J×J solve) in
 forward-evaluation equivalents: its time over one plain smooth-road evaluation of the same
@@ -31,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +45,9 @@ import vehid
 from vehid.model.measurement import Butterworth, MeasurementChain, Sampling
 from vehid.model.record_model import RecordModel
 from vehid.model.reference import reference_simulate
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _previous_kernel import previous_batch
 
 #: (case, stations, cutoff Hz, modes, steps per sample, Richardson): the recommendations of
 #: vehid converge for a 200 Hz record at the case's noise (Case 1: 5 %, Case 5: 10 %).
@@ -75,6 +85,92 @@ def _per_eval_us(scenario: vehid.Scenario, batch: int, repeat: int) -> float:
             vehid.simulate_batch(scenario, theta)
         best = min(best, (time.perf_counter() - t0) / (n_calls * batch))
     return best * 1e6
+
+
+def _timed(fn: Any, batch: int) -> float:
+    """Seconds per candidate of one timing round of ``fn`` (about 3000 candidates)."""
+    n_calls = max(1, int(3000 / batch))
+    t0 = time.perf_counter()
+    for _ in range(n_calls):
+        fn()
+    return (time.perf_counter() - t0) / (n_calls * batch)
+
+
+def kernels_table(repeat: int) -> None:
+    """Print µs per evaluation of the lane kernel (prediction and fused misfit) beside the
+    0.2 kernel and the pivoting per-candidate kernel, interleaved in the same run."""
+    from vehid.model.solver import _run_batch
+
+    print(f"{'scenario':<34}{'batch':>6}{'lanes':>8}{'fused':>8}{'0.2':>8}{'x 0.2':>7}"
+          f"{'x 0.2 fused':>12}{'pivoting':>10}{'reference':>11}{'x ref':>8}")
+    cases = ((1, "Case 1 (1 vehicle, 1 station)"), (5, "Case 5 (3 vehicles, 6 stations)"))
+    for case, label in cases:
+        sc = vehid.paper_case(case).scenario
+        if case == 5:
+            sc = sc.replace(stations=vehid.problem.cases.STATION_LAYOUTS[6])
+        ref = _reference_us(sc, max(1, repeat // 2))
+        meas = vehid.simulate(sc).acceleration
+        for batch in (1, 30, 256, 1000):
+            rng = np.random.default_rng(0)
+            th = np.ascontiguousarray(
+                sc.theta() * rng.uniform(0.8, 1.2, size=(batch, 4 * sc.n_vehicles)))
+            fns = {
+                "lanes": lambda sc=sc, th=th: _run_batch(sc, th),
+                "fused": lambda sc=sc, th=th, m=meas: _run_batch(sc, th, measured=m),
+                "0.2": lambda sc=sc, th=th: previous_batch(sc, th),
+                "pivoting": lambda sc=sc, th=th: _run_batch(sc, th, path="generic"),
+            }
+            for fn in fns.values():
+                fn()  # compile / load
+            best = dict.fromkeys(fns, np.inf)
+            for _ in range(repeat):  # interleaved: drift hits every kernel alike
+                for name, fn in fns.items():
+                    best[name] = min(best[name], _timed(fn, batch) * 1e6)
+            print(f"{label:<34}{batch:>6}{best['lanes']:>8.2f}{best['fused']:>8.2f}"
+                  f"{best['0.2']:>8.2f}{best['0.2'] / best['lanes']:>6.1f}x"
+                  f"{best['0.2'] / best['fused']:>11.1f}x{best['pivoting']:>10.2f}"
+                  f"{ref:>11.0f}{ref / best['lanes']:>7.0f}x")
+
+
+def scaling_table(repeat: int) -> None:
+    """Print the fused lane kernel's cost per candidate and step against modes n and axles A
+    (two_dof vehicles 15 m apart on Case 1's bridge, batch 256), and the least-squares fit of
+    the cost model ``c0 + c1 n + c2 n A + c3 n A² + c4 A³`` (ns per step)."""
+    from vehid.model.lane_source import structure_key, supported
+    from vehid.model.solver import _run_batch
+
+    print()
+    print(f"{'modes':>6}{'axles':>6}{'straight':>10}{'ns/step':>9}{'fit':>9}")
+    rows: list[tuple[int, int, float, bool]] = []
+    base = vehid.paper_case(1).scenario
+    batch = 256
+    for n in (2, 4, 8, 12, 16, 24):
+        for A in (1, 2, 3, 4, 6):
+            if n > 12 and A > 3:
+                continue
+            sc = base.replace(vehicles=A, spacing=15.0, n_modes=n)
+            th = np.ascontiguousarray(np.tile(base.theta(), (batch, A)))
+            meas = _run_batch(sc, th[:1])[0]
+            _run_batch(sc, th, measured=meas)
+            t = min(_timed(lambda sc=sc, th=th, m=meas: _run_batch(sc, th, measured=m), batch)
+                    for _ in range(max(1, repeat // 2)))
+            key = structure_key(((1, 1),) * A, n, 1, False, 0, True)
+            rows.append((n, A, t * 1e9 / sc.geometry.t.size, supported(key)))
+    X = np.array([[1.0, n, n * A, n * A * A, A**3] for n, A, _, _ in rows])
+    y = np.array([r[2] for r in rows])
+    straight = np.array([r[3] for r in rows])
+    for part in (True, False):
+        sel = straight == part
+        if not sel.any():
+            continue
+        coef, *_ = np.linalg.lstsq(X[sel], y[sel], rcond=None)
+        fit = X[sel] @ coef
+        for (n, A, t, _), f in zip([r for r in rows if r[3] == part], fit, strict=True):
+            print(f"{n:>6}{A:>6}{'yes' if part else 'no':>10}{t:>9.1f}{f:>9.1f}")
+        terms = " + ".join(f"{c:.3g}{t}" for c, t in zip(coef, ("", "·n", "·nA", "·nA²", "·A³"),
+                                                          strict=True))
+        kind = "straight-line" if part else "looped"
+        print(f"  {kind} kernel: ns per candidate and step ≈ {terms}")
 
 
 def _reference_us(scenario: vehid.Scenario, repeat: int) -> float:
@@ -144,22 +240,23 @@ def _model_scenarios() -> list[tuple[str, vehid.Scenario]]:
                           cr=43e3, kf=4.56e6, kr=4.56e6, ktf=1.5e7, ktr=1.5e7, ctf=1e3,
                           ctr=1e3)
     return [
-        ("two_dof, generic path", base),
+        ("two_dof", base),
         ("quarter_car", base.replace(vehicles=(car,))),
         ("half_car", base.replace(vehicles=(truck,))),
     ]
 
 
 def models_table(repeat: int) -> None:
-    """Print the generic kernel's cost per model as a ratio to the two_dof fast path."""
+    """Print the lane kernel's cost per vehicle model as a ratio to the paper's two_dof."""
     print()
-    print(f"{'vehicle model (Case 1 grid)':<34}{'batch':>7}{'us/eval':>12}{'x two_dof fast':>16}")
-    fast_sc = vehid.paper_case(1).scenario
-    for label, sc in _model_scenarios():
+    print(f"{'vehicle model (Case 1 grid)':<34}{'batch':>7}{'us/eval':>12}{'x two_dof':>11}")
+    for label, sc in _model_scenarios()[1:]:
         for batch in (30, 1000):
-            us = _generic_us(sc, batch, repeat)
-            fast = _per_eval_us(fast_sc, batch, repeat)
-            print(f"{label:<34}{batch:>7}{us:>12.2f}{us / fast:>15.2f}x")
+            us = two = np.inf
+            for _ in range(max(1, repeat)):  # interleaved
+                us = min(us, _model_us(sc, batch, 1))
+                two = min(two, _model_us(_model_scenarios()[0][1], batch, 1))
+            print(f"{label:<34}{batch:>7}{us:>12.2f}{us / two:>10.2f}x")
 
 
 def _road_scenarios() -> list[tuple[str, vehid.Scenario]]:
@@ -167,19 +264,19 @@ def _road_scenarios() -> list[tuple[str, vehid.Scenario]]:
     return [(label, sc) for label, sc in _model_scenarios() if "two_dof" not in label]
 
 
-def _generic_us(sc: vehid.Scenario, batch: int, repeat: int) -> float:
-    """Microseconds per evaluation of ``sc``'s own vehicles on the generic kernel, best of
+def _model_us(sc: vehid.Scenario, batch: int, repeat: int) -> float:
+    """Microseconds per evaluation of ``sc``'s own vehicles on the lane kernel, best of
     ``repeat``."""
     from vehid.model.solver import _run_batch
 
     theta = np.ascontiguousarray(np.repeat(sc.theta()[None], batch, axis=0))
-    _run_batch(sc, theta, path="generic")
+    _run_batch(sc, theta)
     n_calls = max(1, int(3000 / batch))
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
         for _ in range(n_calls):
-            _run_batch(sc, theta, path="generic")
+            _run_batch(sc, theta)
         best = min(best, (time.perf_counter() - t0) / (n_calls * batch))
     return best * 1e6
 
@@ -198,8 +295,8 @@ def roads_table(repeat: int) -> None:
             # interleaved, best of each, so drift on a shared machine hits both alike
             a = b = np.inf
             for _ in range(max(1, repeat)):
-                a = min(a, _generic_us(smooth, batch, 1))
-                b = min(b, _generic_us(rough, batch, 1))
+                a = min(a, _model_us(smooth, batch, 1))
+                b = min(b, _model_us(rough, batch, 1))
             print(f"{label:<34}{batch:>7}{b:>12.2f}{a:>12.2f}{b / a:>7.2f}x")
 
 
@@ -239,6 +336,8 @@ def treatments_table(repeat: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--no-scaling", action="store_true",
+                        help="skip the scaling table and its fitted cost model")
     parser.add_argument("--no-records", action="store_true",
                         help="skip the table of record models at recommended settings")
     parser.add_argument("--no-models", action="store_true",
@@ -255,16 +354,9 @@ def main() -> None:
         f"numba compile + first call (empty cache): {cold:.2f} s; "
         f"warm start (cached): {warm:.2f} s"
     )
-    print(f"{'scenario':<34}{'batch':>7}{'us/eval':>12}{'reference us':>15}{'speed-up':>11}")
-    cases = ((1, "Case 1 (1 vehicle, 1 station)"), (5, "Case 5 (3 vehicles, 6 stations)"))
-    for case, label in cases:
-        sc = vehid.paper_case(case).scenario
-        if case == 5:
-            sc = sc.replace(stations=vehid.problem.cases.STATION_LAYOUTS[6])
-        ref = _reference_us(sc, max(1, args.repeat // 2))
-        for batch in (1, 30, 1000):
-            us = _per_eval_us(sc, batch, args.repeat)
-            print(f"{label:<34}{batch:>7}{us:>12.2f}{ref:>15.0f}{ref / us:>10.0f}x")
+    kernels_table(args.repeat)
+    if not args.no_scaling:
+        scaling_table(args.repeat)
     if not args.no_models:
         models_table(args.repeat)
     if not args.no_roads:

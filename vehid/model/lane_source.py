@@ -34,7 +34,7 @@ MAX_DOFS = 12
 MAX_STATIONS = 16
 #: Candidates per block of the straight-line kernels.
 BLOCK = 32
-_VERSION = 6
+_VERSION = 8
 
 
 def structure_key(
@@ -97,12 +97,18 @@ def source(key: tuple[Any, ...]) -> str:
         w(f"{p}co = 0 if hk == 0.0 else 1")
         for half in sorted({_block(d, A) for d, A in vehicles}):
             w(f"{p}co_{half} = co * {half}")
-        for j in J:
-            w(f"{p}idg{j} = 1.0 / dg[k, {j}]")
         for a in range(NA):
             for i in range(7):
                 for j in J:
                     w(f"{p}g{a}_{i}_{j} = vec[k, {a}, {i}, {j}]")
+        # the diagonal's inverse folded into the right-hand side's θ-independent factors
+        for j in J:
+            w(f"{p}idg{j} = 1.0 / dg[k, {j}]")
+            w(f"{p}aw{j} = -w2_{j} * idg{j}")
+            if damped:
+                w(f"{p}ac_{j} = -cd{j} * idg{j}")
+            for a in range(NA):
+                w(f"{p}gd{a}_{j} = g{a}_0_{j} * idg{j}")
         if road == 1:
             for a in range(NA):
                 for i in range(3):
@@ -123,10 +129,10 @@ def source(key: tuple[Any, ...]) -> str:
             w(f"{q}a_ = {S(2 * n + j)}")
             w(f"{q}ut{j} = {S(j)} + hk * {S(n + j)} + c1 * a_")
             w(f"{q}vt{j} = {S(n + j)} + c2 * a_")
-            rhs = f"-w2_{j} * ut{j}"
+            rhs = f"aw{j} * ut{j}"  # the beam's right-hand side, already divided by dg
             if damped:
-                rhs += f" - cd{j} * vt{j}"
-            w(f"{q}rhs{j} = {rhs}")
+                rhs += f" + ac_{j} * vt{j}"
+            w(f"{q}x{j} = {rhs}")
         for i in range(ND):
             w(f"{q}zt{i} = {S(3 * n + i)} + hk * {S(3 * n + ND + i)} "
               f"+ c1 * {S(3 * n + 2 * ND + i)}")
@@ -190,7 +196,7 @@ def source(key: tuple[Any, ...]) -> str:
                              f"k{a}_{ib} * g{a0 + ib}_0_{j}" for ib in range(A)]
                     w(f"{q}p{a}_{j} = {' + '.join(terms)}")
                 for j in J:
-                    w(f"{q}rhs{j} -= g{a}_0_{j} * al{a}")
+                    w(f"{q}x{j} -= gd{a}_{j} * al{a}")
             for i in range(d):
                 for jd in range(d):
                     w(f"{q}di{z0 + i}_{jd} = {c(i * d + jd)}")
@@ -198,8 +204,6 @@ def source(key: tuple[Any, ...]) -> str:
                     w(f"{q}xc{z0 + i}_{ia} = {c(o_xc + i * A + ia)}")
                     w(f"{q}xk{z0 + i}_{ia} = {c(o_xk + i * A + ia)}")
         # Woodbury over every axle (an axle off the bridge has an identity row)
-        for j in J:
-            w(f"{q}x{j} = rhs{j} * idg{j}")
         for r in range(NA):
             w(f"{q}zz{r} = {' + '.join(f'p{r}_{j} * x{j}' for j in J)}")
             for cc in range(NA):
@@ -257,7 +261,7 @@ def source(key: tuple[Any, ...]) -> str:
     w("import numpy as np")
     w("")
     w("")
-    w("@numba.njit(cache=True, fastmath={'contract'}, error_model='numpy')")
+    w("@numba.njit(cache=True, error_model='numpy')")
     w("def march(cl, weight, h, beta, gamma, omega2, cdamp, dg, vec, station_phi, bound, road,")
     w("          k_out, s_in, measured, out, ssq, flags):")
     w(f"    L = {BLOCK}")
