@@ -178,13 +178,27 @@ def model_road(truth: RoadSettings | None, treatment: str = "known") -> RoadSett
     return truth if treatment == "known" else None
 
 
-def on_road(scenario: Scenario, road: RoadSettings | None) -> Scenario:
-    """``scenario`` on ``road`` (:meth:`RoadSettings.apply`); itself when ``road`` is None."""
-    return scenario if road is None else road.apply(scenario)
+def on_road(
+    scenario: Scenario, road: RoadSettings | None, reach: Scenario | None = None
+) -> Scenario:
+    """``scenario`` on ``road`` (:meth:`RoadSettings.apply`); itself when ``road`` is None.
+
+    ``reach``, a scenario of the same crossing on another time window (a record model's
+    simulation, which runs past the crossing by the record's tail and its filter's settling
+    time): the profile covers both marches, so every model of the record crosses one profile.
+    """
+    if road is None:
+        return scenario
+    if reach is None:
+        return road.apply(scenario)
+    span = reach.replace(t_start=min(scenario.t_start, reach.t_start),
+                         t_end=max(scenario.end_time, reach.end_time))
+    return scenario.replace(road=road.profile(span), approach=road.approach)
 
 
 def crossings(
-    base: Scenario, road: RoadSpec | None, noise_seed: int, treatment: str = "known"
+    base: Scenario, road: RoadSpec | None, noise_seed: int, treatment: str = "known",
+    data: DataSpec | None = None,
 ) -> tuple[Scenario, Scenario]:
     """The crossing a run's data are made of and the one its identification model assumes.
 
@@ -198,6 +212,9 @@ def crossings(
         The run's noise seed (a ``per_seed`` road's profile derives from it).
     treatment : str
         The run's road treatment (:func:`model_road`).
+    data : DataSpec, optional
+        The run's data: for a record, the profile covers its simulations too (they run past
+        the crossing by the record's tail and its filter's settling time; :func:`on_road`).
 
     Returns
     -------
@@ -208,7 +225,12 @@ def crossings(
     # the known road calls model_road(truth) as before, so a replaced model_road of one
     # argument (tests/test_study_models.py) still decides it
     model = model_road(truth) if treatment == "known" else model_road(truth, treatment)
-    return on_road(base, truth), on_road(base, model)
+    reach = None
+    if data is not None and not data.is_plain and road is not None:
+        # one step per sample reaches furthest: its grid is the coarsest multiple of the
+        # sample interval that covers the filter's margin
+        reach = RecordModel(base, data.chain(base), 1).simulation
+    return on_road(base, truth, reach), on_road(base, model, reach)
 
 
 @dataclass(frozen=True)

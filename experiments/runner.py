@@ -76,7 +76,7 @@ from vehid.problem.parameters import ConvoyLayout
 from vehid.problem.result import IdentificationResult
 
 from ._faults import InfrastructureError, PlanError, worker_initializer
-from .records import DataSpec, clean_record, crossings, on_road, truth_contact_lost
+from .records import DataSpec, clean_record, crossings, truth_contact_lost
 from .spec import (
     MAX_PLANNED_RUNS,
     MAX_ROOT_SEED,
@@ -420,9 +420,9 @@ def _identify(task: Mapping[str, Any]) -> dict[str, Any]:
     road = road_of(scen_data)
     treatment = treatment_of(scen_data)
     # the crossing the data are made of (on the run's road) and the one the model assumes
-    scenario, model_scenario = crossings(base, road, int(task["noise_seed"]), treatment)
-    truth_model, model = DataSpec.from_dict(scen_data.get("data")).models(
-        scenario, model_scenario)
+    data = DataSpec.from_dict(scen_data.get("data"))
+    scenario, model_scenario = crossings(base, road, int(task["noise_seed"]), treatment, data)
+    truth_model, model = data.models(scenario, model_scenario)
     # the record does not depend on the treatment: one cache entry for all of them
     data_json = task["scenario_json"] if treatment == KNOWN else canonical_json(
         {k: v for k, v in scen_data.items() if k != "treatment"})
@@ -491,14 +491,12 @@ def _objective(
     """The objective of a run: a plain :class:`~vehid.Objective` of the model for the known
     road, a :class:`~vehid.problem.road_objective.RoadObjective` of the smooth model for the
     others (``profiled`` / ``marginal`` with the run's road settings as the prior and σ of
-    the run's noise-free record, eq. 27)."""
+    the run's noise-free record, eq. 27). The model is a Scenario or a RecordModel (a record
+    seen through its measurement chain)."""
     if treatment == KNOWN:
         return Objective(model, measured, space, task["cost_form"])
     from vehid.problem.road_objective import RoadObjective
 
-    if not isinstance(model, vehid.Scenario):
-        raise ValueError(f"road treatment {treatment!r} needs the plain data (a Scenario model), "
-                         f"got a {type(model).__name__}")
     if treatment == "ignored":
         return RoadObjective(model, measured, space, treatment=treatment,
                              cost_form=task["cost_form"])
@@ -838,7 +836,7 @@ def run_memory(spec: StudySpec) -> list[tuple[str, int]]:
     for sc in spec.scenarios:
         n_stations = max(len(layout) for layout in sc.station_layouts)
         need = 0
-        scenario = sc.scenario if sc.road is None else on_road(sc.scenario, sc.road.truth_road(0))
+        scenario = crossings(sc.scenario, sc.road, 0, KNOWN, sc.data)[0]
         # profiled / marginal candidates each ride J basis roads in one batch
         roads = 1
         if sc.road is not None and set(sc.treatments) & {"profiled", "marginal"}:

@@ -92,12 +92,12 @@ condition sees the same record on the same road (the seeds do not depend on it).
 other than ``"known"`` is stored in the run's scenario JSON (``"treatment"``), so runs of the
 known road keep their keys. ``profiled`` and ``marginal`` use the ``"sse"`` cost form whatever
 the spec's ``cost_form`` (their residual is not per station; the run's row says ``sse``), need a
-noise level > 0 and a generated road (a class, the spectral method). Treatments other than
-``"known"`` need the plain data (no ``record``, ``truth`` or ``model`` table: the road
-treatments do not yet run through a record's measurement chain) and are refused on a smooth
-road (the ``"smooth"`` entry of ``road_classes`` runs the known road only). A strategy that
-refuses a road (the Kalman filters) gives failed runs. The report's ``treatment`` column and
-CRLB follow (:func:`vehid.experiments.report.fisher_crlb`).
+noise level > 0 and a generated road (a class, the spectral method). Every treatment runs on
+records too (``record``, ``truth`` and ``model`` tables: the road basis passes through the
+record's measurement chain); treatments are refused on a smooth road (the ``"smooth"`` entry
+of ``road_classes`` runs the known road only). A strategy that refuses a treatment (the Kalman
+filters refuse ``profiled`` and ``marginal``) gives failed runs. The report's ``treatment``
+column and CRLB follow (:func:`vehid.experiments.report.fisher_crlb`).
 
 Validation raises :class:`SpecError` (a ValueError) whose one-line message names the file, the
 table and key, and the problem: an unknown key, strategy, case or option, a bad value; the

@@ -403,10 +403,6 @@ class _Loader(Reader):
                              "is handled; set road = { class = ... })")
         if value == [KNOWN]:
             return (KNOWN,)
-        if not data.is_plain:
-            raise self.error(loc, "a treatment other than \"known\" needs the plain data (no "
-                             "record, truth or model table): the road treatments do not yet run "
-                             "through a record's measurement chain")
         nuisance = [v for v in value if v in ("profiled", "marginal")]
         if nuisance:
             what = f"{' and '.join(nuisance)} {'needs' if len(nuisance) == 1 else 'need'}"

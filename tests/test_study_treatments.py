@@ -161,8 +161,6 @@ def test_a_kalman_filter_on_a_road_is_a_failed_run(tmp_path: Path) -> None:
         (_spec(treatments='road_treatments = ["profiled"]', road=ROAD.replace(
             'class = "B",', 'class = "B", method = "ifft",')),
          r"road_treatments: profiled needs the road's class as a prior.*spectral"),
-        (_spec(treatments='road_treatments = ["ignored"]', extra="record = { rate_hz = 100.0 }"),
-         r"road_treatments: a treatment other than \"known\" needs the plain data"),
     ],
 )
 def test_bad_treatments_are_named(tmp_path: Path, text: str, match: str) -> None:

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from .._validation import as_finite_array, show
 from .kernel import _march_generic, damping_arg, vehicle_coefficients
+from .record_model import RecordModel
 from .road import (
     N0,
     RoadProfile,
@@ -49,6 +50,9 @@ from .solver import NonFiniteResponse, _initial_states, road_kinematics
 __all__ = ["RoadBasis"]
 
 Array = NDArray[np.float64]
+#: Road inputs kept per basis: one per march grid (a Richardson-extrapolated record model
+#: marches two grids, the Fisher bound a third).
+_CACHE_GRIDS = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,7 +183,8 @@ class RoadBasis:
                     f"window [{self.start:g}, {self.end:g}] m"
                 )
             r, r1, r2 = (np.moveaxis(self._values(x, nu), -1, 0) for nu in range(3))
-            self._cache.clear()
+            while len(self._cache) >= _CACHE_GRIDS:
+                self._cache.pop(next(iter(self._cache)))
             self._cache[key] = road_kinematics(r, r1, r2, sc.velocities(t),
                                                sc.accelerations(t))
         return self._cache[key]
@@ -219,3 +224,43 @@ class RoadBasis:
                 f"check the scenario settings (n_steps = {sc.n_steps}, n_modes = {sc.n_modes})"
             )
         return np.moveaxis(out.reshape(B, J, *out.shape[1:]), 1, -1)
+
+    def record_columns(self, model: Scenario | RecordModel, theta: object) -> Array:
+        """G(θ) of a record: the basis responses as the model's record shows them.
+
+        For a :class:`~vehid.RecordModel` the fine basis responses of its simulation pass
+        through its measurement chain (:meth:`RecordModel.observe`, linear: pad with zeros,
+        filter, sample), and with ``extrapolate`` the two grids combine as its predictions do,
+        ``(4 G(2r) - G(r)) / 3``; for a Scenario they are :meth:`columns`.
+
+        Parameters
+        ----------
+        model : Scenario or RecordModel
+            The identification model (its own road, if any, is not used).
+        theta : array_like, shape (B, P)
+            Full parameter vectors.
+
+        Returns
+        -------
+        ndarray, shape (B, Q, K, J)
+            ∂y/∂c of the record, m/s² per m of coefficient (K the record's samples, or the
+            scenario's n_steps + 1).
+        """
+        if isinstance(model, Scenario):
+            return self.columns(model, theta)
+        if not isinstance(model, RecordModel):
+            raise ValueError(
+                f"model must be a vehid.Scenario or a vehid.RecordModel, got {show(model)}"
+            )
+        out = self._observed(model, theta)
+        if model._finer is not None:
+            out = (4.0 * self._observed(model._finer, theta) - out) / 3.0
+        return out
+
+    def _observed(self, model: RecordModel, theta: object) -> Array:
+        """The chain of ``model`` applied to the basis responses of its own simulation."""
+        fine = self.columns(model.simulation, theta)  # (B, Q, k + 1, J)
+        B, Q, T, J = fine.shape
+        flat = np.moveaxis(fine, -1, 1).reshape(B * J, Q, T)
+        seen = model.observe(flat)  # (B J, Q, K)
+        return np.moveaxis(seen.reshape(B, J, Q, seen.shape[-1]), 1, -1)

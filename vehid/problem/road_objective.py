@@ -29,6 +29,11 @@ Every view of the Objective (``residual``, ``cost`` with ``cost_form="sse"``,
 minimises ``‖e‖²``, samplers see the marginal likelihood. Each candidate of ``profiled`` and
 ``marginal`` costs 1 + J forward simulations (the smooth response and G's J columns, one
 batch of the kernel); ``nfev`` counts candidates, :attr:`RoadObjective.nsim` simulations.
+
+On a :class:`~vehid.RecordModel` (a fine simulation seen through a measurement chain) every
+treatment works the same way: the chain is linear, so the record's G(θ) is the chain applied
+to the fine basis responses (:meth:`~vehid.model.road_basis.RoadBasis.record_columns`), and the
+basis spans the window the record model's simulation reaches.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import check_number, show
+from ..model.record_model import RecordModel
 from ..model.road_basis import RoadBasis
 from ..model.road_settings import RoadSettings
 from ..model.scenario import Scenario
@@ -64,12 +70,13 @@ class RoadObjective(Objective):
 
     Parameters
     ----------
-    scenario : Scenario
-        The crossing (bridge, convoy models, motion, stations, grid). For ``known`` it must
-        carry the road (``Scenario.road``) or ``road`` must be RoadSettings to apply; for the
-        other treatments its own road, if any, is not used.
-    measured : array_like, shape (Q, n_steps + 1)
-        The record, m/s².
+    scenario : Scenario or RecordModel
+        The crossing (bridge, convoy models, motion, stations, grid), or a record model of it
+        (its simulation seen through a measurement chain). For ``known`` it (the record
+        model's simulation) must carry the road (``Scenario.road``) or ``road`` must be
+        RoadSettings to apply; for the other treatments its own road, if any, is not used.
+    measured : array_like, shape (Q, n_steps + 1) or (Q, K)
+        The record, m/s² (K samples for a RecordModel).
     space : ParameterSpace, optional
         Search bounds (default as :class:`Objective`).
     treatment : {"known", "ignored", "profiled", "marginal"}
@@ -100,7 +107,7 @@ class RoadObjective(Objective):
 
     def __init__(
         self,
-        scenario: Scenario,
+        scenario: Scenario | RecordModel,
         measured: Any,
         space: ParameterSpace | None = None,
         *,
@@ -110,8 +117,14 @@ class RoadObjective(Objective):
         cost_form: CostForm = "sse",
         level: str = "class",
     ) -> None:
-        if not isinstance(scenario, Scenario):
-            raise ValueError(f"scenario must be a vehid.Scenario, got {show(scenario)}")
+        if isinstance(scenario, RecordModel):
+            record: RecordModel | None = scenario
+            sim = scenario.simulation
+        elif isinstance(scenario, Scenario):
+            record, sim = None, scenario
+        else:
+            raise ValueError(f"scenario must be a vehid.Scenario or a vehid.RecordModel, got "
+                             f"{show(scenario)}")
         if treatment not in TREATMENTS:
             raise ValueError(f"treatment must be one of {', '.join(TREATMENTS)}, got "
                              f"{show(treatment)}")
@@ -127,17 +140,17 @@ class RoadObjective(Objective):
         self.sigma: float | None = None
         if treatment == "known":
             if isinstance(road, RoadSettings):
-                scenario = road.apply(scenario)
+                sim = road.apply(sim)
             elif road is not None:
                 raise ValueError(f"road must be RoadSettings for 'known', got {show(road)}")
-            if scenario.road is None:
+            if sim.road is None:
                 raise ValueError("treatment 'known' needs the road: a scenario with road= or "
                                  "road=RoadSettings(...)")
         elif treatment == "ignored":
-            scenario = scenario.replace(road=None, approach=0.0)
+            sim = sim.replace(road=None, approach=0.0)
         else:
             if isinstance(road, RoadSettings):
-                road = RoadBasis.from_settings(road, scenario.replace(road=None, approach=0.0))
+                road = RoadBasis.from_settings(road, sim.replace(road=None, approach=0.0))
             if not isinstance(road, RoadBasis):
                 raise ValueError(
                     f"treatment {treatment!r} needs road=RoadSettings(...) or a RoadBasis (the "
@@ -153,9 +166,11 @@ class RoadObjective(Objective):
                     f"per station), got {show(cost_form)}"
                 )
             self.basis = road
-            scenario = road.scenario(scenario.replace(road=None, approach=0.0))
+            sim = road.scenario(sim.replace(road=None, approach=0.0))
         self._road_arg = road
-        super().__init__(scenario, measured, space, cost_form)
+        model: Scenario | RecordModel = sim if record is None else record.with_settings(
+            scenario=sim)
+        super().__init__(model, measured, space, cost_form)
 
     def reset_counters(self) -> None:
         super().reset_counters()
@@ -163,7 +178,7 @@ class RoadObjective(Objective):
 
     def with_space(self, space: ParameterSpace) -> RoadObjective:
         """A new objective on the same data and treatment with other bounds."""
-        return RoadObjective(self.scenario, self.measured, space, treatment=self.treatment,
+        return RoadObjective(self.model, self.measured, space, treatment=self.treatment,
                              road=self._road_arg if self.treatment != "known" else None,
                              sigma=self.sigma, cost_form=self.cost_form, level=self.level)
 
@@ -173,13 +188,14 @@ class RoadObjective(Objective):
         return out
 
     def columns_batch(self, thetas: Any) -> Array:
-        """G(θ) of each candidate, shape (m, Q K, J), m/s² per m of road coefficient."""
+        """G(θ) of each candidate, shape (m, Q K, J), m/s² per m of road coefficient (through
+        the measurement chain for a RecordModel)."""
         if self.basis is None:
             raise ValueError(f"treatment {self.treatment!r} has no road basis")
         arr = self._batch(thetas)
         phys = self.space.expand(self.space._physical(arr))
         t0 = time.perf_counter()
-        g = self.basis.columns(self.scenario, phys)
+        g = self.basis.record_columns(self.model, phys)
         self.model_time += time.perf_counter() - t0
         self.nsim += arr.shape[0] * self.basis.n_coefficients
         return g.reshape(g.shape[0], -1, g.shape[-1])

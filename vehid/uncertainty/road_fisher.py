@@ -14,6 +14,9 @@ the derivatives by central differences of step h in ψ (2p + 1 smooth simulation
 2p + 1 batches of J basis responses). The second term is the information the road's
 θ-dependent covariance carries; without it (``mean_only=True``) F is the information of the
 mean through the road's noise, :math:`μ^TΣ^{-1}μ`.
+
+The model may be a :class:`~vehid.RecordModel`: f and G are then its record's (the fine
+simulation and basis responses through its linear measurement chain).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import check_number
+from ..model.record_model import RecordModel
 from ..model.road_basis import RoadBasis
 from ..model.scenario import Scenario
 from ..model.solver import simulate_batch
@@ -51,11 +55,24 @@ def _point(
     return th, free
 
 
+def _prepared(model: Scenario | RecordModel, basis: RoadBasis) -> Scenario | RecordModel:
+    """``model`` on the basis' flat road (a record model's simulation too)."""
+    if isinstance(model, RecordModel):
+        sim = model.simulation
+        return model.with_settings(scenario=basis.scenario(sim.replace(road=None,
+                                                                        approach=0.0)))
+    if isinstance(model, Scenario):
+        return basis.scenario(model)
+    raise ValueError(f"scenario must be a vehid.Scenario or a vehid.RecordModel, got "
+                     f"{type(model).__name__}")
+
+
 def _derivatives(
-    scenario: Scenario, basis: RoadBasis, theta: Array, free: NDArray[np.bool_], step: float
+    model: Scenario | RecordModel, basis: RoadBasis, theta: Array, free: NDArray[np.bool_],
+    step: float,
 ) -> tuple[Array, Array, Array, Array]:
     """(f, G, μ_i, G_i) at θ: f (n,), G (n, J), μ (p, n), G_i (p, n, J)."""
-    sc = basis.scenario(scenario)
+    sc = _prepared(model, basis)
     idx = np.flatnonzero(free)
     points = [theta]
     for i in idx:
@@ -64,8 +81,9 @@ def _derivatives(
             t[i] *= np.exp(sgn * step)
             points.append(t)
     th = np.array(points)
-    f = simulate_batch(sc, th).reshape(th.shape[0], -1)
-    g = basis.columns(scenario, th)
+    f = (simulate_batch(sc, th) if isinstance(sc, Scenario) else sc.predict_batch(th))
+    f = f.reshape(th.shape[0], -1)
+    g = basis.record_columns(sc, th)
     g = g.reshape(g.shape[0], -1, g.shape[-1])
     mu = (f[1::2] - f[2::2]) / (2.0 * step)
     gi = (g[1::2] - g[2::2]) / (2.0 * step)
@@ -73,7 +91,7 @@ def _derivatives(
 
 
 def road_fisher_information(
-    scenario: Scenario,
+    scenario: Scenario | RecordModel,
     basis: RoadBasis,
     sigma: float,
     theta: Any = None,
@@ -86,8 +104,8 @@ def road_fisher_information(
 
     Parameters
     ----------
-    scenario : Scenario
-        The crossing (its own road is not used).
+    scenario : Scenario or RecordModel
+        The crossing, or a record model of it (its own road is not used).
     basis : RoadBasis
         The unknown road's basis and prior variances.
     sigma : float
@@ -106,15 +124,16 @@ def road_fisher_information(
     ndarray, shape (p, p)
         F in the free log-parameters, theta order.
     """
-    if not isinstance(scenario, Scenario):
-        raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
+    if not isinstance(scenario, (Scenario, RecordModel)):
+        raise ValueError(f"scenario must be a vehid.Scenario or a vehid.RecordModel, got "
+                         f"{type(scenario).__name__}")
     if not isinstance(basis, RoadBasis):
         raise ValueError(f"basis must be a RoadBasis, got {type(basis).__name__}")
     s2 = check_number("sigma", sigma, positive=True) ** 2
     h = check_number("step", step, positive=True)
     if h > 0.1:
         raise ValueError(f"step must be <= 0.1, got {h:g}")
-    th, free = _point(scenario, theta, layout)
+    th, free = _point(_simulation(scenario), theta, layout)
     _, g, mu, gi = _derivatives(scenario, basis, th, free, h)
     svar = basis.variances
     cov = s2 * np.eye(g.shape[0]) + (g * svar) @ g.T
@@ -135,7 +154,7 @@ def road_fisher_information(
 
 
 def road_crlb(
-    scenario: Scenario,
+    scenario: Scenario | RecordModel,
     basis: RoadBasis,
     sigma: float,
     theta: Any = None,
@@ -150,10 +169,17 @@ def road_crlb(
     the convoy's). Returns a :class:`~vehid.CRLBResult` (``sigma`` the record's noise).
     """
     fisher = road_fisher_information(scenario, basis, sigma, theta, layout=layout, **kwargs)
-    th, free = _point(scenario, theta, layout)
+    sim = _simulation(scenario)
+    th, free = _point(sim, theta, layout)
     if names is None:
-        all_names = ConvoyLayout.all_names_of(scenario.models)
+        all_names = ConvoyLayout.all_names_of(sim.models)
         names = [n for n, f in zip(all_names, free, strict=True) if f]
+    q, k = (scenario.shape if isinstance(scenario, RecordModel)
+            else (sim.n_stations, sim.n_steps + 1))
     return crlb_from_fisher(fisher, th[free], float(sigma), names=names,
-                            stations=scenario.stations,
-                            n_data=scenario.n_stations * (scenario.n_steps + 1))
+                            stations=sim.stations, n_data=q * k)
+
+
+def _simulation(model: Scenario | RecordModel) -> Scenario:
+    """The scenario a model simulates (a record model's simulation)."""
+    return model.simulation if isinstance(model, RecordModel) else model
