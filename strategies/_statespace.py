@@ -31,6 +31,13 @@ For fixed parameters the transition is affine in the dynamic part of the state (
 linear scheme; gravity gives the constant term); it is nonlinear only through
 :math:`\theta = \exp(\log\theta)`.
 
+A known road (``Scenario.road``, the ``known`` treatment) is a known input of the step: the
+geometry's road motion under every axle (:func:`vehid.model.kernel.step_states` takes it from
+the geometry). With an approach the grid starts ``k_out`` steps before the output grid, every
+vehicle quasi-static on the road under its axles (:meth:`CoupledStateSpace.initial_state`,
+as :func:`vehid.simulate_batch` starts); time index ``k`` of the state space is output index
+``k - k_out``, and the approach has no measurements (the bridge is at rest).
+
 Implementation: the step *is* the generic kernel's step (:func:`vehid.model.kernel.step_states`,
 numba), applied to a batch of states (sigma points, finite-difference perturbations) with the
 per-state coefficients of :func:`vehid.model.kernel.vehicle_coefficients` at the states' parameters:
@@ -49,10 +56,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vehid._validation import as_finite_array, check_int
+from vehid._validation import as_finite_array, check_int, check_number
 from vehid.model.kernel import step_states, vehicle_coefficients
 from vehid.model.scenario import Scenario
-from vehid.model.solver import RESPONSE_BOUND_FACTOR, Geometry
+from vehid.model.solver import RESPONSE_BOUND_FACTOR, Geometry, _initial_states
 from vehid.model.vehicle import TWO_DOF, VehicleModel
 from vehid.problem.parameters import ConvoyLayout
 
@@ -77,6 +84,9 @@ class CoupledStateSpace:
     layout : vehid.ConvoyLayout, optional
         Which of the convoy's parameters are in the state (free) and the values of the known
         ones; its models must be ``models``. Default: every parameter free.
+    scenario : Scenario, optional
+        The scenario of ``geometry``; required when it has a road (the quasi-static start on
+        the road needs the vehicles' matrices). :meth:`from_scenario` sets it.
 
     Attributes
     ----------
@@ -90,7 +100,9 @@ class CoupledStateSpace:
     n_state : int
         ``n_dynamic + n_params``.
     n_times : int
-        Number of time points ``K + 1`` (steps ``k = 0 .. K``).
+        Number of time points of the march, ``k_out + K + 1`` (steps ``k = 0 ..``).
+    k_out : int
+        Steps of the road's approach before the output grid (0 without a road).
     H : ndarray, shape (Q, n_state)
         Measurement matrix: station accelerations from :math:`\\ddot\\eta`.
     """
@@ -99,6 +111,7 @@ class CoupledStateSpace:
     n_vehicles: int
     models: tuple[VehicleModel, ...] | None = None
     layout: ConvoyLayout | None = None
+    scenario: Scenario | None = field(default=None, repr=False)
     H: Array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -107,11 +120,14 @@ class CoupledStateSpace:
                 "geometry must be a vehid.model.solver.Geometry, got "
                 f"{type(self.geometry).__name__}"
             )
-        if self.geometry.road.shape[0] > 0:
+        if self.scenario is not None and not isinstance(self.scenario, Scenario):
             raise ValueError(
-                "the Kalman filters' state space has no road: it starts every vehicle at rest "
-                "on the output grid, while a scenario with a road marches its approach first; "
-                "identify on a rough road with another strategy"
+                f"scenario must be a vehid.Scenario or None, got {type(self.scenario).__name__}"
+            )
+        if self.geometry.road.shape[0] > 0 and self.scenario is None:
+            raise ValueError(
+                "scenario must be given for a geometry with a road (the start on the road "
+                "needs the vehicles' matrices): build it with CoupledStateSpace.from_scenario"
             )
         N = check_int("n_vehicles", self.n_vehicles, minimum=1)
         models = (TWO_DOF,) * N if self.models is None else tuple(self.models)
@@ -153,7 +169,7 @@ class CoupledStateSpace:
         (default all)."""
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
-        return cls(scenario.geometry, scenario.n_vehicles, scenario.models, layout)
+        return cls(scenario.geometry, scenario.n_vehicles, scenario.models, layout, scenario)
 
     # ------------------------------------------------------------------ sizes and layout
     @property
@@ -200,6 +216,16 @@ class CoupledStateSpace:
     def n_times(self) -> int:
         return int(self.geometry.t.size)
 
+    @property
+    def k_out(self) -> int:
+        """Steps of the road's approach before the output grid (0 without a road)."""
+        return int(self.geometry.k_out)
+
+    @property
+    def has_road(self) -> bool:
+        """True when the geometry carries a road (a known input of every step)."""
+        return bool(self.geometry.road.shape[0] > 0)
+
     def _slice(self, block: str) -> slice:
         n, D = self.n_modes, self.n_dofs
         starts = {
@@ -235,22 +261,53 @@ class CoupledStateSpace:
         return self._slice("log_theta")
 
     def initial_state(self, theta: Any) -> Array:
-        """Rest state (vehicles before the bridge) with parameters ``theta``.
+        """Start state with parameters ``theta``: the rest state (vehicles before the bridge) on
+        the smooth road; on a road, every vehicle quasi-static on the road under its axles at
+        the start of the approach (z = -K_ii⁻¹ K_ic w, ż = -K_ii⁻¹ K_ic ẇ), as
+        :func:`vehid.simulate_batch` starts.
 
         Parameters
         ----------
-        theta : array_like, shape (p,)
+        theta : array_like, shape (p,) or (m, p)
             Physical values of the state's (free) parameters (two_dof: M1 kg, M2 kg,
             c N·s/m, k N/m per vehicle), all > 0.
 
         Returns
         -------
-        ndarray, shape (n_state,)
+        ndarray, shape (n_state,) or (m, n_state)
+        """
+        th = as_finite_array("theta", theta, positive=True)
+        single = th.ndim == 1
+        th2 = th[None, :] if single else th
+        if th2.ndim != 2 or th2.shape[1] != self.n_params:
+            raise ValueError(
+                f"theta must have shape ({self.n_params},) or (m, {self.n_params}), "
+                f"got {th.shape}"
+            )
+        out = np.zeros((th2.shape[0], self.n_state))
+        out[:, self.params] = np.log(th2)
+        if self.has_road:
+            assert self.scenario is not None
+            full = np.ascontiguousarray(self.full_theta(th2))
+            out[:, : self.n_dynamic] = _initial_states(self.scenario, full)
+        return out[0] if single else out
+
+    def initial_jacobian(self, theta: Any, step: float = 1e-6) -> Array:
+        """∂(dynamic start state)/∂(log parameters) at ``theta``, shape (n_dynamic, p).
+
+        Zero on the smooth road (the rest state); on a road the quasi-static start may depend
+        on the vehicles (not for a rigid body that fits its axles' road heights exactly, e.g.
+        a quarter car or two_dof: the start is then the road's height under them). Forward
+        differences of ``step`` in log parameters.
         """
         th = as_finite_array("theta", theta, shape=(self.n_params,), positive=True)
-        out = np.zeros(self.n_state)
-        out[self.params] = np.log(th)
-        return out
+        if not self.has_road:
+            return np.zeros((self.n_dynamic, self.n_params))
+        h = check_number("step", step, positive=True)
+        pts = np.tile(th, (self.n_params + 1, 1))
+        pts[1 + np.arange(self.n_params), np.arange(self.n_params)] *= np.exp(h)
+        d = self.initial_state(pts)[:, : self.n_dynamic]
+        return ((d[1:] - d[0]) / h).T
 
     # ------------------------------------------------------------------ model
     def _check_k(self, k: Any) -> int:
@@ -381,6 +438,7 @@ class CoupledStateSpace:
         Returns
         -------
         ndarray, shape (m, Q, K + 1) or (Q, K + 1)
+            On the output grid (a road's approach is marched, not returned).
         """
         th = as_finite_array("theta", theta, positive=True)
         single = th.ndim == 1
@@ -390,12 +448,14 @@ class CoupledStateSpace:
                 f"theta must have shape ({self.n_params},) or (m, {self.n_params}), "
                 f"got {th.shape}"
             )
-        s = np.zeros((th2.shape[0], self.n_state))
-        s[:, self.params] = np.log(th2)
-        out = np.empty((th2.shape[0], self.n_stations, self.n_times))
+        s = np.atleast_2d(self.initial_state(th2))
+        ko = self.k_out
+        out = np.empty((th2.shape[0], self.n_stations, self.n_times - ko))
         for k in range(self.n_times):
             s = self._step(s, k)
-            out[:, :, k] = s[:, 2 * self.n_modes : 3 * self.n_modes] @ self.geometry.station_phi.T
+            if k >= ko:
+                out[:, :, k - ko] = (s[:, 2 * self.n_modes : 3 * self.n_modes]
+                                     @ self.geometry.station_phi.T)
         return out[0] if single else out
 
 

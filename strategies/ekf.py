@@ -15,14 +15,16 @@ point :math:`t_0 .. t_K`, with
   data as ``noise_level * RMS(measured) / sqrt(1 + noise_level²)`` (the paper's eq. 27 noise
   of level ``noise_level`` added to a record of that RMS);
 * initial state: the rest state (vehicles before the bridge, known exactly, zero covariance)
-  and :math:`\ell_0 = \log x_0` with ``x0`` an option, default the centre of the objective's
+  or, on a known road, every vehicle quasi-static on the road at the start of its approach
+  (the approach is marched without measurements: the bridge is at rest), and
+  :math:`\ell_0 = \log x_0` with ``x0`` an option, default the centre of the objective's
   bounds ``(lower + upper) / 2`` (the log-space centre is undefined for the paper's lower
   bounds of 0), and a diagonal covariance whose std per parameter is ``init_std`` or, by
   default, that of a uniform distribution on the bounds mapped to log space by the delta
   method, :math:`(u - l) / (\sqrt{12}\,(u + l)/2)` (0.577 for bounds starting at 0).
 
 Passes. ``n_passes`` repeats the filter over the record; each pass re-initialises the dynamic
-state to rest and starts from the previous pass's parameter estimate. With
+state to its start state and starts from the previous pass's parameter estimate. With
 ``pass_prior="keep"`` the parameter covariance is carried over as well (the textbook practice).
 Measured with the EKF on Case 1 noise-free from truth x (1.25, 0.8, 1.3, 0.75), this barely
 moves (the covariance collapses in the first pass and the gain dies): M1 still 11.7 % off after
@@ -62,6 +64,17 @@ simulations, counted) measures that shortfall in bound standard deviations; it i
 change ``success``. On Case 3 (3 records per level) it is 0.05-0.64 at 5-10 % noise and
 0.37-3.9 at 20 %, where the record with 3.9 has a 36 % error against least squares' 6 %.
 
+Roads. A known road (a scenario with ``road``, or
+:class:`~vehid.problem.road_objective.RoadObjective` with ``treatment="known"``) is a known
+input of every step (:mod:`vehid.strategies._statespace`); ``"ignored"`` is the smooth model
+and runs as any smooth objective. ``"profiled"`` and ``"marginal"`` are refused
+(:func:`check_road_treatment`): in a filter they need the road as part of the state, a
+shaping filter of the class's PSD under every axle (delayed copies of one process for a
+multi-axle convoy) whose output enters the step as displacement, rate and acceleration of the
+contact, i.e. a road model at least twice differentiable, and a step that takes the road
+from the state instead of the geometry. That is a new model of the road, not a treatment of
+the present one; least squares and the other misfit strategies run those treatments.
+
 Cost accounting: each filter step evaluates the one-step model for a batch of states; the
 strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF
 linearises by forward differences on the batched step, ``n_state + 1`` states per step (the
@@ -89,7 +102,12 @@ from vehid.uncertainty.diagnostics import optimum_distance
 from ._filters import EKF, finite_difference_jacobian
 from ._statespace import CoupledStateSpace
 
-__all__ = ["ExtendedKalmanFilter", "KalmanIdentifier", "observability_issues"]
+__all__ = [
+    "ExtendedKalmanFilter",
+    "KalmanIdentifier",
+    "check_road_treatment",
+    "observability_issues",
+]
 
 Array = NDArray[np.float64]
 PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
@@ -98,16 +116,18 @@ PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
 STALL_DISTANCE = 1.0
 
 
-def _sample_map(objective: Objective, n_times: int) -> Array:
+def _sample_map(objective: Objective, n_times: int, k_out: int = 0) -> Array:
     """For each step of the filter's grid, the record sample measured there (-1: none).
 
-    A plain objective measures at every step. A record model without a filter measures at its
-    samples' steps (``steps_per_sample`` apart); a declared filter is refused: the filter's
-    output depends on the whole signal (zero-phase) or on a state the filters do not carry.
+    A plain objective measures at every step of the output grid (none on a road's approach,
+    the first ``k_out`` steps). A record model without a filter measures at its samples' steps
+    (``steps_per_sample`` apart); a declared filter is refused: the filter's output depends on
+    the whole signal (zero-phase) or on a state the filters do not carry.
     """
     model = objective.record_model
     if model is None:
-        return np.arange(n_times)
+        out = np.arange(n_times) - k_out
+        return np.where(out >= 0, out, -1)
     if model.chain.filter is not None or model.extrapolate:
         what = "a declared filter" if model.chain.filter is not None else "extrapolation"
         raise ValueError(
@@ -118,8 +138,21 @@ def _sample_map(objective: Objective, n_times: int) -> Array:
     out = np.full(n_times, -1)
     steps = model.sample_steps()
     keep = steps >= 0
-    out[steps[keep]] = np.flatnonzero(keep)
+    out[steps[keep] + k_out] = np.flatnonzero(keep)
     return out
+
+
+def check_road_treatment(objective: Objective) -> None:
+    """Refuse an objective whose road is unknown and modelled by a basis (treatments
+    ``profiled`` and ``marginal``): the filters take the road as a known input."""
+    treatment = getattr(objective, "treatment", None)
+    if getattr(objective, "basis", None) is not None:
+        raise ValueError(
+            f"the Kalman filters take the road as a known input and cannot profile or "
+            f"integrate out an unknown one (treatment {treatment!r}); use treatment 'known' or "
+            f"'ignored' with a filter, or a misfit-based strategy (least_squares, ...) for "
+            f"{treatment!r}"
+        )
 
 
 class FilterFailure(Exception):
@@ -337,10 +370,15 @@ class KalmanIdentifier(Strategy):
         p = ss.n_params
         K1 = ss.n_times
         filt = self._new_filter(ss)
-        filt.x = np.zeros(n)
+        # the start state: at rest, or quasi-static on a known road (its dependence on the
+        # parameters, if any, carried into the covariance to first order)
+        theta = np.exp(ell)
+        filt.x = ss.initial_state(theta)
         filt.x[par] = ell
-        filt.P = np.zeros((n, n))
-        filt.P[par, par] = P_ell
+        T = np.zeros((n, p))
+        T[par] = np.eye(p)
+        T[ss.dynamic] = ss.initial_jacobian(theta)
+        filt.P = T @ P_ell @ T.T
         filt.Q = np.zeros((n, n))
         filt.Q[par, par] = walk**2 * np.eye(p)
         filt.R = R
@@ -369,9 +407,10 @@ class KalmanIdentifier(Strategy):
     # ------------------------------------------------------------------ driver
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
         space = objective.space
+        check_road_treatment(objective)
         # only the identified parameters are in the state; the known ones are filled in
         ss = CoupledStateSpace.from_scenario(objective.scenario, space.layout)
-        sample_at = _sample_map(objective, ss.n_times)
+        sample_at = _sample_map(objective, ss.n_times, ss.k_out)
         theta0, std0 = self._initial(space)
         meas = np.asarray(objective.measured)
         sigma = self._sigma_for(meas)

@@ -137,15 +137,21 @@ def test_known_runs_keep_the_keys_of_the_spec_without_treatments(tmp_path: Path)
     assert len(others) == 4  # ignored and marginal, two seeds each, all distinct
 
 
-def test_a_kalman_filter_on_a_road_is_a_failed_run(tmp_path: Path) -> None:
+def test_a_kalman_filter_runs_the_known_road_and_refuses_the_marginal(tmp_path: Path) -> None:
     text = _spec(treatments='road_treatments = ["known", "marginal"]',
                  strategies='[[strategies]]\nname = "ekf"\n')
     text = text.replace("[[scenarios]]", "[[scenarios]]\nstrategies = [\"ekf\"]", 1)
     spec = load_spec(_write(tmp_path, text))
     summary = run_study(spec, tmp_path / "k.db", workers=1, progress=False)
-    assert (summary["ran"], summary["failed"]) == (4, 4)
+    assert (summary["ran"], summary["failed"]) == (4, 2)
     df = load_runs(tmp_path / "k.db")
-    assert df["message"].str.contains("ValueError").all()
+    refused = df[df["treatment"] == "marginal"]["message"]
+    assert refused.str.contains("ValueError").all()
+    assert refused.str.contains("treatment 'marginal'").all()
+    known = df[df["treatment"] == "known"]
+    assert not known["message"].str.contains("Error").any()
+    # the road known to the filter: within a few percent at 5 % noise (measured 0.58, 2.6 %)
+    assert (known["max_error"] < 5.0).all()
 
 
 @pytest.mark.parametrize(
