@@ -84,7 +84,7 @@ def test_ekf_on_a_record_model_on_a_road_measures_at_the_samples() -> None:
     y = record.predict_batch(sc.theta()[None])[0]
     obj = RoadObjective(RecordModel(sc, chain, 2), y, _space(sc), treatment="known", road=rs)
     res = vehid.identify(obj, "ekf", noise_level=0.001, rng=0)
-    # measured: 1e-13 or less
+    # measured: 1.2e-14
     assert np.max(np.abs(res.x / sc.theta()[:4] - 1.0)) < 1e-8
 
 

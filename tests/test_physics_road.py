@@ -213,10 +213,13 @@ def test_identification_result_flags_an_estimate_that_loses_contact() -> None:
     assert not res.contact_lost and res.contact_losses == ()
 
 
-@pytest.mark.parametrize("name", ["ekf", "ukf"])
-def test_kalman_filters_refuse_a_road(name: str) -> None:
+@pytest.mark.parametrize(("name", "tolerance"), [("ekf", 1e-8), ("ukf", 2e-3)])
+def test_kalman_filters_take_a_known_road_as_an_input(name: str, tolerance: float) -> None:
     sc = _scenario([Vehicle(*QC[:4])], _profile(_sine(0.005, 7.0)), n_steps=200)
+    theta = sc.theta()
     obj = vehid.Objective(sc, vehid.simulate(sc).acceleration,
-                          vehid.ParameterSpace.from_models(sc.models))
-    with pytest.raises(ValueError, match="state space has no road"):
-        vehid.identify(obj, name)
+                          vehid.ParameterSpace(0.5 * theta, 1.5 * theta))
+    res = vehid.identify(obj, name, noise_level=0.001, rng=0)
+    # noise-free two_dof on the sinusoid, from the centre of the bounds: measured EKF 2e-13,
+    # UKF 4.5e-4 (its second-order bias, strategies/ukf.py)
+    assert np.max(np.abs(res.x / theta - 1.0)) < tolerance

@@ -12,7 +12,8 @@ the chain applied to the fine basis responses. Checked here, against independent
   the record model's prediction path; the same Monte Carlo rejects the unfiltered columns;
 - the bound with the road as a nuisance is larger than the known-road bound of the same record
   (removing information cannot shrink a Cramér-Rao bound);
-- a study with a record table runs every treatment.
+- a study with a record table runs the known, ignored and marginal treatments (profiled shares
+  marginal's path; every treatment accepts a record model).
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ def test_known_road_on_a_filtered_record_identifies_a_hand_made_record() -> None
     obj = RoadObjective(model, record, _space(sc, 0.7, 1.3), treatment="known", road=rs)
     theta = sc.theta()[:4]
     res = vehid.identify(obj, "least_squares", n_starts=2, rng=0)
-    # measured: 1e-9 or less (the hand chain and the record model's agree to rounding)
+    # measured: 8.8e-13 (the hand chain and the record model's agree exactly here)
     assert np.max(np.abs(res.x / theta - 1.0)) < 1e-6
     # the smooth model does not fit this record: the road is in it
     ignored = RoadObjective(model, record, _space(sc), treatment="ignored")
@@ -139,7 +140,7 @@ QUARTER = (Path(vehid.__file__).resolve().parent.parent / "experiments" / "confi
            / "case1_quarter_car.toml")
 
 
-def test_a_study_on_records_runs_every_road_treatment(tmp_path: Path) -> None:
+def test_a_study_on_records_runs_the_road_treatments(tmp_path: Path) -> None:
     from vehid.experiments.report import load_runs
     from vehid.experiments.runner import run_study
     from vehid.experiments.spec import load_spec
@@ -157,22 +158,22 @@ known = ["kt_1", "ct_1"]
 [[scenarios]]
 config = "{QUARTER}"
 label = "qc"
-overrides = {{ n_steps = 150, n_modes = 3 }}
+overrides = {{ n_steps = 100, n_modes = 3 }}
 road = {{ class = "B", approach = 20.0, band = [0.011, 1.0], contact_length = 0.2 }}
-road_treatments = ["known", "ignored", "profiled", "marginal"]
-record = {{ rate_hz = 30.0, filter = {{ order = 4, cutoff_hz = 8.0 }} }}
+road_treatments = ["known", "ignored", "marginal"]
+record = {{ rate_hz = 20.0, filter = {{ order = 4, cutoff_hz = 6.0 }} }}
 model = {{ steps_per_sample = 2 }}
 
 [[strategies]]
 name = "least_squares"
 label = "ls"
-options = {{ n_starts = 1, max_nfev = 8 }}
+options = {{ n_starts = 1, max_nfev = 10 }}
 """)
     spec = load_spec(spec_path)
     summary = run_study(spec, tmp_path / "rec.db", workers=1, progress=False)
-    assert (summary["planned"], summary["ran"], summary["failed"]) == (4, 4, 0)
+    assert (summary["planned"], summary["ran"], summary["failed"]) == (3, 3, 0)
     runs = load_runs(tmp_path / "rec.db")
-    assert sorted(runs["treatment"]) == ["ignored", "known", "marginal", "profiled"]
+    assert sorted(runs["treatment"]) == ["ignored", "known", "marginal"]
     errors = dict(zip(runs["treatment"], runs["max_error"], strict=True))
     # ignoring the road reads its response as vehicle dynamics
     assert errors["ignored"] > 5 * errors["known"]

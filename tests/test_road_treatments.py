@@ -172,11 +172,11 @@ def test_the_examples_of_docs_roads_run_and_their_claims_hold() -> None:
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "roads.md"
     blocks = re.findall(r"^```python\n(.*?)^```$", doc.read_text(encoding="utf-8"), re.M | re.S)
-    assert len(blocks) == 2
+    assert len(blocks) == 3
     namespace: dict[str, object] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", vehid.PlausibilityWarning)
-        for i, block in enumerate(blocks):  # the second block goes on from the first
+        for i, block in enumerate(blocks):  # each block goes on from the one before
             exec(compile(block, f"roads.md[{i}]", "exec"), namespace)
 
 
