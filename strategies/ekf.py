@@ -370,15 +370,19 @@ class KalmanIdentifier(Strategy):
         p = ss.n_params
         K1 = ss.n_times
         filt = self._new_filter(ss)
-        # the start state: at rest, or quasi-static on a known road (its dependence on the
-        # parameters, if any, carried into the covariance to first order)
-        theta = np.exp(ell)
-        filt.x = ss.initial_state(theta)
+        filt.x = np.zeros(n)
         filt.x[par] = ell
-        T = np.zeros((n, p))
-        T[par] = np.eye(p)
-        T[ss.dynamic] = ss.initial_jacobian(theta)
-        filt.P = T @ P_ell @ T.T
+        filt.P = np.zeros((n, n))
+        filt.P[par, par] = P_ell
+        if ss.has_road:
+            # quasi-static on the known road, its dependence on the parameters (if any)
+            # carried into the covariance to first order
+            theta = np.exp(ell)
+            filt.x[ss.dynamic] = ss.initial_state(theta)[ss.dynamic]
+            T = np.zeros((n, p))
+            T[par] = np.eye(p)
+            T[ss.dynamic] = ss.initial_jacobian(theta)
+            filt.P = T @ P_ell @ T.T
         filt.Q = np.zeros((n, n))
         filt.Q[par, par] = walk**2 * np.eye(p)
         filt.R = R
