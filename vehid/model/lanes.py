@@ -672,27 +672,27 @@ class LanePlan:
     nc: int
 
 
-_PLANS: weakref.WeakKeyDictionary[Any, dict[tuple[VehicleModel, ...], LanePlan]] = (
+_PLANS: weakref.WeakKeyDictionary[Any, dict[tuple[Any, ...], LanePlan]] = (
     weakref.WeakKeyDictionary()
 )
 
 
-def _plan(models: tuple[VehicleModel, ...], geometry: Any) -> LanePlan:
+def _plan(models: tuple[VehicleModel, ...], geometry: Any, gravity: float) -> LanePlan:
     """The plan of ``models`` on ``geometry``, kept as long as the geometry lives."""
     plans = _PLANS.get(geometry)
     if plans is None:
         plans = _PLANS.setdefault(geometry, {})
-    plan = plans.get(models)
+    plan = plans.get((models, gravity))
     if plan is None:
-        plan = plans[models] = _make_plan(models, geometry)
+        plan = plans[(models, gravity)] = _make_plan(models, geometry, gravity)
     return plan
 
 
-def _make_plan(models: tuple[VehicleModel, ...], geometry: Any) -> LanePlan:
+def _make_plan(models: tuple[VehicleModel, ...], geometry: Any, gravity: float) -> LanePlan:
     g = geometry
     return LanePlan(
         models=models,
-        layout=lane_layout(models, float(g.gravity)),
+        layout=lane_layout(models, gravity),
         cdamp=damping_arg(g.cdamp),
         vehicles=tuple((m.n_dofs, m.n_axles) for m in models),
         nc=int(sum(2 * _block_size(m.n_dofs, m.n_axles) for m in models)),
@@ -709,6 +709,7 @@ def march_lanes(
     measured: Array | None = None,
     road: Array | None = None,
     looped: bool = False,
+    gravity: float | None = None,
 ) -> tuple[Array, NDArray[np.int64]]:
     """Station accelerations (or per-station squared misfits) of a batch of candidates.
 
@@ -732,6 +733,9 @@ def march_lanes(
         Roads replacing the geometry's (candidate b on road b % R).
     looped : bool
         Force the looped kernel even where a straight-line one exists (tests, benchmarks).
+    gravity : float, optional
+        g for the static loads, m/s² (default the geometry's; 0: the response to the road
+        alone, as the road basis needs).
 
     Returns
     -------
@@ -742,7 +746,7 @@ def march_lanes(
         0 accepted, 1 refused by the sanity bound or not finite, 2 march it with pivoting.
     """
     g = geometry
-    plan = _plan(models, g)
+    plan = _plan(models, g, float(g.gravity if gravity is None else gravity))
     B = theta.shape[0]
     pad = -(-B // LANES) * LANES
     cl = np.empty((plan.nc, pad))

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from .._validation import as_finite_array, show
 from .kernel import _march_generic, damping_arg, vehicle_coefficients
+from .lanes import march_lanes
 from .record_model import RecordModel
 from .road import (
     N0,
@@ -209,15 +210,28 @@ class RoadBasis:
         road = self.inputs(scenario)
         J, B = road.shape[0], th.shape[0]
         rep = np.repeat(th, J, axis=0)  # candidate b * J + j rides basis road j
-        c = vehicle_coefficients(sc.models, rep, sc.dt, sc.beta, sc.gamma, 0.0)
         g = sc.geometry
-        out = np.empty((B * J, g.station_phi.shape[0], g.t.size - g.k_out))
-        bad = _march_generic(  # no gravity: no load scale; only a non-finite value stops it
-            c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, np.ones(B * J), g.h, g.beta, g.gamma,
-            g.omega2, damping_arg(g.cdamp), g.dg, g.packed, g.on, g.station_phi, np.inf, out,
-            False, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0)), 0, g.t.size,
-            _initial_states(sc, rep, road), np.zeros((0, 0)), road, g.k_out,
-        )
+        s0 = _initial_states(sc, rep, road)
+        # no gravity: no load scale; only a non-finite value is refused (flag 1)
+        out, flags = march_lanes(sc.models, rep, g, sc.dt, s0, np.inf, road=road, gravity=0.0)
+        bad = -1
+        redo = np.flatnonzero(flags == 2)  # a capacitance that needs pivoting
+        if redo.size:
+            r = np.ascontiguousarray(rep[redo])
+            c = vehicle_coefficients(sc.models, r, sc.dt, sc.beta, sc.gamma, 0.0)
+            sub = np.empty((redo.size, *out.shape[1:]))
+            roads = np.ascontiguousarray(road[redo % J])
+            bad_sub = _march_generic(
+                c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, np.ones(redo.size), g.h, g.beta,
+                g.gamma, g.omega2, damping_arg(g.cdamp), g.dg, g.packed, g.on, g.station_phi,
+                np.inf, sub, False, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0)),
+                0, g.t.size, _initial_states(sc, r, roads), np.zeros((0, 0)), roads, g.k_out,
+            )
+            out[redo] = sub
+            if bad_sub >= 0:
+                bad = int(redo[bad_sub])
+        if flags.any() and bad < 0 and (flags == 1).any():
+            bad = int(np.flatnonzero(flags == 1)[0])
         if bad >= 0:
             raise NonFiniteResponse(
                 f"the response of candidate {bad // J} to basis road {bad % J} is not finite; "
