@@ -1,0 +1,160 @@
+"""Exact sensitivities (vehid.model.sensitivity) against the plain forward model.
+
+The reference derivative is a Richardson-extrapolated central difference of
+``vehid.simulate_batch`` (steps h and 2h, error O(h⁴)), never the tangent code. The accuracy
+figure is per parameter column: ``‖J_p − R_p‖₂ / ‖R_p‖₂`` over every station and time point.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import vehid
+from vehid.model.kernel import vehicle_coefficients
+from vehid.model.sensitivity import coefficient_tangents, simulate_tangent
+from vehid.model.vehicle import HalfCar, MovingForce, MovingMass, QuarterCar, Vehicle
+
+#: Relative central-difference step of the reference (per parameter, θ_p · h).
+REL_STEP = 1e-3
+#: Required agreement with the reference, per column, relative 2-norm.
+TOL = 1e-7
+
+QC = (4800.0, 27000.0, 86000.0, 9.12e6, 3.5e6, 2000.0)
+HC = (20000.0, 6.0e4, 1500.0, 1800.0, 9e4, 8e4, 8e6, 7e6, 4e6, 4.5e6, 3000.0, 2500.0)
+
+
+def _scenario(vehicles, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", vehid.PlausibilityWarning)
+        return vehid.paper_case(1).scenario.replace(vehicles=tuple(vehicles), **kw)
+
+
+def _road(sc, seed=0):
+    return vehid.RoadSettings(road_class="C", seed=seed, approach=20.0).apply(sc)
+
+
+SCENARIOS = {
+    "case1": lambda: vehid.paper_case(1).scenario,
+    "case5": lambda: vehid.paper_case(5).scenario.replace(acceleration=0.4),
+    "quarter_car_rough_road": lambda: _road(
+        _scenario([Vehicle(QuarterCar(), *QC)], n_steps=300, n_modes=4)),
+    "half_car_damped_rough_road": lambda: _road(
+        _scenario([Vehicle(HalfCar(4.5, 2.0), *HC)], n_steps=300, n_modes=4,
+                  damping=vehid.BridgeDamping.modal(0.02)), seed=3),
+    "mixed_convoy_damped": lambda: _scenario(
+        [Vehicle(QuarterCar(), *QC), Vehicle(MovingMass(), 30000.0),
+         Vehicle(HalfCar(4.5, 2.0), *HC), Vehicle(MovingForce(), 2.0e5)],
+        n_steps=300, spacing=12.0, damping=vehid.BridgeDamping.rayleigh(3.0, 12.0, 0.02, 0.03)),
+}
+
+
+def _theta(sc):
+    """The scenario's vehicles and a second candidate away from them."""
+    truth = sc.theta()
+    factors = np.random.default_rng(7).uniform(0.8, 1.2, truth.size)
+    return np.stack([truth, truth * factors])
+
+
+def _richardson(sc, theta):
+    """Richardson-extrapolated central differences of simulate_batch, shape (B, Q, K, P)."""
+    B, P = theta.shape
+    out = np.empty((B, sc.n_stations, sc.n_steps + 1, P))
+    for p in range(P):
+        h = REL_STEP * theta[:, p]
+        e = np.zeros((B, P))
+        e[:, p] = h
+        rows = np.concatenate([theta + e, theta - e, theta + 2 * e, theta - 2 * e])
+        f = vehid.simulate_batch(sc, rows).reshape(4, B, sc.n_stations, -1)
+        d1 = (f[0] - f[1]) / (2 * h[:, None, None])
+        d2 = (f[2] - f[3]) / (4 * h[:, None, None])
+        out[..., p] = (4 * d1 - d2) / 3
+    return out
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_jacobian_matches_richardson_differences_of_the_forward_model(name):
+    sc = SCENARIOS[name]()
+    theta = _theta(sc)
+    pred, jac = simulate_tangent(sc, theta)
+    ref = _richardson(sc, theta)
+    assert jac.shape == ref.shape
+    for b in range(theta.shape[0]):
+        r = ref[b].reshape(-1, theta.shape[1])
+        err = np.linalg.norm(jac[b].reshape(r.shape) - r, axis=0) / np.linalg.norm(r, axis=0)
+        assert np.all(err <= TOL), (name, b, err)
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_prediction_equals_simulate_batch(name):
+    sc = SCENARIOS[name]()
+    theta = _theta(sc)
+    pred, _ = simulate_tangent(sc, theta, columns=[0])
+    ref = vehid.simulate_batch(sc, theta)
+    assert np.max(np.abs(pred - ref)) <= 1e-12 * np.max(np.abs(ref))
+
+
+def test_a_subset_of_columns_is_those_columns_of_the_full_jacobian():
+    sc = SCENARIOS["mixed_convoy_damped"]()
+    theta = _theta(sc)
+    _, full = simulate_tangent(sc, theta)
+    cols = [13, 2, 6]
+    _, part = simulate_tangent(sc, theta, columns=cols)
+    scale = np.abs(full[..., cols]).max(axis=(0, 1, 2))
+    assert np.all(np.abs(part - full[..., cols]).max(axis=(0, 1, 2)) <= 1e-13 * scale)
+
+
+def test_every_derivative_is_zero_while_the_vehicle_is_still_before_the_bridge():
+    """Closed form: before the leading axle enters, deck and vehicle are at rest whatever θ."""
+    sc = vehid.paper_case(1).scenario.replace(t_start=-0.3)
+    _, jac = simulate_tangent(sc, sc.theta()[None])
+    before = vehid.simulate(sc).position[0] < 0.0
+    assert before.sum() > 5
+    assert np.all(jac[0][:, before] == 0.0)
+    assert np.all(np.abs(jac[0][:, ~before]).max(axis=0) > 0.0)
+
+
+def test_complex_step_coefficients_reproduce_the_kernels():
+    sc = SCENARIOS["mixed_convoy_damped"]()
+    theta = _theta(sc)
+    ref = vehicle_coefficients(sc.models, theta, sc.dt, sc.beta, sc.gamma, sc.gravity)
+    coef, dcoef, weight = coefficient_tangents(sc.models, theta, sc.dt, sc.beta, sc.gamma,
+                                               sc.gravity)
+    assert np.max(np.abs(coef - ref.coef) / np.maximum(np.abs(ref.coef), 1e-300)) < 1e-13
+    np.testing.assert_allclose(weight, ref.weight, rtol=1e-15)
+    assert dcoef.shape == (*coef.shape, theta.shape[1])
+    # the loads are linear in θ: ∂P/∂M of a moving mass is g (closed form)
+    load = coef[0, -1]  # the moving force's only coefficient is its load F (last block)
+    assert load == theta[0, -1]
+    assert dcoef[0, -1, -1] == 1.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"scenario": "case1"}, "scenario must be a vehid.Scenario"),
+        ({"theta": np.ones((1, 3))}, r"theta must have shape \(n_candidates, 4\)"),
+        ({"theta": -np.ones((1, 4))}, "must be > 0"),
+        ({"theta": np.full((1, 4), np.nan)}, "theta"),
+        ({"columns": [4]}, r"columns must be distinct indices in 0\.\.3"),
+        ({"columns": [1, 1]}, "columns must be distinct"),
+        ({"columns": []}, "columns must be a non-empty"),
+        ({"columns": [0.5]}, "integer parameter indices"),
+    ],
+)
+def test_bad_input_raises_naming_the_field(kwargs, match):
+    case = vehid.paper_case(1).scenario
+    args = {"scenario": case, "theta": case.theta()[None], "columns": None, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        simulate_tangent(args["scenario"], args["theta"], args["columns"])
+
+
+def test_an_overflowing_response_is_refused_like_the_forward_model():
+    sc = vehid.paper_case(1).scenario
+    theta = np.array([[4800.0, 1e308, 86000.0, 9.12e6]])  # stable Newmark, finite input
+    with pytest.raises(vehid.NonFiniteResponse, match="not finite"):
+        vehid.simulate_batch(sc, theta)
+    with pytest.raises(vehid.NonFiniteResponse, match="not finite"):
+        simulate_tangent(sc, theta)
