@@ -58,6 +58,7 @@ the measured cost in forward-evaluation equivalents.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -65,7 +66,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from .kernel import _BLOCKS, _block_size, damping_arg
+from .kernel import _block_size, damping_arg
 from .scenario import Scenario
 from . import solver as _solver
 from .solver import (
@@ -81,38 +82,17 @@ __all__ = ["coefficient_tangents", "initial_state_tangents", "simulate_tangent"]
 
 Array = NDArray[np.float64]
 
+#: Tangent directions are marched in chunks of this many (the inner loops have a constant trip
+#: count, so they vectorise without remainder loops); the last chunk is padded with zeros.
+_LANES = 4
 #: Complex-step size (absolute; the parameters are O(1) .. O(1e8) SI values).
 _COMPLEX_STEP = 1e-30
 
 
 # ---------------------------------------------------------------------------- coefficients
-def _blocks(
-    M: NDArray[Any], C: NDArray[Any], K: NDArray[Any], P: NDArray[Any], d: int,
-    hb: float, hg: float,
-) -> NDArray[Any]:
-    """The blocks of :data:`vehid.model.kernel._BLOCKS` for one step class, any dtype.
-
-    M, C, K: (R, d + A, d + A); P: (R, A). Returns (R, block size). The same formulas as
-    :func:`vehid.model.kernel.vehicle_coefficients`.
-    """
-    R = M.shape[0]
-    Mii, Cii, Kii = M[:, :d, :d], C[:, :d, :d], K[:, :d, :d]
-    Cic, Kic = C[:, :d, d:], K[:, :d, d:]
-    Cci, Kci = C[:, d:, :d], K[:, d:, :d]
-    Mcc, Ccc, Kcc = M[:, d:, d:], C[:, d:, d:], K[:, d:, d:]
-    D = Mii + hg * Cii + hb * Kii
-    Dinv = np.linalg.inv(D) if d else D
-    E = np.swapaxes(hg * Cic + hb * Kic, 1, 2) @ Dinv
-    ka = Kcc - E @ Kic
-    blocks = {
-        "dinv": Dinv, "cii": Cii, "kii": Kii, "cic": Cic, "kic": Kic,
-        "xc": Dinv @ Cic, "xk": hb * (Dinv @ Kic), "mcc": Mcc, "chat": Ccc - E @ Cic,
-        "ka": ka, "khat": hb * ka, "cz": Cci - E @ Cii, "kz": Kci - E @ Kii, "load": P,
-    }
-    return np.concatenate([blocks[name].reshape(R, -1) for name, _ in _BLOCKS], axis=1)
-
-
-def _layout(models: Sequence[VehicleModel]) -> tuple[NDArray[np.int64], ...]:
+@functools.lru_cache(maxsize=64)
+def _layout(models: tuple[VehicleModel, ...]) -> tuple[NDArray[np.int64], ...]:
+    """(vdof, vnax, block sizes, voff, aoff, zoff, parameter column offsets) of a convoy."""
     vdof = np.array([m.n_dofs for m in models], dtype=np.int64)
     vnax = np.array([m.n_axles for m in models], dtype=np.int64)
     sizes = np.array([2 * _block_size(int(d), int(a)) for d, a in zip(vdof, vnax, strict=True)],
@@ -139,6 +119,171 @@ def _check_columns(columns: Any, P: int) -> NDArray[np.int64]:
             f"{arr.tolist()}"
         )
     return arr.astype(np.int64)
+
+
+def _coef_tangent_impl(theta, pat, pat_off, lpat, lpat_off, cols, vdof, vnax, voff, dirs, dt,
+                       beta, gamma, step, coef, dcoef, weight):
+    """Complex-step coefficients: ``coef[b]`` and ``dcoef[b, :, t]`` (∂/∂θ[dirs[t]]).
+
+    ``pat[pat_off[s]:]`` holds vehicle s's patterns (3, p, m, m) flattened (m = d + A),
+    ``lpat[lpat_off[s]:]`` its load pattern (p, A); the block formulas of
+    :func:`vehid.model.kernel.vehicle_coefficients` in complex arithmetic.
+    """
+    B = theta.shape[0]
+    N = vdof.shape[0]
+    T = dirs.shape[0]
+    for b in range(B):
+        weight[b] = 0.0
+        for s in range(N):
+            d = vdof[s]
+            A = vnax[s]
+            m = d + A
+            c0 = cols[s]
+            p = cols[s + 1] - c0
+            half = 3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A
+            M = np.zeros((m, m), dtype=np.complex128)
+            C = np.zeros((m, m), dtype=np.complex128)
+            K = np.zeros((m, m), dtype=np.complex128)
+            P = np.zeros(A, dtype=np.complex128)
+            D = np.zeros((d, d), dtype=np.complex128)
+            Dinv = np.zeros((d, d), dtype=np.complex128)
+            S = np.zeros((d, A), dtype=np.complex128)
+            E = np.zeros((A, d), dtype=np.complex128)
+            blk = np.zeros(half, dtype=np.complex128)
+            for r in range(-1, T):
+                if r >= 0 and not (c0 <= dirs[r] < c0 + p):
+                    continue
+                loc = dirs[r] - c0 if r >= 0 else -1
+                for i in range(m):
+                    for j in range(m):
+                        M[i, j] = 0.0
+                        C[i, j] = 0.0
+                        K[i, j] = 0.0
+                for a in range(A):
+                    P[a] = 0.0
+                for q in range(p):
+                    th = complex(theta[b, c0 + q], step if q == loc else 0.0)
+                    base = pat_off[s] + q * m * m
+                    for i in range(m):
+                        for j in range(m):
+                            M[i, j] += th * pat[base + i * m + j]
+                            C[i, j] += th * pat[base + p * m * m + i * m + j]
+                            K[i, j] += th * pat[base + 2 * p * m * m + i * m + j]
+                    for a in range(A):
+                        P[a] += th * lpat[lpat_off[s] + q * A + a]
+                if r < 0:
+                    for a in range(A):
+                        weight[b] += P[a].real
+                for cls in range(2):
+                    hk = dt if cls else 0.0
+                    hb = beta * hk * hk
+                    hg = gamma * hk
+                    for i in range(d):
+                        for j in range(d):
+                            D[i, j] = M[i, j] + hg * C[i, j] + hb * K[i, j]
+                            Dinv[i, j] = 1.0 if i == j else 0.0
+                    # Gauss-Jordan with partial pivoting
+                    for i in range(d):
+                        ip = i
+                        best = abs(D[i, i])
+                        for r_ in range(i + 1, d):
+                            if abs(D[r_, i]) > best:
+                                best = abs(D[r_, i])
+                                ip = r_
+                        if ip != i:
+                            for c_ in range(d):
+                                tmp = D[i, c_]
+                                D[i, c_] = D[ip, c_]
+                                D[ip, c_] = tmp
+                                tmp = Dinv[i, c_]
+                                Dinv[i, c_] = Dinv[ip, c_]
+                                Dinv[ip, c_] = tmp
+                        piv = D[i, i]
+                        for c_ in range(d):
+                            D[i, c_] /= piv
+                            Dinv[i, c_] /= piv
+                        for r_ in range(d):
+                            if r_ != i:
+                                f = D[r_, i]
+                                for c_ in range(d):
+                                    D[r_, c_] -= f * D[i, c_]
+                                    Dinv[r_, c_] -= f * Dinv[i, c_]
+                    for i in range(d):
+                        for a in range(A):
+                            S[i, a] = hg * C[i, d + a] + hb * K[i, d + a]
+                    for a in range(A):
+                        for j in range(d):
+                            acc = 0.0j
+                            for i in range(d):
+                                acc += S[i, a] * Dinv[i, j]
+                            E[a, j] = acc
+                    o = 0
+                    for i in range(d):  # dinv, cii, kii
+                        for j in range(d):
+                            blk[o + i * d + j] = Dinv[i, j]
+                            blk[o + d * d + i * d + j] = C[i, j]
+                            blk[o + 2 * d * d + i * d + j] = K[i, j]
+                    o += 3 * d * d
+                    for i in range(d):  # cic, kic, xc, xk
+                        for a in range(A):
+                            blk[o + i * A + a] = C[i, d + a]
+                            blk[o + d * A + i * A + a] = K[i, d + a]
+                            xc = 0.0j
+                            xk = 0.0j
+                            for j in range(d):
+                                xc += Dinv[i, j] * C[j, d + a]
+                                xk += Dinv[i, j] * K[j, d + a]
+                            blk[o + 2 * d * A + i * A + a] = xc
+                            blk[o + 3 * d * A + i * A + a] = hb * xk
+                    o += 4 * d * A
+                    for a in range(A):  # mcc, chat, ka, khat
+                        for c_ in range(A):
+                            ec = 0.0j
+                            ek = 0.0j
+                            for j in range(d):
+                                ec += E[a, j] * C[j, d + c_]
+                                ek += E[a, j] * K[j, d + c_]
+                            ka = K[d + a, d + c_] - ek
+                            blk[o + a * A + c_] = M[d + a, d + c_]
+                            blk[o + A * A + a * A + c_] = C[d + a, d + c_] - ec
+                            blk[o + 2 * A * A + a * A + c_] = ka
+                            blk[o + 3 * A * A + a * A + c_] = hb * ka
+                    o += 4 * A * A
+                    for a in range(A):  # cz, kz
+                        for i in range(d):
+                            ec = 0.0j
+                            ek = 0.0j
+                            for j in range(d):
+                                ec += E[a, j] * C[j, i]
+                                ek += E[a, j] * K[j, i]
+                            blk[o + a * d + i] = C[d + a, i] - ec
+                            blk[o + A * d + a * d + i] = K[d + a, i] - ek
+                    o += 2 * A * d
+                    for a in range(A):
+                        blk[o + a] = P[a]
+                    start = voff[s] + cls * half
+                    if r < 0:
+                        for i in range(half):
+                            coef[b, start + i] = blk[i].real
+                    else:
+                        for i in range(half):
+                            dcoef[b, start + i, r] = blk[i].imag / step
+
+
+_coef_tangent: Any = numba.njit(cache=True)(_coef_tangent_impl)
+
+
+@functools.lru_cache(maxsize=64)
+def _flat_patterns(
+    models: tuple[VehicleModel, ...], gravity: float
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Every vehicle's patterns and load pattern, flattened, with their offsets."""
+    pats = [np.ascontiguousarray(_patterns_of(m)).ravel() for m in models]
+    loads = [np.ascontiguousarray(m.load_pattern(gravity), dtype=np.float64).ravel()
+             for m in models]
+    pat_off = np.concatenate([[0], np.cumsum([x.size for x in pats])[:-1]]).astype(np.int64)
+    lpat_off = np.concatenate([[0], np.cumsum([x.size for x in loads])[:-1]]).astype(np.int64)
+    return np.concatenate(pats), pat_off, np.concatenate(loads), lpat_off
 
 
 def coefficient_tangents(
@@ -178,36 +323,27 @@ def coefficient_tangents(
     """
     models = tuple(models)
     th = np.ascontiguousarray(np.asarray(theta, dtype=np.float64))
-    B = th.shape[0]
     vdof, vnax, sizes, voff, _, _, cols = _layout(models)
     if th.ndim != 2 or th.shape[1] != int(cols[-1]):
         raise ValueError(f"theta must have shape (B, {int(cols[-1])}), got {th.shape}")
-    dirs = _check_columns(columns, int(cols[-1]))
-    T = dirs.size
-    n_coef = int(sizes.sum())
+    return _coefficients_checked(models, th, dt, beta, gamma, gravity,
+                                 _check_columns(columns, int(cols[-1])))
+
+
+def _coefficients_checked(
+    models: tuple[VehicleModel, ...], th: Array, dt: float, beta: float, gamma: float,
+    gravity: float, dirs: NDArray[np.int64], width: int = 0,
+) -> tuple[Array, Array, Array]:
+    """:func:`coefficient_tangents` of validated, C-contiguous theta and columns; ``dcoef``
+    gets ``max(width, T)`` columns (the extra ones zero)."""
+    vdof, vnax, sizes, voff, _, _, cols = _layout(models)
+    B, n_coef = th.shape[0], int(sizes.sum())
     coef = np.empty((B, n_coef))
-    dcoef = np.zeros((B, n_coef, T))
-    weight = np.zeros(B)
-    h = _COMPLEX_STEP
-    for s, model in enumerate(models):
-        d, A, p = model.n_dofs, model.n_axles, model.n_params
-        c0, half = int(cols[s]), _block_size(d, A)
-        mine = [t for t in range(T) if c0 <= dirs[t] < c0 + p]
-        rows = np.repeat(th[:, None, c0 : c0 + p], 1 + len(mine), axis=1).astype(np.complex128)
-        for i, t in enumerate(mine):
-            rows[:, 1 + i, dirs[t] - c0] += 1j * h
-        flat = rows.reshape(-1, p)
-        M, C, K = np.einsum("rp,xpij->xrij", flat, _patterns_of(model))
-        P = flat @ model.load_pattern(gravity)
-        weight += P[:: 1 + len(mine)].real.sum(axis=1)
-        for cls in (0, 1):
-            hk = dt if cls else 0.0
-            blk = _blocks(M, C, K, P, d, beta * hk * hk, gamma * hk).reshape(B, 1 + len(mine),
-                                                                             half)
-            start = int(voff[s]) + cls * half
-            coef[:, start : start + half] = blk[:, 0].real
-            for i, t in enumerate(mine):
-                dcoef[:, start : start + half, t] = blk[:, 1 + i].imag / h
+    dcoef = np.zeros((B, n_coef, max(int(width), dirs.size)))
+    weight = np.empty(B)
+    pat, pat_off, lpat, lpat_off = _flat_patterns(models, float(gravity))
+    _coef_tangent(th, pat, pat_off, lpat, lpat_off, cols, vdof, vnax, voff, dirs, float(dt),
+                  float(beta), float(gamma), _COMPLEX_STEP, coef, dcoef, weight)
     return coef, dcoef, weight
 
 
@@ -273,7 +409,8 @@ def _march_tangent_impl(
     Arguments as :func:`vehid.model.kernel._march_generic_impl` (from step 0 to the end, no
     records), plus ``dcoef[b, i, t]`` (∂coef/∂θ along direction t), ``jac[b, q, k, t]`` (the
     output tangents) and ``ds_in[b, i, t]`` (tangents of the initial states, shape (0, 0, 0)
-    from rest). Returns the index of a candidate that failed the sanity bound, else -1.
+    from rest). The number of directions T = ``dcoef.shape[2]`` must be a multiple of 4 (pad
+    with zero directions). Returns the index of a candidate that failed the sanity bound, else -1.
     """
     B = coef.shape[0]
     T = dcoef.shape[2]
@@ -336,18 +473,20 @@ def _march_tangent_impl(
             u[j] = 0.0
             v[j] = 0.0
             acc[j] = 0.0
-            for t in range(T):
-                du[j, t] = 0.0
-                dv[j, t] = 0.0
-                dacc[j, t] = 0.0
+            for c4 in range(0, T, 4):  # T is a multiple of _LANES = 4
+                for t in range(c4, c4 + 4):
+                    du[j, t] = 0.0
+                    dv[j, t] = 0.0
+                    dacc[j, t] = 0.0
         for i in range(ND):
             z[i] = 0.0
             zd[i] = 0.0
             zdd[i] = 0.0
-            for t in range(T):
-                dz[i, t] = 0.0
-                dzd[i, t] = 0.0
-                dzdd[i, t] = 0.0
+            for c4 in range(0, T, 4):
+                for t in range(c4, c4 + 4):
+                    dz[i, t] = 0.0
+                    dzd[i, t] = 0.0
+                    dzdd[i, t] = 0.0
         if s_in.shape[0] > 0:
             for j in range(n):
                 u[j] = s_in[b, j]
@@ -359,15 +498,17 @@ def _march_tangent_impl(
                 zdd[i] = s_in[b, 3 * n + 2 * ND + i]
         if ds_in.shape[0] > 0:
             for j in range(n):
-                for t in range(T):
-                    du[j, t] = ds_in[b, j, t]
-                    dv[j, t] = ds_in[b, n + j, t]
-                    dacc[j, t] = ds_in[b, 2 * n + j, t]
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        du[j, t] = ds_in[b, j, t]
+                        dv[j, t] = ds_in[b, n + j, t]
+                        dacc[j, t] = ds_in[b, 2 * n + j, t]
             for i in range(ND):
-                for t in range(T):
-                    dz[i, t] = ds_in[b, 3 * n + i, t]
-                    dzd[i, t] = ds_in[b, 3 * n + ND + i, t]
-                    dzdd[i, t] = ds_in[b, 3 * n + 2 * ND + i, t]
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        dz[i, t] = ds_in[b, 3 * n + i, t]
+                        dzd[i, t] = ds_in[b, 3 * n + ND + i, t]
+                        dzdd[i, t] = ds_in[b, 3 * n + 2 * ND + i, t]
         for k in range(K1):
             hk = h[k]
             hb = beta * hk * hk
@@ -381,24 +522,27 @@ def _march_tangent_impl(
                 vt[j] = v[j] + c2 * acc[j]
                 rhs[j] = -omega2[j] * ut[j]
                 w2 = omega2[j]
-                for t in range(T):
-                    a1 = du[j, t] + hk * dv[j, t] + c1 * dacc[j, t]
-                    a2 = dv[j, t] + c2 * dacc[j, t]
-                    dut[j, t] = a1
-                    dvt[j, t] = a2
-                    drhs[j, t] = -w2 * a1
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        a1 = du[j, t] + hk * dv[j, t] + c1 * dacc[j, t]
+                        a2 = dv[j, t] + c2 * dacc[j, t]
+                        dut[j, t] = a1
+                        dvt[j, t] = a2
+                        drhs[j, t] = -w2 * a1
             if damped:
                 for j in range(n):
                     rhs[j] -= cdamp[j] * vt[j]
                     cd = cdamp[j]
-                    for t in range(T):
-                        drhs[j, t] -= cd * dvt[j, t]
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            drhs[j, t] -= cd * dvt[j, t]
             for i in range(ND):
                 z[i] = z[i] + hk * zd[i] + c1 * zdd[i]
                 zd[i] = zd[i] + c2 * zdd[i]
-                for t in range(T):
-                    dz[i, t] = dz[i, t] + hk * dzd[i, t] + c1 * dzdd[i, t]
-                    dzd[i, t] = dzd[i, t] + c2 * dzdd[i, t]
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        dz[i, t] = dz[i, t] + hk * dzd[i, t] + c1 * dzdd[i, t]
+                        dzd[i, t] = dzd[i, t] + c2 * dzdd[i, t]
             # ---- vehicles: contact predictors, b, α, p (primal and tangent)
             m_on = 0
             for s in range(N):
@@ -435,19 +579,21 @@ def _march_tangent_impl(
                         wt[a] = w0
                         wdt[a] = w1
                         ht[a] = w2
-                        for t in range(T):
-                            dwt[a, t] = 0.0
-                            dwdt[a, t] = 0.0
-                            dht[a, t] = 0.0
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                dwt[a, t] = 0.0
+                                dwdt[a, t] = 0.0
+                                dht[a, t] = 0.0
                         for j in range(n):
                             f0 = vec[k, a, 0, j]
                             f5 = vec[k, a, 5, j]
                             f2 = vec[k, a, 2, j]
                             f3 = vec[k, a, 3, j]
-                            for t in range(T):
-                                dwt[a, t] += f0 * dut[j, t]
-                                dwdt[a, t] += f0 * dvt[j, t] + f5 * dut[j, t]
-                                dht[a, t] += f2 * dvt[j, t] + f3 * dut[j, t]
+                            for c4 in range(0, T, 4):
+                                for t in range(c4, c4 + 4):
+                                    dwt[a, t] += f0 * dut[j, t]
+                                    dwdt[a, t] += f0 * dvt[j, t] + f5 * dut[j, t]
+                                    dht[a, t] += f2 * dvt[j, t] + f3 * dut[j, t]
                     else:
                         if has_road:
                             wt[a] = road[rho, k, a, 0]
@@ -457,15 +603,17 @@ def _march_tangent_impl(
                             wt[a] = 0.0
                             wdt[a] = 0.0
                             ht[a] = 0.0
-                        for t in range(T):
-                            dwt[a, t] = 0.0
-                            dwdt[a, t] = 0.0
-                            dht[a, t] = 0.0
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                dwt[a, t] = 0.0
+                                dwdt[a, t] = 0.0
+                                dht[a, t] = 0.0
                 # b = -C_ii ż - K_ii z - C_ic ẇ̃ - K_ic w̃ and its tangent
                 for i in range(d):
                     acc_b = 0.0
-                    for t in range(T):
-                        tmp_t[t] = 0.0
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            tmp_t[t] = 0.0
                     for jd in range(d):
                         ic = o_cii + i * d + jd
                         ik = o_kii + i * d + jd
@@ -475,9 +623,10 @@ def _march_tangent_impl(
                         x0 = z[z0 + jd]
                         acc_b -= cc * x1
                         acc_b -= kk * x0
-                        for t in range(T):
-                            tmp_t[t] -= (dcoef[b, ic, t] * x1 + cc * dzd[z0 + jd, t]
-                                         + dcoef[b, ik, t] * x0 + kk * dz[z0 + jd, t])
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp_t[t] -= (dcoef[b, ic, t] * x1 + cc * dzd[z0 + jd, t]
+                                             + dcoef[b, ik, t] * x0 + kk * dz[z0 + jd, t])
                     for ia in range(A):
                         ic = o_cic + i * A + ia
                         ik = o_kic + i * A + ia
@@ -487,20 +636,23 @@ def _march_tangent_impl(
                         x0 = wt[a0 + ia]
                         acc_b -= cc * x1
                         acc_b -= kk * x0
-                        for t in range(T):
-                            tmp_t[t] -= (dcoef[b, ic, t] * x1 + cc * dwdt[a0 + ia, t]
-                                         + dcoef[b, ik, t] * x0 + kk * dwt[a0 + ia, t])
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp_t[t] -= (dcoef[b, ic, t] * x1 + cc * dwdt[a0 + ia, t]
+                                             + dcoef[b, ik, t] * x0 + kk * dwt[a0 + ia, t])
                     bz[z0 + i] = acc_b
-                    for t in range(T):
-                        dbz[z0 + i, t] = tmp_t[t]
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            dbz[z0 + i, t] = tmp_t[t]
                 for ia in range(A):
                     a = a0 + ia
                     if not on[k, a]:
                         continue
                     il = o_load + ia
                     al = coef[b, il]
-                    for t in range(T):
-                        tmp_t[t] = dcoef[b, il, t]
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            tmp_t[t] = dcoef[b, il, t]
                     for ib in range(A):
                         im = o_mcc + ia * A + ib
                         ih = o_chat + ia * A + ib
@@ -514,10 +666,11 @@ def _march_tangent_impl(
                         al += cm * x2
                         al += ch * x1
                         al += ck * x0
-                        for t in range(T):
-                            tmp_t[t] += (dcoef[b, im, t] * x2 + cm * dht[a0 + ib, t]
-                                         + dcoef[b, ih, t] * x1 + ch * dwdt[a0 + ib, t]
-                                         + dcoef[b, ik, t] * x0 + ck * dwt[a0 + ib, t])
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp_t[t] += (dcoef[b, im, t] * x2 + cm * dht[a0 + ib, t]
+                                             + dcoef[b, ih, t] * x1 + ch * dwdt[a0 + ib, t]
+                                             + dcoef[b, ik, t] * x0 + ck * dwt[a0 + ib, t])
                     for jd in range(d):
                         ic = o_cz + ia * d + jd
                         ik = o_kz + ia * d + jd
@@ -527,9 +680,10 @@ def _march_tangent_impl(
                         x0 = z[z0 + jd]
                         al += cc * x1
                         al += kk * x0
-                        for t in range(T):
-                            tmp_t[t] += (dcoef[b, ic, t] * x1 + cc * dzd[z0 + jd, t]
-                                         + dcoef[b, ik, t] * x0 + kk * dz[z0 + jd, t])
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp_t[t] += (dcoef[b, ic, t] * x1 + cc * dzd[z0 + jd, t]
+                                             + dcoef[b, ik, t] * x0 + kk * dz[z0 + jd, t])
                     for j in range(n):
                         pvec[a, j] = 0.0
                     for ib in range(A):
@@ -544,8 +698,9 @@ def _march_tangent_impl(
                     for j in range(n):
                         f0 = vec[k, a, 0, j]
                         rhs[j] -= f0 * al
-                        for t in range(T):
-                            drhs[j, t] -= f0 * tmp_t[t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                drhs[j, t] -= f0 * tmp_t[t]
                     onidx[m_on] = a
                     m_on += 1
             # ---- the beam solve: diag(dg) + Σ φ_a p_aᵀ, Woodbury with one factorisation
@@ -641,8 +796,9 @@ def _march_tangent_impl(
                     a = a0 + ia
                     if not on[k, a]:
                         continue
-                    for t in range(T):
-                        tmp_t[t] = 0.0
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            tmp_t[t] = 0.0
                     for ib in range(A):
                         if not on[k, a0 + ib]:
                             continue
@@ -652,84 +808,101 @@ def _march_tangent_impl(
                         x2 = gd[a0 + ib]
                         x1 = om[a0 + ib]
                         x0 = ps[a0 + ib]
-                        for t in range(T):
-                            tmp_t[t] += (dcoef[b, im, t] * x2 + dcoef[b, ih, t] * x1
-                                         + dcoef[b, ik, t] * x0)
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp_t[t] += (dcoef[b, im, t] * x2 + dcoef[b, ih, t] * x1
+                                             + dcoef[b, ik, t] * x0)
                     for j in range(n):
                         f0 = vec[k, a, 0, j]
-                        for t in range(T):
-                            drhs[j, t] -= f0 * tmp_t[t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                drhs[j, t] -= f0 * tmp_t[t]
             # tangent solve with the same factorisation
             for j in range(n):
                 inv = 1.0 / dg[k, j]
-                for t in range(T):
-                    dacc[j, t] = drhs[j, t] * inv
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        dacc[j, t] = drhs[j, t] * inv
             if m_on == 1:
                 s0 = onidx[0]
-                for t in range(T):
-                    tmp_t[t] = 0.0
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        tmp_t[t] = 0.0
                 for j in range(n):
                     pj = pvec[s0, j]
-                    for t in range(T):
-                        tmp_t[t] += pj * dacc[j, t]
-                for t in range(T):
-                    tmp_t[t] /= den
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            tmp_t[t] += pj * dacc[j, t]
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        tmp_t[t] /= den
                 for j in range(n):
                     f6 = vec[k, s0, 6, j]
-                    for t in range(T):
-                        dacc[j, t] -= f6 * tmp_t[t]
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            dacc[j, t] -= f6 * tmp_t[t]
             elif m_on > 1:
                 for r_ in range(m_on):
                     sr = onidx[r_]
-                    for t in range(T):
-                        dzz[r_, t] = 0.0
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            dzz[r_, t] = 0.0
                     for j in range(n):
                         pj = pvec[sr, j]
-                        for t in range(T):
-                            dzz[r_, t] += pj * dacc[j, t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                dzz[r_, t] += pj * dacc[j, t]
                 for i in range(m_on):
                     ip = perm[i]
                     if ip != i:
-                        for t in range(T):
-                            tmp = dzz[i, t]
-                            dzz[i, t] = dzz[ip, t]
-                            dzz[ip, t] = tmp
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp = dzz[i, t]
+                                dzz[i, t] = dzz[ip, t]
+                                dzz[ip, t] = tmp
                     for r_ in range(i + 1, m_on):
                         f = cap[r_, i]
-                        for t in range(T):
-                            dzz[r_, t] -= f * dzz[i, t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                dzz[r_, t] -= f * dzz[i, t]
                 for i in range(m_on - 1, -1, -1):
                     for c_ in range(i + 1, m_on):
                         f = cap[i, c_]
-                        for t in range(T):
-                            dzz[i, t] -= f * dzz[c_, t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                dzz[i, t] -= f * dzz[c_, t]
                     piv = cap[i, i]
-                    for t in range(T):
-                        dzz[i, t] /= piv
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            dzz[i, t] /= piv
                 for r_ in range(m_on):
                     sr = onidx[r_]
                     for j in range(n):
                         f6 = vec[k, sr, 6, j]
-                        for t in range(T):
-                            dacc[j, t] -= f6 * dzz[r_, t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                dacc[j, t] -= f6 * dzz[r_, t]
             # ---- correctors
             for j in range(n):
                 u[j] = ut[j] + hb * acc[j]
                 v[j] = vt[j] + hg * acc[j]
-                for t in range(T):
-                    du[j, t] = dut[j, t] + hb * dacc[j, t]
-                    dv[j, t] = dvt[j, t] + hg * dacc[j, t]
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        du[j, t] = dut[j, t] + hb * dacc[j, t]
+                        dv[j, t] = dvt[j, t] + hg * dacc[j, t]
             for a in range(NA):
-                for t in range(T):
-                    dom[a, t] = 0.0
-                    dps[a, t] = 0.0
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        dom[a, t] = 0.0
+                        dps[a, t] = 0.0
                 if on[k, a]:
                     for j in range(n):
                         f4 = vec[k, a, 4, j]
                         f0 = vec[k, a, 0, j]
-                        for t in range(T):
-                            dom[a, t] += f4 * dacc[j, t]
-                            dps[a, t] += f0 * dacc[j, t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                dom[a, t] += f4 * dacc[j, t]
+                                dps[a, t] += f0 * dacc[j, t]
             # vehicle accelerations: z̈ = D⁻¹ b - X_c ω - X_k ψ and tangent
             for s in range(N):
                 d = vdof[s]
@@ -743,15 +916,17 @@ def _march_tangent_impl(
                 o_xk = o_xc + d * A
                 for i in range(d):
                     a2 = 0.0
-                    for t in range(T):
-                        tmp_t[t] = 0.0
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            tmp_t[t] = 0.0
                     for jd in range(d):
                         idn = o + i * d + jd
                         cv = coef[b, idn]
                         x = bz[z0 + jd]
                         a2 += cv * x
-                        for t in range(T):
-                            tmp_t[t] += dcoef[b, idn, t] * x + cv * dbz[z0 + jd, t]
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp_t[t] += dcoef[b, idn, t] * x + cv * dbz[z0 + jd, t]
                     for ia in range(A):
                         ic = o_xc + i * A + ia
                         ik = o_xk + i * A + ia
@@ -761,33 +936,39 @@ def _march_tangent_impl(
                         x0 = ps[a0 + ia]
                         a2 -= cc * x1
                         a2 -= kk * x0
-                        for t in range(T):
-                            tmp_t[t] -= (dcoef[b, ic, t] * x1 + cc * dom[a0 + ia, t]
-                                         + dcoef[b, ik, t] * x0 + kk * dps[a0 + ia, t])
+                        for c4 in range(0, T, 4):
+                            for t in range(c4, c4 + 4):
+                                tmp_t[t] -= (dcoef[b, ic, t] * x1 + cc * dom[a0 + ia, t]
+                                             + dcoef[b, ik, t] * x0 + kk * dps[a0 + ia, t])
                     zdd[z0 + i] = a2
-                    for t in range(T):
-                        dzdd[z0 + i, t] = tmp_t[t]
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            dzdd[z0 + i, t] = tmp_t[t]
                 for i in range(d):
                     z[z0 + i] += hb * zdd[z0 + i]
                     zd[z0 + i] += hg * zdd[z0 + i]
-                    for t in range(T):
-                        dz[z0 + i, t] += hb * dzdd[z0 + i, t]
-                        dzd[z0 + i, t] += hg * dzdd[z0 + i, t]
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            dz[z0 + i, t] += hb * dzdd[z0 + i, t]
+                            dzd[z0 + i, t] += hg * dzdd[z0 + i, t]
             if k < k_out:
                 continue
             ko = k - k_out
             for q in range(Q):
                 sq = 0.0
-                for t in range(T):
-                    tmp_t[t] = 0.0
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        tmp_t[t] = 0.0
                 for j in range(n):
                     sp = station_phi[q, j]
                     sq += sp * acc[j]
-                    for t in range(T):
-                        tmp_t[t] += sp * dacc[j, t]
+                    for c4 in range(0, T, 4):
+                        for t in range(c4, c4 + 4):
+                            tmp_t[t] += sp * dacc[j, t]
                 out[b, q, ko] = sq
-                for t in range(T):
-                    jac[b, q, ko, t] = tmp_t[t]
+                for c4 in range(0, T, 4):
+                    for t in range(c4, c4 + 4):
+                        jac[b, q, ko, t] = tmp_t[t]
                 mag = abs(sq)
                 if not mag <= limit or mag == np.inf:
                     return b
@@ -841,15 +1022,19 @@ def _tangent_checked(
 ) -> tuple[Array, Array]:
     """:func:`simulate_tangent` for validated theta (C-contiguous) and columns."""
     g = scenario.geometry
-    coef, dcoef, weight = coefficient_tangents(
+    T = columns.size
+    TP = -(-T // _LANES) * _LANES  # the march takes the directions in chunks of _LANES
+    coef, dcoef, weight = _coefficients_checked(
         scenario.models, theta, scenario.dt, scenario.beta, scenario.gamma, scenario.gravity,
-        columns,
+        columns, TP,
     )
     vdof, vnax, _, voff, aoff, zoff, _ = _layout(scenario.models)
     s_in, ds_in = initial_state_tangents(scenario, theta, columns)
     B, Q, K1 = theta.shape[0], g.station_phi.shape[0], g.t.size - g.k_out
     out = np.empty((B, Q, K1))
-    jac = np.empty((B, Q, K1, columns.size))
+    jac = np.empty((B, Q, K1, TP))
+    if ds_in.shape[0] and TP > T:
+        ds_in = np.concatenate([ds_in, np.zeros((*ds_in.shape[:2], TP - T))], axis=2)
     bad = _march_tangent(
         coef, dcoef, voff, vdof, vnax, aoff, zoff, weight, g.h, g.beta, g.gamma, g.omega2,
         damping_arg(g.cdamp), g.dg, g.packed, g.on, g.station_phi,
@@ -858,6 +1043,8 @@ def _tangent_checked(
     )
     if bad >= 0:
         _refuse(scenario, theta, out, bad)
+    if TP > T:
+        jac = np.ascontiguousarray(jac[..., :T])
     if not np.isfinite(jac).all():
         raise NonFiniteResponse(
             "the forward model's sensitivities are not finite although its response is; "
