@@ -158,3 +158,111 @@ def test_an_overflowing_response_is_refused_like_the_forward_model():
         vehid.simulate_batch(sc, theta)
     with pytest.raises(vehid.NonFiniteResponse, match="not finite"):
         simulate_tangent(sc, theta)
+
+
+# ------------------------------------------------------------------------- the Objective
+def _richardson_of(f, x, rel=REL_STEP):
+    """Richardson central differences of a plain function f: (P,) -> array, shape (..., P)."""
+    cols = []
+    for p in range(x.size):
+        e = np.zeros(x.size)
+        e[p] = rel * x[p]
+        d1 = (f(x + e) - f(x - e)) / (2 * e[p])
+        d2 = (f(x + 2 * e) - f(x - 2 * e)) / (4 * e[p])
+        cols.append((4 * d1 - d2) / 3)
+    return np.stack(cols, axis=-1)
+
+
+def _column_errors(jac, ref):
+    return np.linalg.norm(jac - ref, axis=0) / np.linalg.norm(ref, axis=0)
+
+
+def test_objective_jacobian_with_known_parameters_and_its_charge():
+    sc = SCENARIOS["quarter_car_rough_road"]()
+    truth = sc.theta()
+    space = vehid.ParameterSpace.from_models(sc.models, known={"M2_1": truth[1], "ct_1": truth[5]})
+    measured = vehid.simulate(sc).acceleration + 1e-3
+    obj = vehid.Objective(sc, measured, space)
+    free = np.asarray(space.layout.free)
+    x = truth[free] * 1.05
+
+    def plain(y):
+        full = truth.copy()
+        full[free] = y
+        return vehid.simulate_batch(sc, full[None])[0].ravel()
+
+    jac = obj.jacobian(x)
+    assert jac.shape == (obj.n_data, 4)
+    assert obj.nfev == 1 + 4 and obj.ncalls == 1 and obj.model_time > 0.0
+    assert np.all(_column_errors(jac, _richardson_of(plain, x)) <= TOL)
+    res, jac2 = obj.residual_and_jacobian(x)
+    np.testing.assert_array_equal(jac2, jac)
+    np.testing.assert_allclose(res, plain(x) - measured.ravel(), rtol=0, atol=1e-12)
+    assert obj.jacobian_batch(np.stack([x, x])).shape == (2, obj.n_data, 4)
+    assert obj.nfev == 5 + 5 + 2 * 5
+
+
+def test_objective_jacobian_through_a_record_models_chain():
+    from vehid import Butterworth, MeasurementChain, RecordModel, Sampling
+
+    sc = vehid.paper_case(1).scenario.replace(n_modes=5)
+    chain = MeasurementChain(Sampling(rate_hz=200.0, n_samples=420), t_enter=0.4,
+                             filter=Butterworth(order=4, cutoff_hz=10.0, zero_phase=True))
+    model = RecordModel(sc, chain, steps_per_sample=2, extrapolate=True)
+    x = sc.theta() * np.array([1.1, 0.9, 1.2, 0.95])
+    record = vehid.add_noise(model.predict_batch(sc.theta()[None])[0], 0.05, rng=1)
+    obj = vehid.Objective(model, record)
+    ref = _richardson_of(lambda y: model.predict_batch(y[None])[0].ravel(), x)
+    assert np.all(_column_errors(obj.jacobian(x), ref) <= TOL)
+
+
+@pytest.mark.parametrize("form", ["sse", "eq30"])
+def test_gradient_of_the_cost_matches_richardson_differences(form):
+    case = vehid.paper_case(5)
+    sc = case.scenario
+    measured = vehid.add_noise(vehid.simulate(sc).acceleration, 0.05, rng=2)
+    obj = vehid.Objective(sc, measured)
+    x = sc.theta() * np.random.default_rng(1).uniform(0.9, 1.1, sc.theta().size)
+
+    def plain_cost(y):
+        e = vehid.simulate_batch(sc, y[None])[0] - measured
+        return np.array(np.sum(e * e) if form == "sse" else np.sum(np.linalg.norm(e, axis=1)))
+
+    grad = obj.gradient(x, form)
+    ref = _richardson_of(plain_cost, x)
+    assert np.linalg.norm(grad - ref) <= TOL * np.linalg.norm(ref)
+    assert np.max(np.abs(grad - ref) / np.abs(ref)) <= 1e-5  # every component
+
+
+def test_a_floored_mass_has_zero_derivative():
+    sc = vehid.paper_case(1).scenario
+    obj = vehid.Objective(sc, vehid.simulate(sc).acceleration)
+    x = sc.theta().copy()
+    x[0] = 0.0  # raised to the space's mass floor by the Objective
+    jac = obj.jacobian(x)
+    assert np.all(jac[:, 0] == 0.0) and np.all(np.abs(jac[:, 1:]).max(axis=0) > 0.0)
+
+
+def test_a_road_treatment_that_replaces_the_residual_has_no_exact_jacobian():
+    from vehid.problem.road_objective import RoadObjective
+
+    sc = vehid.paper_case(1).scenario.replace(n_steps=100)
+    measured = vehid.simulate(sc).acceleration
+    plain = vehid.Objective(sc, measured)
+    assert plain.has_jacobian
+    obj = RoadObjective(sc, measured, treatment="profiled",
+                        road=vehid.RoadSettings(road_class="C", seed=0), sigma=1e-3)
+    assert not obj.has_jacobian
+    with pytest.raises(ValueError, match="RoadObjective has no exact Jacobian"):
+        obj.jacobian(sc.theta())
+
+
+def test_objective_jacobian_bad_input():
+    sc = vehid.paper_case(1).scenario
+    obj = vehid.Objective(sc, vehid.simulate(sc).acceleration)
+    with pytest.raises(ValueError, match=r"theta must have shape \(4,\)"):
+        obj.jacobian(np.ones(3))
+    with pytest.raises(ValueError, match="theta"):
+        obj.gradient(np.full(4, np.nan))
+    with pytest.raises(ValueError, match="form must be one of"):
+        obj.gradient(sc.theta(), "l1")

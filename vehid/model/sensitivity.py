@@ -67,6 +67,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .kernel import _block_size, damping_arg
+from .record_model import RecordModel
 from .scenario import Scenario
 from . import solver as _solver
 from .solver import (
@@ -78,7 +79,9 @@ from .solver import (
 )
 from .vehicle import VehicleModel, _patterns_of
 
-__all__ = ["coefficient_tangents", "initial_state_tangents", "simulate_tangent"]
+__all__ = [
+    "coefficient_tangents", "initial_state_tangents", "record_tangent", "simulate_tangent",
+]
 
 Array = NDArray[np.float64]
 
@@ -1051,3 +1054,43 @@ def _tangent_checked(
             "check the scenario settings and the parameters (a zero mass?)"
         )
     return out, jac
+
+
+def record_tangent(
+    model: RecordModel, theta: Array, columns: NDArray[np.int64]
+) -> tuple[Array, Array]:
+    """:func:`simulate_tangent` seen through a record model's measurement chain.
+
+    The chain (zero padding, linear filter, sampling, Richardson extrapolation) is linear, so
+    it is applied to the prediction and to every Jacobian column alike
+    (:meth:`vehid.RecordModel.predict_batch` for the prediction).
+
+    Parameters
+    ----------
+    model : RecordModel
+    theta : ndarray, shape (B, P)
+        Validated, C-contiguous full parameter vectors.
+    columns : ndarray of int, shape (T,)
+        Validated parameter indices.
+
+    Returns
+    -------
+    prediction : ndarray, shape (B, Q, K)
+        The record's samples, m/s².
+    jacobian : ndarray, shape (B, Q, K, T)
+        Their derivatives, m/s² per SI unit.
+    """
+
+    def seen(m: RecordModel) -> tuple[Array, Array]:
+        pred, jac = _tangent_checked(m.simulation, theta, columns)
+        B, Q, K1, T = jac.shape
+        cols = m.observe(np.moveaxis(jac, 3, 1).reshape(B * T, Q, K1))
+        return m.observe(pred), np.moveaxis(cols.reshape(B, T, Q, -1), 1, 3)
+
+    pred, jac = seen(model)
+    finer = model._finer
+    if finer is not None:
+        fine, fine_jac = seen(finer)
+        pred = (4.0 * fine - pred) / 3.0
+        jac = (4.0 * fine_jac - jac) / 3.0
+    return pred, np.ascontiguousarray(jac)

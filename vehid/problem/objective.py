@@ -240,6 +240,102 @@ class Objective:
         check_number("sigma", sigma, positive=True)
         return float(self.log_likelihood_batch(self._one(theta)[0], sigma)[0])
 
+    # ------------------------------------------------------------------ exact sensitivities
+    @property
+    def has_jacobian(self) -> bool:
+        """True when :meth:`jacobian` is exact for this objective: the plain residual of the
+        forward model (a subclass that replaces the model or the residual, e.g. a road
+        treatment that profiles the road out, has none; use finite differences there)."""
+        cls = type(self)
+        return cls.predict_batch is Objective.predict_batch and cls._residual is Objective._residual
+
+    def jacobian(self, theta: Any) -> NDArray[np.float64]:
+        """Exact Jacobian of :meth:`residual` at one vector, shape (Q K, n_params).
+
+        The tangent-linear derivative of the discrete Newmark recursion
+        (:mod:`vehid.model.sensitivity`), through the measurement chain of a RecordModel;
+        with respect to the objective's own parameters (the free ones, SI units), the known
+        ones held at their values. A mass raised to the space's floor
+        (:meth:`ParameterSpace.physical`) has derivative 0 there.
+
+        Charged as ``1 + n_params`` forward evaluations per vector in ``nfev`` (the primal
+        march and one tangent per parameter; the measured cost is lower, see
+        ``benchmarks/bench_forward.py --jacobian``) and one call in ``ncalls``; the time goes
+        to ``model_time`` and the residual's cost to the trace, as for :meth:`residual`.
+
+        Raises
+        ------
+        ValueError
+            For a vector of the wrong shape or not finite, and when :attr:`has_jacobian` is
+            False.
+        """
+        return self._residual_and_jacobian(self._one(theta))[1][0]
+
+    def jacobian_batch(self, thetas: Any) -> NDArray[np.float64]:
+        """Exact Jacobians of :meth:`residual_batch`, shape (m, Q K, n_params); charged as
+        ``m (1 + n_params)`` evaluations (see :meth:`jacobian`)."""
+        return self._residual_and_jacobian(self._batch(thetas))[1]
+
+    def residual_and_jacobian(
+        self, theta: Any
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`residual` (Q K,) and :meth:`jacobian` (Q K, n_params) of one vector from one
+        tangent march (charged as :meth:`jacobian`)."""
+        res, jac = self._residual_and_jacobian(self._one(theta))
+        return res[0], jac[0]
+
+    def gradient(self, theta: Any, form: CostForm | None = None) -> NDArray[np.float64]:
+        """Exact gradient of :meth:`cost` at one vector, shape (n_params,).
+
+        ``sse``: ``2 Jᵀ r``. ``eq30``: ``Σ_q J_qᵀ e_q / ‖e_q‖`` over the stations q (0 for a
+        station whose residual is exactly 0, where the norm is not differentiable). Charged
+        as :meth:`jacobian`.
+        """
+        form = self._form(form)
+        res, jac = self._residual_and_jacobian(self._one(theta))
+        r, j = res[0], jac[0]
+        if form == "sse":
+            return 2.0 * (j.T @ r)
+        Q = self.measured.shape[0]
+        rq = r.reshape(Q, -1)
+        jq = j.reshape(Q, rq.shape[1], -1)
+        norms = np.sqrt(np.einsum("qk,qk->q", rq, rq))
+        safe = np.where(norms > 0.0, norms, 1.0)
+        return np.einsum("qkp,qk->p", jq, rq / safe[:, None])
+
+    def _residual_and_jacobian(
+        self, arr: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Residuals (m, Q K) and their Jacobians (m, Q K, n) of validated vectors (m, n)."""
+        if not self.has_jacobian:
+            raise ValueError(
+                f"{type(self).__name__} has no exact Jacobian (it replaces the model or the "
+                "residual); use finite differences"
+            )
+        from ..model.sensitivity import _tangent_checked, record_tangent
+
+        phys = self.space._physical(arr)
+        live = (arr >= self.space._floors).astype(np.float64)  # 0 where floored
+        layout = self.space.layout
+        if layout.all_free:
+            columns = np.arange(arr.shape[1], dtype=np.int64)
+        else:
+            phys = layout.expand(phys)
+            columns = np.flatnonzero(layout.free).astype(np.int64)
+        t0 = time.perf_counter()
+        if self.record_model is None:
+            pred, jac = _tangent_checked(self.scenario, phys, columns)
+        else:
+            pred, jac = record_tangent(self.record_model, phys, columns)
+        self.model_time += time.perf_counter() - t0
+        m = arr.shape[0]
+        self.nfev += m * (1 + arr.shape[1])
+        self.ncalls += 1
+        res = (pred - self.measured[None]).reshape(m, -1)
+        self._record(self._cost_from_residual(res, self.cost_form))
+        jac = jac.reshape(m, res.shape[1], -1) * live[:, None, :]
+        return res, jac
+
     # ------------------------------------------------------------------ helpers
     def _batch(self, thetas: Any) -> NDArray[np.float64]:
         arr = self.space.check(thetas, "thetas")
