@@ -31,6 +31,9 @@ __all__ = ["LeastSquares"]
 
 #: Default finite-difference steps in scaled coordinates (each parameter scaled to [0, 1]).
 _DEFAULT_STEP = {"2-point": 1e-7, "3-point": 1e-5}
+#: Accepted Jacobian choices: exact when the objective has one ("auto"), exact (or an error),
+#: or a finite-difference scheme.
+_JACOBIANS = ("auto", "exact", *_DEFAULT_STEP)
 #: Two starts whose estimates differ by at most this (max norm, scaled coordinates) are
 #: counted as having reached the same minimum.
 _SAME_MINIMUM = 1e-3
@@ -75,10 +78,11 @@ class _Scaling:
 
 
 class _Problem:
-    """Residual and batched finite-difference Jacobian in scaled coordinates.
+    """Residual and Jacobian in scaled coordinates: exact (:meth:`vehid.Objective.jacobian`)
+    or a batched finite difference.
 
-    Remembers the last residual so that the Jacobian at an already-evaluated point does not
-    simulate it again.
+    Remembers the last residual so that a finite-difference Jacobian at an already-evaluated
+    point does not simulate it again.
     """
 
     def __init__(self, objective: Objective, scaling: _Scaling, jac: str, step: float) -> None:
@@ -95,8 +99,12 @@ class _Problem:
         return r
 
     def jacobian(self, z: Array) -> Array:
-        """Finite-difference Jacobian dr/dz, shape (m, p), from ONE batched model call."""
+        """Jacobian dr/dz, shape (m, p), from ONE batched model call: exact (the chain rule
+        through the scaling) or a finite difference."""
         z = np.asarray(z, dtype=np.float64)
+        if self.scheme == "exact":
+            zc = np.clip(z, 0.0, 1.0)
+            return self.objective.jacobian(self.scaling.to_theta(zc)) * self.scaling.dtheta_dz(zc)
         p, h = z.size, self.step
         # step away from the nearer bound: +h unless that leaves [0, 1]
         sign = np.where(z + (2.0 if self.scheme == "3-point" else 1.0) * h > 1.0, -1.0, 1.0)
@@ -163,9 +171,11 @@ class LeastSquares(Strategy):
 
     Each start solves the bounded problem in scaled coordinates z ∈ [0, 1]^p (see
     ``scaling``); the starts are a scrambled Latin-hypercube design in z seeded from ``rng``.
-    The Jacobian is a finite difference whose 4 N (``"2-point"``) or 8 N (``"3-point"``)
-    perturbed vectors go to the model in one batched call; steps that would leave the box
-    are taken backwards (one-sided second-order formula for ``"3-point"``).
+    The Jacobian is by default the exact one of the objective (:meth:`vehid.Objective.jacobian`,
+    the tangent-linear derivative of the discrete model, chained through the scaling), or a
+    finite difference whose p (``"2-point"``) or 2 p (``"3-point"``) perturbed vectors go to
+    the model in one batched call; steps that would leave the box are taken backwards
+    (one-sided second-order formula for ``"3-point"``).
 
     Under i.i.d. Gaussian noise the estimate is also the maximum-likelihood estimate and the
     covariance ``s² (JᵀJ)⁻¹`` (``s² = SSE / (m − p)``, J the Jacobian of the residual in
@@ -176,14 +186,16 @@ class LeastSquares(Strategy):
     n_starts : int
         Number of starts (>= 1).
     max_nfev : int
-        Residual evaluations per start as scipy counts them (>= 1). Each Jacobian costs 4 N
-        (``"2-point"``) or 8 N (``"3-point"``) further forward simulations, which the
-        Objective counts and scipy does not.
-    jac : {"2-point", "3-point"}
-        Finite-difference scheme.
+        Residual evaluations per start as scipy counts them (>= 1). Each Jacobian costs
+        further forward simulations, which the Objective counts and scipy does not: 1 + p for
+        the exact one (as the Objective charges it), p (``"2-point"``) or 2 p (``"3-point"``).
+    jac : {"auto", "exact", "2-point", "3-point"}
+        ``"auto"`` (default): exact when the objective has one
+        (:attr:`vehid.Objective.has_jacobian`), else ``"2-point"``; ``"exact"``: exact or a
+        ValueError; otherwise the finite-difference scheme.
     diff_step : float or None
-        Absolute step in scaled coordinates, in (0, 0.1]; default 1e-7 (2-point) or 1e-5
-        (3-point).
+        Absolute finite-difference step in scaled coordinates, in (0, 0.1]; default 1e-7
+        (2-point) or 1e-5 (3-point). Unused by the exact Jacobian.
     x_scale : "jac" or float
         scipy's ``x_scale`` in scaled coordinates (``"jac"``: inverse column norms).
     scaling : {"unit", "log"}
@@ -203,7 +215,8 @@ class LeastSquares(Strategy):
     linearised confidence intervals. ``extras`` holds ``correlation``, ``sigma2`` and
     ``sigma`` (noise estimate, (m/s²)² and m/s), ``dof``, ``jacobian`` (dr/dθ at the
     estimate, shape (m, p)), ``jacobian_rank``,
-    ``singular_value_ratio``, ``active_bounds`` (names of parameters on a bound), ``starts``
+    ``singular_value_ratio``, ``jacobian_method`` (``"exact"`` or the scheme used),
+    ``active_bounds`` (names of parameters on a bound), ``starts``
     (per start: ``x0``, ``x``, ``sse``, ``status``, ``message``, ``nfev`` as counted by the
     Objective), ``n_best`` (starts within 1e-3 in scaled coordinates of the best) and
     ``best_start``.
@@ -213,7 +226,7 @@ class LeastSquares(Strategy):
 
     n_starts: int = 8
     max_nfev: int = 100
-    jac: Literal["2-point", "3-point"] = "2-point"
+    jac: Literal["auto", "exact", "2-point", "3-point"] = "auto"
     diff_step: float | None = None
     x_scale: Literal["jac"] | float = "jac"
     scaling: Literal["unit", "log"] = "unit"
@@ -225,8 +238,8 @@ class LeastSquares(Strategy):
     def _validate(self) -> None:
         check_int("n_starts", self.n_starts, minimum=1)
         check_int("max_nfev", self.max_nfev, minimum=1)
-        if self.jac not in _DEFAULT_STEP:
-            raise ValueError(f"jac must be one of {tuple(_DEFAULT_STEP)}, got {self.jac!r}")
+        if self.jac not in _JACOBIANS:
+            raise ValueError(f"jac must be one of {_JACOBIANS}, got {self.jac!r}")
         if self.diff_step is not None:
             step = check_number("diff_step", self.diff_step, positive=True)
             if step > 0.1:
@@ -267,8 +280,9 @@ class LeastSquares(Strategy):
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
         space = objective.space
         scaling = _Scaling(space, self.scaling)
-        step = self.diff_step if self.diff_step is not None else _DEFAULT_STEP[self.jac]
-        problem = _Problem(objective, scaling, self.jac, step)
+        scheme = self._scheme(objective)
+        step = self.diff_step if self.diff_step is not None else _DEFAULT_STEP.get(scheme, 0.0)
+        problem = _Problem(objective, scaling, scheme, step)
         starts: list[dict[str, Any]] = []
         solutions: list[OptimizeResult] = []
         for z0 in self._starts(space.n_params, rng):
@@ -285,7 +299,20 @@ class LeastSquares(Strategy):
                     "nfev": objective.nfev - before,
                 }
             )
-        return self._summarise(objective, scaling, solutions, starts)
+        result = self._summarise(objective, scaling, solutions, starts)
+        result.extras["jacobian_method"] = scheme
+        return result
+
+    def _scheme(self, objective: Objective) -> str:
+        """The Jacobian actually used on ``objective``."""
+        if self.jac == "auto":
+            return "exact" if objective.has_jacobian else "2-point"
+        if self.jac == "exact" and not objective.has_jacobian:
+            raise ValueError(
+                f"jac = 'exact' needs an objective with an exact Jacobian; "
+                f"{type(objective).__name__} has none (use 'auto' or a finite-difference scheme)"
+            )
+        return self.jac
 
     def _summarise(
         self,

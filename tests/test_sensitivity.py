@@ -266,3 +266,39 @@ def test_objective_jacobian_bad_input():
         obj.gradient(np.full(4, np.nan))
     with pytest.raises(ValueError, match="form must be one of"):
         obj.gradient(sc.theta(), "l1")
+
+
+# ------------------------------------------------------------------------- least squares
+def test_least_squares_with_the_exact_jacobian_reaches_the_finite_difference_estimate():
+    from vehid.strategies.least_squares import LeastSquares, _Problem, _Scaling
+
+    sc = vehid.paper_case(1).scenario
+    measured = vehid.add_noise(vehid.simulate(sc).acceleration, 0.05, rng=4)
+    space = vehid.ParameterSpace.paper_initial(1)
+    exact = LeastSquares(n_starts=3).identify(vehid.Objective(sc, measured, space), rng=0)
+    fd = LeastSquares(n_starts=3, jac="3-point").identify(vehid.Objective(sc, measured, space),
+                                                        rng=0)
+    assert exact.extras["jacobian_method"] == "exact" and fd.extras["jacobian_method"] == "3-point"
+    assert exact.success and fd.success
+    np.testing.assert_allclose(exact.x, fd.x, rtol=1e-6)
+    np.testing.assert_allclose(exact.standard_errors(), fd.standard_errors(), rtol=1e-4)
+    # the scaled Jacobian is the chain rule through the scaling (log map here)
+    obj = vehid.Objective(sc, measured, space.refine(sc.theta(), 0.5, 1.5))
+    scaling = _Scaling(obj.space, "log")
+    z = np.array([0.3, 0.5, 0.7, 0.2])
+    jz = _Problem(obj, scaling, "exact", 0.0).jacobian(z)
+    ref = _richardson_of(lambda y: obj.residual(scaling.to_theta(y)), z, rel=1e-3)
+    assert np.all(_column_errors(jz, ref) <= 1e-6)
+
+
+def test_least_squares_exact_needs_an_objective_with_a_jacobian():
+    from vehid.problem.road_objective import RoadObjective
+    from vehid.strategies.least_squares import LeastSquares
+
+    sc = vehid.paper_case(1).scenario.replace(n_steps=100)
+    obj = RoadObjective(sc, vehid.simulate(sc).acceleration, treatment="profiled",
+                        road=vehid.RoadSettings(road_class="C", seed=0), sigma=1e-3)
+    with pytest.raises(ValueError, match="jac = 'exact' needs an objective"):
+        LeastSquares(n_starts=1, max_nfev=3, jac="exact").identify(obj, rng=0)
+    auto = LeastSquares(n_starts=1, max_nfev=3).identify(obj, rng=0)
+    assert auto.extras["jacobian_method"] == "2-point"
