@@ -302,3 +302,32 @@ def test_least_squares_exact_needs_an_objective_with_a_jacobian():
         LeastSquares(n_starts=1, max_nfev=3, jac="exact").identify(obj, rng=0)
     auto = LeastSquares(n_starts=1, max_nfev=3).identify(obj, rng=0)
     assert auto.extras["jacobian_method"] == "2-point"
+
+
+# ------------------------------------------------------------------------- Fisher information
+@pytest.mark.parametrize("name", ["case5", "half_car_damped_rough_road"])
+def test_fisher_sensitivities_are_exact_by_default(name):
+    from vehid.uncertainty.fisher import sensitivities
+
+    sc = SCENARIOS[name]()
+    exact = sensitivities(sc)
+    # Richardson central differences in ln θ through simulate_batch (the plain forward model)
+    ref = sensitivities(sc, step=1e-3, richardson=True)
+    assert np.all(_column_errors(exact, ref) <= TOL)
+    # plain central differences at the former default step are further off than the exact
+    fd = sensitivities(sc, step=1e-4)
+    assert np.max(_column_errors(fd, ref)) > np.max(_column_errors(exact, ref))
+
+
+def test_crlb_of_a_record_model_with_known_parameters_is_exact():
+    from vehid import Butterworth, MeasurementChain, RecordModel, Sampling
+
+    sc = vehid.paper_case(1).scenario.replace(n_modes=5)
+    chain = MeasurementChain(Sampling(rate_hz=200.0, n_samples=420), t_enter=0.4,
+                             filter=Butterworth(order=4, cutoff_hz=10.0, zero_phase=True))
+    model = RecordModel(sc, chain, steps_per_sample=2)
+    exact = vehid.crlb(model, sc.theta(), noise_level=0.05, known={"M1_1": 4800.0})
+    ref = vehid.crlb(model, sc.theta(), noise_level=0.05, known={"M1_1": 4800.0}, step=1e-3,
+                     richardson=True)
+    np.testing.assert_allclose(exact.relative_std, ref.relative_std, rtol=1e-7)
+    assert exact.names == ("M2_1", "c_1", "k_1")

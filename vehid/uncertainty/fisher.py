@@ -26,13 +26,18 @@ relative changes the data constrain least, with relative std ``1 / sqrt(λ_min)`
 
 Sensitivities
 -------------
-``S`` is computed by central differences in z, ``(a(z + h e_j) − a(z − h e_j)) / (2h)``, with
-all 2p perturbed vectors (and the unperturbed one, for σ) in **one** call of
-:func:`vehid.simulate_batch`. The default step ``h = 1e-4`` (a relative change of 0.01 % of
-each parameter) balances the truncation error, ``O(h²)`` ≈ 1e-8 relative for the paper's
-cases, against rounding, ≈ ``1e-16 / h`` = 1e-12 relative; S changes by < 1e-7 relative
-between ``h = 1e-4`` and ``h = 1e-5``. ``richardson=True`` also evaluates ``±2h`` and returns
-``(4 S_h − S_2h) / 3`` (error ``O(h⁴)``), at twice the cost.
+``S`` is by default exact: the tangent-linear derivative of the discrete Newmark recursion
+(:mod:`vehid.model.sensitivity`, through a RecordModel's measurement chain), times θ for the
+log-parameters, from one march that also gives the record (for σ). It agrees with
+Richardson-extrapolated differences to ~1e-9 relative (``tests/test_sensitivity.py``).
+
+With a number ``step = h`` the sensitivities are central differences in z instead,
+``(a(z + h e_j) − a(z − h e_j)) / (2h)``, with all 2p perturbed vectors (and the unperturbed
+one, for σ) in **one** call of :func:`vehid.simulate_batch`. ``h = 1e-4`` (:data:`DEFAULT_STEP`,
+a relative change of 0.01 % of each parameter) balances the truncation error, ``O(h²)`` ≈ 1e-8
+relative for the paper's cases, against rounding, ≈ ``1e-16 / h`` = 1e-12 relative (measured
+against the exact S: up to 1.4e-7 on M2 and k of Case 1). ``richardson=True`` also evaluates
+``±2h`` and returns ``(4 S_h − S_2h) / 3`` (error ``O(h⁴)``), at twice the cost.
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ from .._validation import as_finite_array, check_number, show
 from ..model.noise import check_noise_level, noise_sigma
 from ..model.record_model import RecordModel
 from ..model.scenario import Scenario
-from ..model.solver import simulate_batch
+from ..model.solver import _check_theta, simulate_batch
 from ..model.vehicle import VEHICLE_MODELS
 from ..problem.parameters import ConvoyLayout, ParameterSpace
 
@@ -71,7 +76,7 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: Default central-difference step in log-parameters (see the module docstring).
+#: Central-difference step in log-parameters when differences are asked for (module docstring).
 DEFAULT_STEP = 1e-4
 #: Largest accepted step: beyond it central differences are no longer a derivative.
 _MAX_STEP = 0.1
@@ -189,7 +194,10 @@ def known_layout(scenario: Scenario | RecordModel, known: Any) -> ConvoyLayout |
     return ConvoyLayout(sc.models, free, fixed)
 
 
-def _check_step(step: Any) -> float:
+def _check_step(step: Any) -> float | None:
+    """None (exact sensitivities) or a central-difference step in (0, 0.1]."""
+    if step is None:
+        return None
     h = check_number("step", step, positive=True)
     if h > _MAX_STEP:
         raise ValueError(f"step must be <= {_MAX_STEP} (log-parameter units), got {h!r}")
@@ -243,7 +251,7 @@ def _fisher(flat: Array, s: float) -> Array:
 def _station_records(
     scenario: Scenario | RecordModel,
     theta: Array,
-    step: float,
+    step: float | None,
     richardson: bool,
     free: NDArray[np.bool_] | None = None,
 ) -> tuple[Array, Array]:
@@ -253,6 +261,9 @@ def _station_records(
     ----------
     theta : ndarray, shape (P,)
         Full parameter vector; > 0 where it is differentiated.
+    step : float or None
+        None: exact (tangent-linear) sensitivities, unless ``richardson`` asks for differences
+        (then of step :data:`DEFAULT_STEP`); else the central-difference step.
     free : ndarray of bool, shape (P,), optional
         Differentiate only these columns (default all); the others stay at their values.
 
@@ -264,6 +275,19 @@ def _station_records(
         ``∂a / ∂ ln θ_j`` for the p differentiated columns, m/s² per unit log-parameter.
     """
     cols = np.arange(theta.size) if free is None else np.flatnonzero(free)
+    if step is None and not richardson:
+        from ..model.sensitivity import _tangent_checked, record_tangent
+
+        sim = _scenario_of(scenario)
+        th = _check_theta(theta[None, :], sim.models)
+        columns = cols.astype(np.int64)
+        if isinstance(scenario, RecordModel):
+            pred, jac = record_tangent(scenario, th, columns)
+        else:
+            pred, jac = _tangent_checked(scenario, th, columns)
+        return pred[0], jac[0] * theta[cols]
+    if step is None:
+        step = DEFAULT_STEP
     p = cols.size
     z = np.log(theta[cols])
     eye = np.eye(p)
@@ -288,7 +312,7 @@ def _station_records(
 def sensitivities(
     scenario: Scenario | RecordModel,
     theta: Any = None,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
     *,
     richardson: bool = False,
 ) -> Array:
@@ -301,10 +325,12 @@ def sensitivities(
     theta : array_like, shape (4 N,), optional
         Parameters (M1, M2, c, k per vehicle; kg, kg, N·s/m, N/m), all > 0. Default: the
         scenario's vehicles.
-    step : float
-        Central-difference step ``h`` in log-parameters, ``0 < h <= 0.1`` (default 1e-4).
+    step : float or None
+        None (default): exact sensitivities (module docstring). A number: central differences
+        of step ``h`` in log-parameters, ``0 < h <= 0.1`` (:data:`DEFAULT_STEP` = 1e-4).
     richardson : bool
-        Richardson-extrapolate steps ``h`` and ``2h`` (4p + 1 simulations instead of 2p + 1).
+        Central differences Richardson-extrapolated from steps ``h`` and ``2h`` (4p + 1
+        simulations instead of 2p + 1; ``h`` = :data:`DEFAULT_STEP` when ``step`` is None).
 
     Returns
     -------
@@ -324,7 +350,7 @@ def fisher_information(
     noise_level: float | None = None,
     sigma: float | None = None,
     *,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
     richardson: bool = False,
 ) -> Array:
     """Fisher information of the log-parameters, ``F = SᵀS / σ²``.
@@ -582,7 +608,7 @@ def crlb(
     noise_level: float | None = None,
     sigma: float | None = None,
     *,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
     richardson: bool = False,
     known: Mapping[str, float] | None = None,
 ) -> CRLBResult:
@@ -647,7 +673,7 @@ def crlb_report(
     *,
     sigma: float | None = None,
     theta: Any = None,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
     correlation: bool = True,
     known: Mapping[str, float] | None = None,
 ) -> str:
@@ -663,8 +689,9 @@ def crlb_report(
         Absolute noise std, m/s² (instead of ``noise_level``).
     theta : array_like, shape (4 N,), optional
         Parameters; default the scenario's vehicles.
-    step : float
-        Central-difference step in log-parameters.
+    step : float or None
+        None (default): exact sensitivities; a number: central differences of that step in
+        log-parameters.
     correlation : bool
         Include the correlation matrix.
     known : mapping of str to float, optional

@@ -58,7 +58,6 @@ from .._validation import as_finite_array, check_int, check_number, show
 from ..model.scenario import Scenario
 from ..problem.parameters import ConvoyLayout
 from .fisher import (
-    DEFAULT_STEP,
     _check_noise,
     _check_scenario,
     _check_step,
@@ -197,7 +196,7 @@ def _build_design(
     noise_level: float | None,
     sigma: float | None,
     mode: str,
-    step: float,
+    step: float | None,
 ) -> _Design:
     """One batched simulation over ``positions`` (distinct) plus the scenario's own stations."""
     ref = np.asarray(scenario.stations, dtype=np.float64)
@@ -388,7 +387,7 @@ def optimal_stations(
     theta: Any = None,
     initial: Any = None,
     min_separation: float = 0.0,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
 ) -> PlacementResult:
     """Choose ``k`` station positions that maximise ``log det`` of the Fisher information.
 
@@ -417,8 +416,9 @@ def optimal_stations(
         Smallest allowed distance between two chosen stations, m (>= 0; 0 only forbids the
         same position twice). With independent noise per sensor D-optimality happily clusters
         sensors at the most informative spots; a separation spreads them.
-    step : float
-        Central-difference step in log-parameters.
+    step : float or None
+        None (default): exact sensitivities; a number: central differences of that step in
+        log-parameters (:func:`vehid.uncertainty.fisher.sensitivities`).
 
     Returns
     -------
@@ -503,7 +503,7 @@ def compare_layouts(
     sigma: float | None = None,
     sigma_mode: SigmaMode = "fixed",
     theta: Any = None,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
 ) -> list[LayoutScore]:
     """Score station layouts by ``log det F`` and the relative-std bounds.
 
