@@ -1,7 +1,7 @@
 """Forward-model speed: microseconds per evaluation of the batched kernel vs the plain reference.
 
 Run: python benchmarks/bench_forward.py [--repeat R] [--no-records] [--no-models] [--no-roads]
-[--no-treatments]
+[--no-treatments] [--no-jacobian]
 
 Absolute times drift on shared machines, so every figure is also given as the ratio to the
 plain per-time-step NumPy reference (vehid.model.reference), which solves the same equations. The
@@ -21,6 +21,8 @@ The last table prices records: the model at the settings ``vehid converge`` reco
 200 Hz record (0.5 s lead and tail, 4th-order zero-phase Butterworth low-pass) at the noise of
 the case, as a ratio to the paper's settings (3 modes, 200 steps) measured in the same run,
 with the share of the time spent in the measurement chain (padding, filter, sampling).
+The Jacobian table (:func:`jacobian_table`) prices the exact Jacobian of Case 1 in
+forward-evaluation equivalents beside the finite differences it replaced.
 """
 
 from __future__ import annotations
@@ -236,6 +238,55 @@ def treatments_table(repeat: int) -> None:
                       f"{b / a:>8.0f}x")
 
 
+# ---------------------------------------------------------------------------------- Jacobian
+def _best_seconds(fn, n_calls: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(n_calls):
+        fn()
+    return (time.perf_counter() - t0) / n_calls
+
+
+def jacobian_table(repeat: int) -> None:
+    """The exact Jacobian's cost in forward-evaluation equivalents (``--no-jacobian`` skips).
+
+    Per candidate, Case 1: the time of :func:`vehid.model.sensitivity.simulate_tangent`
+    (prediction and the 4 derivative columns) over the time of one ``simulate_batch``
+    candidate at the same batch size, measured interleaved in the same run (best of
+    ``repeat``). Beside it the finite-difference Jacobians the project used before, each one
+    batched call: least squares' forward differences (1 + P rows per candidate) and the
+    Fisher information's central differences (1 + 2P rows).
+    """
+    from vehid.model.sensitivity import simulate_tangent
+
+    sc = vehid.paper_case(1).scenario
+    P = sc.n_params
+    rng = np.random.default_rng(0)
+    print("Jacobian of Case 1 (4 parameters), per candidate, in forward-evaluation "
+          "equivalents (same batch, same run)")
+    print(f"{'batch':>7}{'forward us':>12}{'exact us':>11}{'exact':>8}{'FD 1+P':>9}"
+          f"{'FD 1+2P':>9}")
+    for batch in (1, 30):
+        theta = sc.theta() * rng.uniform(0.8, 1.2, size=(batch, P))
+        fd2 = np.repeat(theta, 1 + P, axis=0)
+        fdc = np.repeat(theta, 1 + 2 * P, axis=0)
+        fns = {
+            "forward": lambda th=theta: vehid.simulate_batch(sc, th),
+            "exact": lambda th=theta: simulate_tangent(sc, th),
+            "fd2": lambda th=fd2: vehid.simulate_batch(sc, th),
+            "fdc": lambda th=fdc: vehid.simulate_batch(sc, th),
+        }
+        for fn in fns.values():
+            fn()  # compile / load
+        n_calls = max(1, int(2000 / batch))
+        best = dict.fromkeys(fns, np.inf)
+        for _ in range(repeat):
+            for name, fn in fns.items():
+                best[name] = min(best[name], _best_seconds(fn, n_calls) / batch)
+        fwd = best["forward"]
+        print(f"{batch:>7}{fwd * 1e6:>12.2f}{best['exact'] * 1e6:>11.2f}"
+              f"{best['exact'] / fwd:>8.2f}{best['fd2'] / fwd:>9.2f}{best['fdc'] / fwd:>9.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -247,6 +298,8 @@ def main() -> None:
                         help="skip the table of roads and bridge damping")
     parser.add_argument("--no-treatments", action="store_true",
                         help="skip the table of unknown-road treatments")
+    parser.add_argument("--no-jacobian", action="store_true",
+                        help="skip the table of the exact Jacobian's cost")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
@@ -273,6 +326,8 @@ def main() -> None:
         treatments_table(args.repeat)
     if not args.no_records:
         records_table(args.repeat)
+    if not args.no_jacobian:
+        jacobian_table(args.repeat)
 
 
 if __name__ == "__main__":

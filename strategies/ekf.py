@@ -56,11 +56,12 @@ Failure reports (``success = False`` with the reasons in ``message``):
 
 Distance to the optimum. A filter can stop short of the maximum-likelihood estimate and still
 pass every check above (the cooled prior limits how far late passes move). After the last pass
-one Gauss-Newton step from the estimate (:func:`vehid.optimum_distance`, ``2 p + 1`` forward
-simulations, counted) measures that shortfall in bound standard deviations; it is reported as
-``extras["optimum_distance"]`` and, from ``STALL_DISTANCE`` = 1 on, in the message. It does not
-change ``success``. On Case 3 (3 records per level) it is 0.05-0.64 at 5-10 % noise and
-0.37-3.9 at 20 %, where the record with 3.9 has a 36 % error against least squares' 6 %.
+one Gauss-Newton step from the estimate (:func:`vehid.optimum_distance`, exact sensitivities,
+charged ``1 + p`` forward simulations) measures that shortfall in bound standard deviations;
+it is reported as ``extras["optimum_distance"]`` and, from ``STALL_DISTANCE`` = 1 on, in the
+message. It does not change ``success``. On Case 3 (3 records per level) it is 0.05-0.64 at
+5-10 % noise and 0.37-3.9 at 20 %, where the record with 3.9 has a 36 % error against least
+squares' 6 %.
 
 Cost accounting: each filter step evaluates the one-step model for a batch of states; the
 strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF

@@ -37,7 +37,7 @@ def test_zero_at_the_optimum_and_the_step_delivers_the_predicted_drop(case3_5pc)
     start = opt * np.array([1.03, 0.97, 1.03, 0.97])
     nfev0 = obj.nfev
     od = vehid.optimum_distance(obj, start, sigma)
-    assert obj.nfev - nfev0 == od.nfev == 9
+    assert obj.nfev - nfev0 == od.nfev == 5  # 1 + p: the exact Jacobian's charge
     sse_after = float(np.sum(obj.residual(od.step_theta) ** 2))
     assert od.sse - sse_after == pytest.approx(od.sse_drop, rel=0.05)
     np.testing.assert_allclose(od.step_theta, opt, rtol=2e-3)
@@ -92,4 +92,13 @@ def test_a_non_finite_model_gives_a_clear_error(case3_5pc, monkeypatch):
 
     monkeypatch.setattr(obj, "residual_batch", broken)
     with pytest.raises(ValueError, match="model is not finite"):
-        vehid.optimum_distance(obj, sc.theta(), 1e-3)
+        vehid.optimum_distance(obj, sc.theta(), 1e-3, step=1e-4)  # central differences
+
+    def broken_exact(theta):
+        jac = np.zeros((clean.size, len(theta)))
+        jac[0, 1] = np.nan
+        return np.zeros(clean.size), jac
+
+    monkeypatch.setattr(obj, "residual_and_jacobian", broken_exact)
+    with pytest.raises(ValueError, match="model is not finite"):
+        vehid.optimum_distance(obj, sc.theta(), 1e-3)  # exact

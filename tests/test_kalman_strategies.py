@@ -61,7 +61,7 @@ def test_noise_free_case1_accuracy_covariance_and_cost(case1, cls, tol_percent, 
     assert np.max(res.errors(truth)) < tol_percent
     # nfev: ceil(step evaluations / (n_steps + 1)) per pass, one cost evaluation and the
     # 2 p + 1 runs of the optimum-distance check
-    assert res.nfev == obj.nfev == per_pass * res.nit + 1 + (2 * 4 + 1)
+    assert res.nfev == obj.nfev == per_pass * res.nit + 1 + (1 + 4)  # + optimum_distance
     assert res.extras["optimum_distance"] < 1.0
     assert res.nit == 8
     # data-only covariance = Gauss-Newton covariance sigma² (JᵀJ)^-1 at the truth

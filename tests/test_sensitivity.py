@@ -78,7 +78,7 @@ def _richardson(sc, theta):
 def test_jacobian_matches_richardson_differences_of_the_forward_model(name):
     sc = SCENARIOS[name]()
     theta = _theta(sc)
-    pred, jac = simulate_tangent(sc, theta)
+    _, jac = simulate_tangent(sc, theta)
     ref = _richardson(sc, theta)
     assert jac.shape == ref.shape
     for b in range(theta.shape[0]):

@@ -66,10 +66,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from . import solver as _solver
 from .kernel import _block_size, damping_arg
 from .record_model import RecordModel
 from .scenario import Scenario
-from . import solver as _solver
 from .solver import (
     NonFiniteResponse,
     _check_theta,
@@ -326,7 +326,7 @@ def coefficient_tangents(
     """
     models = tuple(models)
     th = np.ascontiguousarray(np.asarray(theta, dtype=np.float64))
-    vdof, vnax, sizes, voff, _, _, cols = _layout(models)
+    cols = _layout(models)[-1]
     if th.ndim != 2 or th.shape[1] != int(cols[-1]):
         raise ValueError(f"theta must have shape (B, {int(cols[-1])}), got {th.shape}")
     return _coefficients_checked(models, th, dt, beta, gamma, gravity,
@@ -465,7 +465,6 @@ def _march_tangent_impl(
     dht = np.zeros((NA, T))
     dom = np.zeros((NA, T))
     dps = np.zeros((NA, T))
-    dsv = np.zeros((NA, T))
     dzz = np.zeros((NA, T))
     tmp_t = np.zeros(T)
     for b in range(B):

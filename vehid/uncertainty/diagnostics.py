@@ -3,8 +3,9 @@ r"""How far an estimate is from the optimum of the misfit, in units of the Cram�
 A method can stop short of the optimum and still report success (a filter whose gain has died,
 a search out of budget). One Gauss–Newton step from the estimate tells how far it is: with the
 residual ``r`` of the estimate (model minus measurement, stacked over the stations) and its
-sensitivities ``S = ∂r/∂ ln θ`` (central differences through the Objective's batched model, so
-the ``2 p + 1`` simulations are counted in ``nfev``), the step
+sensitivities ``S = ∂r/∂ ln θ`` (exact, :meth:`vehid.Objective.residual_and_jacobian`, charged
+``1 + p`` evaluations in ``nfev``; or central differences through the Objective's batched
+model, ``2 p + 1`` simulations), the step
 
 .. math:: δ = -(S^T S)^{-1} S^T r
 
@@ -55,7 +56,7 @@ class OptimumDistance:
         The estimate after that step, ``θ exp(δ)`` (physical units; not clipped to bounds;
         inf where the step overflows, for an estimate far from any optimum).
     nfev : int
-        Forward simulations spent (``2 p + 1``).
+        Forward simulations charged (``1 + p`` exact, ``2 p + 1`` by differences).
     """
 
     distance: float
@@ -66,7 +67,7 @@ class OptimumDistance:
 
 
 def optimum_distance(
-    objective: Objective, theta: Any, sigma: float, step: float = DEFAULT_STEP
+    objective: Objective, theta: Any, sigma: float, step: float | None = None
 ) -> OptimumDistance:
     """Distance of ``theta`` from the least-squares optimum in bound standard deviations.
 
@@ -78,8 +79,11 @@ def optimum_distance(
         The estimate, physical units (M1, M2, c, k per vehicle), every entry > 0.
     sigma : float
         Noise standard deviation of the measurements, m/s² (> 0).
-    step : float
-        Central-difference step in log-parameters, ``0 < step <= 0.1``.
+    step : float or None
+        None (default): exact sensitivities when the objective has them
+        (:attr:`vehid.Objective.has_jacobian`), else central differences of step
+        :data:`vehid.uncertainty.fisher.DEFAULT_STEP`; a number: central differences of that
+        step in log-parameters, ``0 < step <= 0.1``.
 
     Returns
     -------
@@ -93,7 +97,12 @@ def optimum_distance(
     if np.any(th <= 0.0):
         raise ValueError(f"theta must be > 0 everywhere (log-parameters), got {th.tolist()}")
     sig = check_number("sigma", sigma, positive=True)
-    h = check_number("step", step, positive=True)
+    if step is None and objective.has_jacobian:
+        res0, jac = objective.residual_and_jacobian(th)
+        if not (np.all(np.isfinite(res0)) and np.all(np.isfinite(jac))):
+            raise ValueError(f"the model is not finite at theta = {th.tolist()}; no distance")
+        return _distance(res0, jac * th[None, :], th, sig, 1 + th.size)
+    h = check_number("step", DEFAULT_STEP if step is None else step, positive=True)
     if h > 0.1:
         raise ValueError(f"step must be <= 0.1 (a log-parameter difference), got {h!r}")
     p = th.size
@@ -106,8 +115,12 @@ def optimum_distance(
         raise ValueError(
             f"the model is not finite at or next to theta = {th.tolist()}; no distance"
         )
-    r0 = res[0]
     S = ((res[1 : p + 1] - res[p + 1 :]) / (2.0 * h)).T  # (n_data, p)
+    return _distance(res[0], S, th, sig, 2 * p + 1)
+
+
+def _distance(r0: Array, S: Array, th: Array, sig: float, nfev: int) -> OptimumDistance:
+    """The Gauss–Newton step of residual ``r0`` (n_data,) with log-sensitivities S."""
     delta, *_ = np.linalg.lstsq(S, -r0, rcond=None)
     drop = float(np.sum((S @ delta) ** 2))
     with np.errstate(over="ignore"):  # a far-off estimate: the step is not meaningful anyway
@@ -117,5 +130,5 @@ def optimum_distance(
         sse=float(r0 @ r0),
         sse_drop=drop,
         step_theta=stepped,
-        nfev=2 * p + 1,
+        nfev=nfev,
     )

@@ -8,8 +8,9 @@ With i.i.d. noise of std σ the Fisher information of a layout ``Q`` (log-parame
 .. math:: F(Q) = \frac{1}{σ^2} \sum_{q∈Q} S_q^T S_q ,
 
 where ``S_q`` (shape (K+1, p)) is the sensitivity of station q's record. The per-candidate
-blocks ``G_q = S_qᵀS_q`` are computed once, for every candidate position, by one batched
-simulation (2p + 1 parameter vectors with all candidates as the scenario's stations), and any
+blocks ``G_q = S_qᵀS_q`` are computed once, for every candidate position, by one tangent-linear
+march (exact, the default) or one batched simulation (2p + 1 parameter vectors, with a
+difference ``step``), with all candidates as the scenario's stations, and any
 layout is then scored by composing them. ``log det F`` in log-parameters differs from the one in
 absolute units by the layout-independent constant ``2 Σ ln θ``, so the optimum is the same.
 
