@@ -331,3 +331,29 @@ def test_crlb_of_a_record_model_with_known_parameters_is_exact():
                      richardson=True)
     np.testing.assert_allclose(exact.relative_std, ref.relative_std, rtol=1e-7)
     assert exact.names == ("M2_1", "c_1", "k_1")
+
+
+def test_record_tangent_and_coefficient_tangents_bad_input():
+    from vehid import MeasurementChain, RecordModel, Sampling
+    from vehid.model.sensitivity import record_tangent
+
+    sc = vehid.paper_case(1).scenario
+    model = RecordModel(sc, MeasurementChain(Sampling(rate_hz=100.0, n_samples=200),
+                                             t_enter=0.2))
+    pred, jac = record_tangent(model, sc.theta()[None], columns=[3])
+    np.testing.assert_allclose(pred, model.predict_batch(sc.theta()[None]), rtol=0,
+                               atol=1e-12 * np.abs(pred).max())
+    assert jac.shape == (*pred.shape, 1)
+    with pytest.raises(ValueError, match=r"model must be a vehid\.RecordModel"):
+        record_tangent(sc, sc.theta()[None])
+    with pytest.raises(ValueError, match=r"columns must be distinct indices in 0\.\.3"):
+        record_tangent(model, sc.theta()[None], columns=[7])
+    args = (sc.models, sc.theta()[None], sc.dt, sc.beta, sc.gamma, sc.gravity)
+    with pytest.raises(ValueError, match="models must be a non-empty sequence"):
+        coefficient_tangents((), *args[1:])
+    with pytest.raises(ValueError, match=r"theta must have shape \(B, 4\)"):
+        coefficient_tangents(sc.models, np.ones((1, 5)), *args[2:])
+    with pytest.raises(ValueError, match="dt"):
+        coefficient_tangents(*args[:2], -1.0, *args[3:])
+    with pytest.raises(ValueError, match="theta"):
+        coefficient_tangents(sc.models, [[np.inf, 1.0, 1.0, 1.0]], *args[2:])

@@ -47,7 +47,7 @@ the complex matrices are exact.
 Initial states. From rest on a smooth road (θ-independent, zero tangent). On a rough road each
 vehicle starts quasi-static, :math:`z_0 = G w_0`, :math:`\dot z_0 = G\dot w_0` with
 :math:`G = -K_{ii}^{-1}K_{ic}`, whose tangent is :math:`\dot G = -K_{ii}^{-1}(\dot K_{ii}G +
-\dot K_{ic})` (:func:`initial_state_tangents`; with a singular :math:`K_{ii}` the solver's
+\dot K_{ic})` (:func:`_initial_state_tangents`; with a singular :math:`K_{ii}` the solver's
 pseudo-inverse is used in the same formula). The approach's ``k_out`` steps are marched and
 differentiated like the others; only steps from ``k_out`` on are output.
 
@@ -66,6 +66,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import as_finite_array, check_number
 from . import solver as _solver
 from .kernel import _block_size, damping_arg
 from .record_model import RecordModel
@@ -79,9 +80,7 @@ from .solver import (
 )
 from .vehicle import VehicleModel, _patterns_of
 
-__all__ = [
-    "coefficient_tangents", "initial_state_tangents", "record_tangent", "simulate_tangent",
-]
+__all__ = ["coefficient_tangents", "record_tangent", "simulate_tangent"]
 
 Array = NDArray[np.float64]
 
@@ -325,10 +324,16 @@ def coefficient_tangents(
         Σ static loads, N.
     """
     models = tuple(models)
-    th = np.ascontiguousarray(np.asarray(theta, dtype=np.float64))
+    if not models or not all(isinstance(m, VehicleModel) for m in models):
+        raise ValueError("models must be a non-empty sequence of vehid.VehicleModel")
+    for name, value in (("dt", dt), ("beta", beta), ("gamma", gamma)):
+        check_number(name, value, positive=True)
+    check_number("gravity", gravity, nonnegative=True)
+    th = as_finite_array("theta", theta)
     cols = _layout(models)[-1]
     if th.ndim != 2 or th.shape[1] != int(cols[-1]):
         raise ValueError(f"theta must have shape (B, {int(cols[-1])}), got {th.shape}")
+    th = np.ascontiguousarray(th, dtype=np.float64)
     return _coefficients_checked(models, th, dt, beta, gamma, gravity,
                                  _check_columns(columns, int(cols[-1])))
 
@@ -350,7 +355,7 @@ def _coefficients_checked(
     return coef, dcoef, weight
 
 
-def initial_state_tangents(
+def _initial_state_tangents(
     scenario: Scenario, theta: Array, columns: NDArray[np.int64]
 ) -> tuple[Array, Array]:
     """Initial states of the march on a road and their derivatives.
@@ -1031,7 +1036,7 @@ def _tangent_checked(
         columns, TP,
     )
     vdof, vnax, _, voff, aoff, zoff, _ = _layout(scenario.models)
-    s_in, ds_in = initial_state_tangents(scenario, theta, columns)
+    s_in, ds_in = _initial_state_tangents(scenario, theta, columns)
     B, Q, K1 = theta.shape[0], g.station_phi.shape[0], g.t.size - g.k_out
     out = np.empty((B, Q, K1))
     jac = np.empty((B, Q, K1, TP))
@@ -1056,7 +1061,7 @@ def _tangent_checked(
 
 
 def record_tangent(
-    model: RecordModel, theta: Array, columns: NDArray[np.int64]
+    model: RecordModel, theta: Any, columns: Any = None
 ) -> tuple[Array, Array]:
     """:func:`simulate_tangent` seen through a record model's measurement chain.
 
@@ -1067,10 +1072,10 @@ def record_tangent(
     Parameters
     ----------
     model : RecordModel
-    theta : ndarray, shape (B, P)
-        Validated, C-contiguous full parameter vectors.
-    columns : ndarray of int, shape (T,)
-        Validated parameter indices.
+    theta : array_like, shape (B, P)
+        Full parameter vectors, as for :meth:`vehid.RecordModel.predict_batch`.
+    columns : sequence of int, optional
+        Indices of the parameters to differentiate, T of them; default all P.
 
     Returns
     -------
@@ -1078,7 +1083,22 @@ def record_tangent(
         The record's samples, m/s².
     jacobian : ndarray, shape (B, Q, K, T)
         Their derivatives, m/s² per SI unit.
+
+    Raises
+    ------
+    ValueError
+        As :func:`simulate_tangent`, and for a model that is not a RecordModel.
     """
+    if not isinstance(model, RecordModel):
+        raise ValueError(f"model must be a vehid.RecordModel, got {type(model).__name__}")
+    th = _check_theta(theta, model.simulation.models)
+    return _record_tangent_checked(model, th, _check_columns(columns, th.shape[1]))
+
+
+def _record_tangent_checked(
+    model: RecordModel, theta: Array, columns: NDArray[np.int64]
+) -> tuple[Array, Array]:
+    """:func:`record_tangent` of validated, C-contiguous theta and columns."""
 
     def seen(m: RecordModel) -> tuple[Array, Array]:
         pred, jac = _tangent_checked(m.simulation, theta, columns)

@@ -312,7 +312,7 @@ class Objective:
                 f"{type(self).__name__} has no exact Jacobian (it replaces the model or the "
                 "residual); use finite differences"
             )
-        from ..model.sensitivity import _tangent_checked, record_tangent
+        from ..model.sensitivity import _record_tangent_checked, _tangent_checked
 
         phys = self.space._physical(arr)
         live = (arr >= self.space._floors).astype(np.float64)  # 0 where floored
@@ -326,7 +326,7 @@ class Objective:
         if self.record_model is None:
             pred, jac = _tangent_checked(self.scenario, phys, columns)
         else:
-            pred, jac = record_tangent(self.record_model, phys, columns)
+            pred, jac = _record_tangent_checked(self.record_model, phys, columns)
         self.model_time += time.perf_counter() - t0
         m = arr.shape[0]
         self.nfev += m * (1 + arr.shape[1])

@@ -276,13 +276,13 @@ def _station_records(
     """
     cols = np.arange(theta.size) if free is None else np.flatnonzero(free)
     if step is None and not richardson:
-        from ..model.sensitivity import _tangent_checked, record_tangent
+        from ..model.sensitivity import _record_tangent_checked, _tangent_checked
 
         sim = _scenario_of(scenario)
         th = _check_theta(theta[None, :], sim.models)
         columns = cols.astype(np.int64)
         if isinstance(scenario, RecordModel):
-            pred, jac = record_tangent(scenario, th, columns)
+            pred, jac = _record_tangent_checked(scenario, th, columns)
         else:
             pred, jac = _tangent_checked(scenario, th, columns)
         return pred[0], jac[0] * theta[cols]
