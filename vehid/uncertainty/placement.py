@@ -8,8 +8,9 @@ With i.i.d. noise of std σ the Fisher information of a layout ``Q`` (log-parame
 .. math:: F(Q) = \frac{1}{σ^2} \sum_{q∈Q} S_q^T S_q ,
 
 where ``S_q`` (shape (K+1, p)) is the sensitivity of station q's record. The per-candidate
-blocks ``G_q = S_qᵀS_q`` are computed once, for every candidate position, by one batched
-simulation (2p + 1 parameter vectors with all candidates as the scenario's stations), and any
+blocks ``G_q = S_qᵀS_q`` are computed once, for every candidate position, by one tangent-linear
+march (exact, the default) or one batched simulation (2p + 1 parameter vectors, with a
+difference ``step``), with all candidates as the scenario's stations, and any
 layout is then scored by composing them. ``log det F`` in log-parameters differs from the one in
 absolute units by the layout-independent constant ``2 Σ ln θ``, so the optimum is the same.
 
@@ -58,7 +59,6 @@ from .._validation import as_finite_array, check_int, check_number, show
 from ..model.scenario import Scenario
 from ..problem.parameters import ConvoyLayout
 from .fisher import (
-    DEFAULT_STEP,
     _check_noise,
     _check_scenario,
     _check_step,
@@ -197,7 +197,7 @@ def _build_design(
     noise_level: float | None,
     sigma: float | None,
     mode: str,
-    step: float,
+    step: float | None,
 ) -> _Design:
     """One batched simulation over ``positions`` (distinct) plus the scenario's own stations."""
     ref = np.asarray(scenario.stations, dtype=np.float64)
@@ -388,7 +388,7 @@ def optimal_stations(
     theta: Any = None,
     initial: Any = None,
     min_separation: float = 0.0,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
 ) -> PlacementResult:
     """Choose ``k`` station positions that maximise ``log det`` of the Fisher information.
 
@@ -417,8 +417,9 @@ def optimal_stations(
         Smallest allowed distance between two chosen stations, m (>= 0; 0 only forbids the
         same position twice). With independent noise per sensor D-optimality happily clusters
         sensors at the most informative spots; a separation spreads them.
-    step : float
-        Central-difference step in log-parameters.
+    step : float or None
+        None (default): exact sensitivities; a number: central differences of that step in
+        log-parameters (:func:`vehid.uncertainty.fisher.sensitivities`).
 
     Returns
     -------
@@ -503,7 +504,7 @@ def compare_layouts(
     sigma: float | None = None,
     sigma_mode: SigmaMode = "fixed",
     theta: Any = None,
-    step: float = DEFAULT_STEP,
+    step: float | None = None,
 ) -> list[LayoutScore]:
     """Score station layouts by ``log det F`` and the relative-std bounds.
 
