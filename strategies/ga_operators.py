@@ -249,7 +249,8 @@ def raw_fitness(objective_values: Any) -> Floats:
 
 def _scaling_coefficients(f: Floats, c: float) -> tuple[float, float]:
     """Unchecked :func:`scaling_coefficients`."""
-    fmax, favg, fmin = float(np.max(f)), float(np.mean(f)), float(np.min(f))
+    # f.sum() / f.size is np.mean's arithmetic without its dispatch
+    fmax, favg, fmin = float(f.max()), float(f.sum() / f.size), float(f.min())
     if fmax - fmin <= 1e-14 * max(abs(fmax), abs(fmin)):
         return 1.0, 0.0
     if fmin > (c * favg - fmax) / (c - 1.0):
@@ -304,11 +305,26 @@ def linear_scaling(fitness: Any, c_mult: float = 2.0) -> Floats:
 
 
 def _niche_counts(u: Floats, s: float, alpha: float) -> Floats:
-    """Unchecked :func:`niche_counts`."""
-    diff = u[:, None, :] - u[None, :, :]
-    d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)) / u.shape[1]
-    sh = np.where(d < s, 1.0 - (d / s) ** alpha, 0.0)
-    return sh.sum(axis=1)
+    """Unchecked :func:`niche_counts`.
+
+    The squared distances are summed over the variables in index order (a reduction over
+    the outer axis of (n_var, m, m) adds whole (m, m) slices in turn): a fixed order, the same
+    on every machine (an ``einsum`` over the inner axis sums in its SIMD order, which differs
+    from this one in the last bits for n_var >= 3).
+    """
+    ut = np.ascontiguousarray(u.T)
+    diff = ut[:, :, None] - ut[:, None, :]
+    diff *= diff
+    d = np.sqrt(diff.sum(axis=0))
+    d /= u.shape[1]
+    d /= s
+    if alpha != 1.0:
+        d **= alpha
+    # 1 - (d / s)**alpha for d < s, else 0: d >= s gives (d / s)**alpha >= 1, so the maximum
+    # with 0 is the same function
+    np.subtract(1.0, d, out=d)
+    np.maximum(d, 0.0, out=d)
+    return d.sum(axis=1)
 
 
 def niche_counts(positions: Any, sigma_share: float = 0.1, alpha: float = 1.0) -> Floats:
@@ -350,16 +366,22 @@ def share_fitness(
 
 # ---------------------------------------------------------------------- selection and variation
 def _tournament_selection(f: Floats, n: int, rng: np.random.Generator) -> Ints:
-    """Unchecked :func:`tournament_selection`."""
-    per = f.size // 2
-    chunks = []
-    for _ in range(-(-n // per)):
-        perm = rng.permutation(f.size)
-        first, second = perm[0 : 2 * per : 2], perm[1 : 2 * per : 2]
-        chunks.append(np.where(f[first] > f[second], first, second))
-    if not chunks:
+    """Unchecked :func:`tournament_selection`.
+
+    The shuffles are drawn by one ``rng.permuted`` of a (shuffles, m) array along its rows:
+    the same Fisher-Yates draws, row after row, as one ``rng.permutation(m)`` per shuffle
+    (checked by the tests), in one call; the tournaments of all shuffles are played in one
+    comparison.
+    """
+    m = f.size
+    per = m // 2
+    k = -(-n // per)
+    if k == 0:
         return np.zeros(0, dtype=np.int64)
-    return np.concatenate(chunks)[:n].astype(np.int64)
+    perms = rng.permuted(np.broadcast_to(np.arange(m, dtype=np.int64), (k, m)), axis=1)
+    pairs = perms[:, : 2 * per].reshape(k * per, 2)
+    first, second = pairs[:, 0], pairs[:, 1]
+    return np.where(f[first] > f[second], first, second)[:n]
 
 
 def tournament_selection(fitness: Any, n_select: int, rng: np.random.Generator) -> Ints:

@@ -413,59 +413,94 @@ class MultiStageGA(Strategy):
         return (run.position <= f) | (run.position >= 1.0 - f)
 
     # ------------------------------------------------------------------ one generation
+    # A stage keeps its population as the coded integers, shape (N_pop, n_params), int64: bit
+    # by bit, uniform crossover and jump mutation are XORs with integer masks, so the bit
+    # strings are never materialised after the initial population.
+    @staticmethod
+    def _keys(ints: NDArray[np.int64]) -> list[bytes]:
+        """One hashable key per individual (the bytes of its integers), in one call."""
+        rows = np.ascontiguousarray(ints, dtype=np.int64)
+        return rows.view(np.dtype((np.void, rows.shape[1] * 8))).ravel().tolist()
+
     def _evaluate(
         self,
         objective: Objective,
-        ints: NDArray[np.int64],
         x: NDArray[np.float64],
+        keys: list[bytes],
         cache: dict[bytes, float],
     ) -> tuple[NDArray[np.float64], int]:
-        """Costs of a population (one batched call for the unseen individuals)."""
-        keys = [row.tobytes() for row in ints]
+        """Costs of a population, shape (N_pop,): one batched call for the individuals not
+        yet in the stage's cache, in order of first appearance."""
         new: dict[bytes, int] = {}
         for i, key in enumerate(keys):
             if key not in cache and key not in new:
                 new[key] = i
         if new:
             idx = np.fromiter(new.values(), dtype=np.int64, count=len(new))
-            costs = objective.cost_batch(x[idx])
-            for key, c in zip(new, costs, strict=True):
-                cache[key] = float(c)
-        return np.array([cache[k] for k in keys]), len(keys) - len(new)
+            cache.update(zip(new, objective.cost_batch(x[idx]).tolist(), strict=True))
+        cost = np.fromiter(map(cache.__getitem__, keys), dtype=np.float64, count=len(keys))
+        return cost, len(keys) - len(new)
 
     def _selection_fitness(
-        self, cost: NDArray[np.float64], ints: NDArray[np.int64], top: NDArray[np.int64]
+        self, cost: NDArray[np.float64], position: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """Eq. (32) raw fitness, then scaling, then sharing (see the module notes)."""
+        """Eq. (32) raw fitness, then scaling, then sharing (see the module notes);
+        ``position`` is the population in the unit cube, ``ints / (2**n - 1)``."""
         F = -cost
-        f = F + abs(float(np.min(F)))
+        f = F + abs(float(F.min()))
         if self.scaling:
             a, b = ops._scaling_coefficients(f, self.c_mult)
             f = a * f + b
         if self.niching:
-            f = f / ops._niche_counts(ints / top, self.sharing_radius(ints.shape[1]), 1.0)
+            f = f / ops._niche_counts(position, self.sharing_radius(position.shape[1]), 1.0)
         return f
 
     def _breed(
         self,
-        pop: NDArray[np.uint8],
+        ints: NDArray[np.int64],
         fitness: NDArray[np.float64],
-        best: NDArray[np.uint8],
-        lengths: tuple[int, ...],
+        elite: NDArray[np.int64],
+        elite_key: bytes,
+        weights: NDArray[np.float64],
+        top: NDArray[np.int64],
         rng: np.random.Generator,
-    ) -> NDArray[np.uint8]:
-        """Selection, uniform crossover, jump and creep mutation, elitism."""
-        n = pop.shape[0]
+    ) -> tuple[NDArray[np.int64], list[bytes]]:
+        """Selection, uniform crossover, jump and creep mutation, elitism: the operators of
+        :mod:`.ga_operators` (``tournament_selection``, ``uniform_crossover``,
+        ``jump_mutation``, ``creep_mutation``, ``apply_elitism``) on the coded integers, with
+        the same random draws in the same order. Returns the children, shape (N_pop,
+        n_params), and their keys."""
+        n, n_var = ints.shape
+        n_bits = weights.shape[0]
         n_pairs = -(-n // 2)
         mates = ops._tournament_selection(fitness, 2 * n_pairs, rng)
-        ca, cb = ops._uniform_crossover(pop[mates[0::2]], pop[mates[1::2]], self.p_crossover, rng)
-        children = np.stack((ca, cb), axis=1).reshape(-1, pop.shape[1])[:n]
         p_jump = 1.0 / n if self.p_jump is None else self.p_jump
-        children = ops._jump_mutation(children, p_jump, rng)
-        top = ops._coding_tables(lengths)[3]
-        ints = ops._creep_mutation(ops._decode_integers(children, lengths), top, self.p_creep, rng)
-        children = ops._encode_integers(ints, lengths)
-        return ops._apply_elitism(children, best, rng)[0]
+        # Crossover's (n_pairs, n_bits) uniforms, jump's (n, n_bits), then creep's two
+        # (n, n_var): a Generator fills an array element by element, so one call draws what
+        # the operators' four calls draw.
+        u = rng.random((n_pairs + n) * n_bits + 2 * n * n_var)
+        cut = (n_pairs + n) * n_bits
+        p_bit = np.empty((n_pairs + n, 1))
+        p_bit[:n_pairs] = self.p_crossover
+        p_bit[n_pairs:] = p_jump
+        # each variable's swapped (first n_pairs rows) or flipped (the others) bits as an integer
+        hit = (u[:cut].reshape(n_pairs + n, n_bits) < p_bit).astype(np.float64)
+        masks = (hit @ weights).astype(np.int64)  # exact: sums of distinct powers 2**k, k < 52
+        pair = ints[mates]  # mates a, b, a, b, ...: child a = a ^ d, child b = b ^ d
+        swap = (pair[0::2] ^ pair[1::2]) & masks[:n_pairs]
+        children = (pair ^ np.repeat(swap, 2, axis=0))[:n]
+        children ^= masks[n_pairs:]
+        creep = u[cut : cut + n * n_var].reshape(n, n_var) < self.p_creep
+        down = u[cut + n * n_var :].reshape(n, n_var) < 0.5
+        children += creep * np.where(down, -1, 1)
+        children -= 2 * (children > top)  # 2**n - 1 + 1 -> 2**n - 2
+        children += 2 * (children < 0)  # -1 -> 1
+        keys = self._keys(children)
+        if elite_key not in keys:
+            slot = int(rng.integers(n))
+            children[slot] = elite
+            keys[slot] = elite_key
+        return children, keys
 
     # ------------------------------------------------------------------ one stage
     def _run_stage(
@@ -476,10 +511,12 @@ class MultiStageGA(Strategy):
         max_gen: int,
         rng: np.random.Generator,
     ) -> _Stage:
-        pop = ops.random_population(self.population_size, sum(lengths), rng)
+        weights = ops._coding_tables(lengths)[0].astype(np.float64)
         top = ops._coding_tables(lengths)[3]
+        pop = ops.random_population(self.population_size, sum(lengths), rng)
+        ints = ops._decode_integers(pop, lengths)
+        keys = self._keys(ints)
         cache: dict[bytes, float] = {}
-        best_bits = pop[0]
         best_cost = np.inf
         best_x = np.zeros(domain.n_params)
         best_int = np.zeros(domain.n_params, dtype=np.int64)
@@ -488,17 +525,19 @@ class MultiStageGA(Strategy):
         hist_x: list[NDArray[np.float64]] = []
         hist_c: list[float] = []
         cached = 0
+        lower, upper = domain.lower, domain.upper
+        width = upper - lower
         for gen in range(1, max_gen + 1):
-            ints = ops._decode_integers(pop, lengths)
-            x = ops._decode(ints, domain.lower, domain.upper, top)
-            cost, hits = self._evaluate(objective, ints, x, cache)
+            position = ints / top
+            # ops._decode, sharing the positions with the niche counts
+            x = np.where(ints == top, upper, lower + width * position)
+            cost, hits = self._evaluate(objective, x, keys, cache)
             cached += hits
-            i = int(np.argmin(cost))
+            i = int(cost.argmin())
             if cost[i] < best_cost:
                 best_cost, best_x, best_int, since = float(cost[i]), x[i].copy(), ints[i], 0
             else:
                 since += 1
-            best_bits = pop[i].copy()
             hist_x.append(x[i].copy())
             hist_c.append(float(cost[i]))
             if self.stagnation_generations is not None and since >= self.stagnation_generations:
@@ -506,8 +545,8 @@ class MultiStageGA(Strategy):
                 break
             if gen == max_gen:
                 break
-            fitness = self._selection_fitness(cost, ints, top)
-            pop = self._breed(pop, fitness, best_bits, lengths, rng)
+            fitness = self._selection_fitness(cost, position)
+            ints, keys = self._breed(ints, fitness, ints[i].copy(), keys[i], weights, top, rng)
         return _Stage(
             x=best_x,
             cost=best_cost,

@@ -1,0 +1,216 @@
+"""The paper's multi-stage GA on Case 1: all-in µs per evaluation, and the share outside the model.
+
+``MultiStageGA`` with its default settings on the noise-free Case 1 record, against
+``ReferenceGA``, the GA's bookkeeping as it was before issue 14 (bit strings, one
+``rng.permutation`` chunk at a time, an (m, m, n_var) ``einsum`` for the niche counts, a bytes
+key per row), kept here verbatim so that both run in the same process. The two are run
+alternately, ``--rounds`` times each, so that drift on a shared machine hits both alike::
+
+    python benchmarks/bench_ga.py [--seeds 0 1 2] [--rounds 3]
+
+Per implementation it prints the best of the rounds: wall time ÷ ``objective.nfev`` (µs per
+evaluation, all in), the forward model's time per evaluation (``objective.model_time`` ÷
+nfev), the share of the wall time outside the model, and whether the two give the same
+estimate, nfev and generations for every seed. The last lines are the ratios (reference ÷
+new): all-in, and the time outside the model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import vehid
+from vehid.problem.objective import Objective
+from vehid.problem.parameters import ParameterSpace
+from vehid.strategies import ga_operators as ops
+from vehid.strategies.multistage_ga import MultiStageGA, _Stage
+
+
+# ---------------------------------------------------------------------- the reference
+def _ref_scaling(f: NDArray[np.float64], c: float) -> tuple[float, float]:
+    fmax, favg, fmin = float(np.max(f)), float(np.mean(f)), float(np.min(f))
+    if fmax - fmin <= 1e-14 * max(abs(fmax), abs(fmin)):
+        return 1.0, 0.0
+    if fmin > (c * favg - fmax) / (c - 1.0):
+        delta = fmax - favg
+        a, b = ((c - 1.0) * favg / delta, favg * (fmax - c * favg) / delta) if delta > 0.0 \
+            else (0.0, 0.0)
+    else:
+        delta = favg - fmin
+        a, b = (favg / delta, -fmin * favg / delta) if delta > 0.0 else (0.0, 0.0)
+    if not (a > 0.0 and np.isfinite(a) and np.isfinite(b)):
+        return 1.0, 0.0
+    return a, b
+
+
+def _ref_niche_counts(u: NDArray[np.float64], s: float, alpha: float) -> NDArray[np.float64]:
+    diff = u[:, None, :] - u[None, :, :]
+    d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)) / u.shape[1]
+    sh = np.where(d < s, 1.0 - (d / s) ** alpha, 0.0)
+    return sh.sum(axis=1)
+
+
+def _ref_tournament(f: NDArray[np.float64], n: int, rng: np.random.Generator) -> Any:
+    per = f.size // 2
+    chunks = []
+    for _ in range(-(-n // per)):
+        perm = rng.permutation(f.size)
+        first, second = perm[0 : 2 * per : 2], perm[1 : 2 * per : 2]
+        chunks.append(np.where(f[first] > f[second], first, second))
+    if not chunks:
+        return np.zeros(0, dtype=np.int64)
+    return np.concatenate(chunks)[:n].astype(np.int64)
+
+
+class ReferenceGA(MultiStageGA):
+    """The GA's generation loop before issue 14 (same operators, same random stream)."""
+
+    def _ref_evaluate(self, objective: Objective, ints: Any, x: Any, cache: dict) -> Any:
+        keys = [row.tobytes() for row in ints]
+        new: dict[bytes, int] = {}
+        for i, key in enumerate(keys):
+            if key not in cache and key not in new:
+                new[key] = i
+        if new:
+            idx = np.fromiter(new.values(), dtype=np.int64, count=len(new))
+            costs = objective.cost_batch(x[idx])
+            for key, c in zip(new, costs, strict=True):
+                cache[key] = float(c)
+        return np.array([cache[k] for k in keys]), len(keys) - len(new)
+
+    def _ref_fitness(self, cost: Any, ints: Any, top: Any) -> Any:
+        F = -cost
+        f = F + abs(float(np.min(F)))
+        if self.scaling:
+            a, b = _ref_scaling(f, self.c_mult)
+            f = a * f + b
+        if self.niching:
+            f = f / _ref_niche_counts(ints / top, self.sharing_radius(ints.shape[1]), 1.0)
+        return f
+
+    def _ref_breed(self, pop: Any, fitness: Any, best: Any, lengths: Any, rng: Any) -> Any:
+        n = pop.shape[0]
+        n_pairs = -(-n // 2)
+        mates = _ref_tournament(fitness, 2 * n_pairs, rng)
+        ca, cb = ops._uniform_crossover(pop[mates[0::2]], pop[mates[1::2]], self.p_crossover, rng)
+        children = np.stack((ca, cb), axis=1).reshape(-1, pop.shape[1])[:n]
+        p_jump = 1.0 / n if self.p_jump is None else self.p_jump
+        children = ops._jump_mutation(children, p_jump, rng)
+        top = ops._coding_tables(lengths)[3]
+        ints = ops._creep_mutation(ops._decode_integers(children, lengths), top, self.p_creep, rng)
+        children = ops._encode_integers(ints, lengths)
+        return ops._apply_elitism(children, best, rng)[0]
+
+    def _run_stage(
+        self,
+        objective: Objective,
+        domain: ParameterSpace,
+        lengths: tuple[int, ...],
+        max_gen: int,
+        rng: np.random.Generator,
+    ) -> _Stage:
+        pop = ops.random_population(self.population_size, sum(lengths), rng)
+        top = ops._coding_tables(lengths)[3]
+        cache: dict[bytes, float] = {}
+        best_bits = pop[0]
+        best_cost = np.inf
+        best_x = np.zeros(domain.n_params)
+        best_int = np.zeros(domain.n_params, dtype=np.int64)
+        since = 0
+        stop = "max_generations"
+        hist_x: list[Any] = []
+        hist_c: list[float] = []
+        cached = 0
+        for gen in range(1, max_gen + 1):
+            ints = ops._decode_integers(pop, lengths)
+            x = ops._decode(ints, domain.lower, domain.upper, top)
+            cost, hits = self._ref_evaluate(objective, ints, x, cache)
+            cached += hits
+            i = int(np.argmin(cost))
+            if cost[i] < best_cost:
+                best_cost, best_x, best_int, since = float(cost[i]), x[i].copy(), ints[i], 0
+            else:
+                since += 1
+            best_bits = pop[i].copy()
+            hist_x.append(x[i].copy())
+            hist_c.append(float(cost[i]))
+            if self.stagnation_generations is not None and since >= self.stagnation_generations:
+                stop = "stagnation"
+                break
+            if gen == max_gen:
+                break
+            fitness = self._ref_fitness(cost, ints, top)
+            pop = self._ref_breed(pop, fitness, best_bits, lengths, rng)
+        return _Stage(
+            x=best_x,
+            cost=best_cost,
+            generations=len(hist_c),
+            stop=stop,
+            best_x=np.array(hist_x),
+            best_cost=np.array(hist_c),
+            cached=cached,
+            position=best_int / top,
+        )
+
+
+# ---------------------------------------------------------------------- the measurement
+def _run(cls: type[MultiStageGA], objective: Objective, seed: int) -> dict[str, Any]:
+    objective.reset_counters()
+    t0 = time.perf_counter()
+    res = cls().identify(objective, rng=seed)
+    wall = time.perf_counter() - t0
+    return {"wall": wall, "model": objective.model_time, "nfev": objective.nfev,
+            "result": (res.x, res.nfev, res.nit, res.success)}
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args(argv)
+    case = vehid.paper_case(1)
+    objective = vehid.Objective(case.scenario, vehid.simulate(case.scenario).acceleration)
+    objective.cost_batch(case.scenario.theta()[None])  # compile / load the kernel
+    labels = {"reference": ReferenceGA, "new": MultiStageGA}
+    # per implementation and seed, the fastest of the rounds; the two alternate run by run
+    best: dict[tuple[str, int], dict[str, Any]] = {}
+    for _ in range(args.rounds):
+        for seed in args.seeds:
+            for label, cls in labels.items():
+                r = _run(cls, objective, seed)
+                key = (label, seed)
+                if key not in best or r["wall"] < best[key]["wall"]:
+                    best[key] = r
+    tot = {
+        label: {f: sum(best[label, s][f] for s in args.seeds) for f in ("wall", "model", "nfev")}
+        for label in labels
+    }
+    same = all(
+        np.array_equal(best["reference", s]["result"][0], best["new", s]["result"][0])
+        and best["reference", s]["result"][1:] == best["new", s]["result"][1:]
+        for s in args.seeds
+    )
+    print(f"Case 1, MultiStageGA defaults, seeds {args.seeds}, best of {args.rounds} rounds")
+    print(f"{'':10s} {'us/eval all-in':>15s} {'model us/eval':>14s} {'outside model':>14s}")
+    per: dict[str, tuple[float, float]] = {}
+    for label, r in tot.items():
+        allin, model = r["wall"] / r["nfev"], r["model"] / r["nfev"]
+        per[label] = (allin, allin - model)
+        print(f"{label:10s} {allin * 1e6:15.2f} {model * 1e6:14.2f} "
+              f"{1.0 - r['model'] / r['wall']:14.1%}")
+    print(f"same estimates, nfev and generations for every seed: {same}")
+    print(f"ratio all-in, reference / new: {per['reference'][0] / per['new'][0]:.2f}")
+    print(f"ratio outside the model per evaluation, reference / new: "
+          f"{per['reference'][1] / per['new'][1]:.2f}")
+    model_new = tot["new"]["model"] / tot["new"]["nfev"]
+    print(f"outside the model per evaluation / the model's own time per evaluation: reference "
+          f"{per['reference'][1] / model_new:.2f}, new {per['new'][1] / model_new:.2f}")
+
+
+if __name__ == "__main__":
+    main()
