@@ -175,7 +175,10 @@ class Objective:
         This is the one model hook: every other view (residual, cost, log-likelihood) calls
         it, so a subclass that replaces the model overrides only this method.
         """
-        arr = self._batch(thetas)
+        return self._predict(self._batch(thetas))
+
+    def _predict(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`predict_batch` of an array already validated by :meth:`_batch`."""
         phys = self.space._physical(arr)
         if not self.space.layout.all_free:
             phys = self.space.layout.expand(phys)
@@ -188,6 +191,14 @@ class Objective:
         self.nfev += arr.shape[0]
         self.ncalls += 1
         return out
+
+    def _predict_checked(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The prediction of a validated array for the private views: without validating it
+        again, unless a subclass replaced :meth:`predict_batch` (the model hook), which is
+        then called as it is."""
+        if type(self).predict_batch is Objective.predict_batch:
+            return self._predict(arr)
+        return self.predict_batch(arr)
 
     def predict(self, theta: Any) -> NDArray[np.float64]:
         """Model accelerations for one vector, shape (Q, K)."""
@@ -211,13 +222,13 @@ class Objective:
 
     # the private views take a validated array of shape (m, n_params)
     def _residual(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
-        pred = self.predict_batch(arr)
+        pred = self._predict_checked(arr)
         res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
         self._record(self._cost_from_residual(res, self.cost_form))
         return res
 
     def _cost(self, arr: NDArray[np.float64], form: CostForm) -> NDArray[np.float64]:
-        pred = self.predict_batch(arr)
+        pred = self._predict_checked(arr)
         res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
         cost = self._cost_from_residual(res, form)
         if form == self.cost_form:
@@ -266,7 +277,9 @@ class Objective:
 
     def _record(self, cost: NDArray[np.float64]) -> None:
         if cost.size:
-            self._best = min(self._best, float(cost.min()))
+            best = float(cost.min())
+            if best < self._best:
+                self._best = best
         self._trace.append((self.nfev, self._best))
 
     def __repr__(self) -> str:

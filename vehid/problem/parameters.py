@@ -333,7 +333,7 @@ class ParameterSpace:
 
     def _physical(self, checked: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`physical` of an array already validated by :meth:`check`."""
-        arr = np.array(checked, dtype=np.float64, copy=True, order="C")
+        arr = checked if checked.flags.c_contiguous else np.ascontiguousarray(checked)
         if arr.size and arr.min() < 0.0:
             flat = arr.reshape(-1, arr.shape[-1])
             i = int(np.flatnonzero((flat < 0.0).any(axis=0))[0])
@@ -342,8 +342,8 @@ class ParameterSpace:
                 f"theta {self.names[i]} must be >= 0 (masses, damping and stiffness cannot be "
                 f"negative; bounds {self.lower[i]:g}..{self.upper[i]:g}), got {bad:g}"
             )
-        np.maximum(arr, self._floors, out=arr)
-        return arr
+        # a new C-contiguous array (the ufunc's output follows its C-contiguous input)
+        return np.maximum(arr, self._floors)
 
     def to_unit(self, theta: Any) -> NDArray[np.float64]:
         """Map to [0, 1]^n_params."""
