@@ -71,6 +71,9 @@ EXIT_ERROR = 2
 EXIT_INTERRUPTED = 130
 #: Exit code when stdout's reader has gone: 128 + SIGPIPE.
 EXIT_BROKEN_PIPE = 141
+#: ``vehid.problem.objective.COST_FORMS``, spelled out: building the parser (``vehid --help``)
+#: must not import the objective, which loads numba and scipy (a test checks they agree).
+COST_FORMS: tuple[str, ...] = ("eq30", "sse")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -248,8 +251,6 @@ def _simulate_run(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- identify
 def _identify_args(p: argparse.ArgumentParser) -> None:
-    from ..problem.objective import COST_FORMS
-
     p.add_argument("config", metavar="CONFIG.toml",
                    help="identification config ([[vehicles]] hold [low, high] bounds)")
     p.add_argument("--measurements", required=True, metavar="FILE.csv",

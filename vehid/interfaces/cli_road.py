@@ -29,16 +29,17 @@ _nonneg = _nonneg_float
 _seed = _nonneg_int
 
 
+#: ``vehid.model.road``'s constants, spelled out: building the parser (``vehid --help``) must
+#: not import the model, and with it numpy (a test checks they agree).
+ISO8608_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
+DEFAULT_BAND = (0.011, 2.83)
+DEFAULT_DX = 0.05
+DEFAULT_APPROACH = 50.0
+DEFAULT_EXIT = 20.0
+
+
 def road_args(p: argparse.ArgumentParser) -> None:
     """Arguments of ``vehid road``."""
-    from ..model.road import (
-        DEFAULT_APPROACH,
-        DEFAULT_BAND,
-        DEFAULT_DX,
-        DEFAULT_EXIT,
-        ISO8608_CLASSES,
-    )
-
     p.add_argument("config", metavar="CONFIG.toml", help="config whose bridge the road crosses")
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--class", dest="road_class", choices=ISO8608_CLASSES, metavar="A-H",
