@@ -46,6 +46,7 @@ from collections.abc import Sequence
 from functools import lru_cache
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -536,3 +537,197 @@ def apply_elitism(children: Any, best: Any, rng: np.random.Generator) -> tuple[B
         raise ValueError("children must hold at least one individual")
     b = _check_bits("best", np.asarray(best).reshape(1, -1), arr.shape[1])[0]
     return _apply_elitism(arr, b, rng)
+
+
+# ---------------------------------------------------------------------- one generation, fused
+@numba.njit(cache=True)
+def _block_sum(a: Floats, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """``a[lo:lo + n].sum()`` for n <= 128 in NumPy's order (``pairwise_sum`` of its add
+    loop: a plain sum below 8 values, else 8 accumulators and the rest)."""
+    if n < 8:
+        r = 0.0
+        for i in range(n):
+            r += a[lo + i]
+        return r
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    stop = n - n % 8
+    while i < stop:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@numba.njit(cache=True)
+def _pairwise_sum(a: Floats, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """``a[lo:lo + n].sum()`` in NumPy's own order, so that the compiled generation
+    reproduces NumPy's sums bit for bit: blocks of at most 128 values (:func:`_block_sum`),
+    above that the sum of the two halves (the first a multiple of 8 long). NumPy recurses;
+    this walks the same tree with an explicit stack (numba's cache cannot hold a recursive
+    function)."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    start = np.empty(128, dtype=np.int64)
+    size = np.empty(128, dtype=np.int64)
+    done = np.zeros(128, dtype=np.bool_)
+    vals = np.empty(128)
+    top, nv = 0, 0
+    start[0], size[0] = lo, n
+    while top >= 0:
+        m = size[top]
+        if m <= 128:
+            vals[nv] = _block_sum(a, start[top], m)
+            nv += 1
+            top -= 1
+        elif done[top]:  # both halves summed: left + right
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+            top -= 1
+        else:
+            done[top] = True
+            m2 = m // 2
+            m2 -= m2 % 8
+            first = start[top]
+            start[top + 1], size[top + 1], done[top + 1] = first + m2, m - m2, False  # right
+            start[top + 2], size[top + 2], done[top + 2] = first, m2, False  # left, first
+            top += 2
+    return vals[0]
+
+
+@numba.njit(cache=True)
+def _fitness_impl(
+    cost: Floats, ints: Ints, top: Ints, scaling: bool, c: float, niching: bool, s: float
+) -> Floats:  # pragma: no cover - compiled
+    """Eq. (32) raw fitness, linear scaling, sharing (alpha = 1), in the arithmetic of
+    :func:`raw_fitness`, :func:`_scaling_coefficients` and :func:`_niche_counts`."""
+    n, n_var = ints.shape
+    f = np.empty(n)
+    fmin_raw = -cost[0]
+    for i in range(n):
+        fmin_raw = min(fmin_raw, -cost[i])
+    shift = abs(fmin_raw)
+    for i in range(n):
+        f[i] = -cost[i] + shift
+    if scaling:
+        fmax, fmin = f[0], f[0]
+        for i in range(n):
+            fmax = max(fmax, f[i])
+            fmin = min(fmin, f[i])
+        favg = _pairwise_sum(f, 0, n) / n
+        a, b = 1.0, 0.0
+        if not fmax - fmin <= 1e-14 * max(abs(fmax), abs(fmin)):
+            if fmin > (c * favg - fmax) / (c - 1.0):
+                delta = fmax - favg
+                if delta > 0.0:
+                    a, b = (c - 1.0) * favg / delta, favg * (fmax - c * favg) / delta
+                else:
+                    a, b = 0.0, 0.0
+            else:
+                delta = favg - fmin
+                if delta > 0.0:
+                    a, b = favg / delta, -fmin * favg / delta
+                else:
+                    a, b = 0.0, 0.0
+            if not (a > 0.0 and math.isfinite(a) and math.isfinite(b)):
+                a, b = 1.0, 0.0
+        for i in range(n):
+            f[i] = a * f[i] + b
+    if niching:
+        pos = np.empty((n, n_var))
+        for i in range(n):
+            for k in range(n_var):
+                pos[i, k] = ints[i, k] / top[k]
+        sh = np.empty((n, n))
+        for i in range(n):
+            sh[i, i] = 1.0  # d = 0
+            for j in range(i + 1, n):
+                acc = 0.0
+                for k in range(n_var):
+                    dk = pos[i, k] - pos[j, k]
+                    acc += dk * dk
+                d = math.sqrt(acc) / n_var / s
+                v = max(1.0 - d, 0.0)
+                sh[i, j] = v
+                sh[j, i] = v
+        for i in range(n):
+            f[i] = f[i] / _pairwise_sum(sh[i], 0, n)
+    return f
+
+
+@numba.njit(cache=True)
+def _generation_impl(
+    cost: Floats,
+    ints: Ints,
+    top: Ints,
+    scaling: bool,
+    c_mult: float,
+    niching: bool,
+    sigma_share: float,
+    perms: Ints,
+    u: Floats,
+    bit_var: Ints,
+    bit_weight: Ints,
+    p_crossover: float,
+    p_jump: float,
+    p_creep: float,
+) -> Ints:  # pragma: no cover - compiled
+    """Selection fitness, tournaments, uniform crossover, jump and creep mutation of one
+    generation on the coded integers, from the random numbers drawn for them (``perms``:
+    the tournaments' shuffles, ``u``: crossover's (n_pairs, n_bits), jump's (n, n_bits) and
+    creep's two (n, n_var) uniforms, in that order); elitism is left to the caller."""
+    n, n_var = ints.shape
+    n_bits = bit_var.size
+    n_pairs = (n + 1) // 2
+    f = _fitness_impl(cost, ints, top, scaling, c_mult, niching, sigma_share)
+    per = n // 2
+    mates = np.empty(2 * n_pairs, dtype=np.int64)
+    t = 0
+    for row in range(perms.shape[0]):
+        for q in range(per):
+            if t < 2 * n_pairs:
+                first, second = perms[row, 2 * q], perms[row, 2 * q + 1]
+                mates[t] = first if f[first] > f[second] else second
+                t += 1
+    children = np.empty((n, n_var), dtype=np.int64)
+    swap = np.empty(n_var, dtype=np.int64)
+    for p in range(n_pairs):
+        a_row, b_row = mates[2 * p], mates[2 * p + 1]
+        swap[:] = 0
+        for bit in range(n_bits):
+            if u[p * n_bits + bit] < p_crossover:
+                swap[bit_var[bit]] |= bit_weight[bit]
+        for k in range(n_var):
+            d = (ints[a_row, k] ^ ints[b_row, k]) & swap[k]
+            children[2 * p, k] = ints[a_row, k] ^ d
+            if 2 * p + 1 < n:
+                children[2 * p + 1, k] = ints[b_row, k] ^ d
+    jump0 = n_pairs * n_bits
+    for r in range(n):
+        for bit in range(n_bits):
+            if u[jump0 + r * n_bits + bit] < p_jump:
+                children[r, bit_var[bit]] ^= bit_weight[bit]
+    creep0 = jump0 + n * n_bits
+    down0 = creep0 + n * n_var
+    for r in range(n):
+        for k in range(n_var):
+            if u[creep0 + r * n_var + k] < p_creep:
+                v = children[r, k] + (-1 if u[down0 + r * n_var + k] < 0.5 else 1)
+                if v > top[k]:
+                    v = top[k] - 1  # 2**n - 1 + 1 -> 2**n - 2
+                elif v < 0:
+                    v = 1  # -1 -> 1 (top >= 1)
+                children[r, k] = v
+    return children

@@ -441,60 +441,41 @@ class MultiStageGA(Strategy):
         cost = np.fromiter(map(cache.__getitem__, keys), dtype=np.float64, count=len(keys))
         return cost, len(keys) - len(new)
 
-    def _selection_fitness(
-        self, cost: NDArray[np.float64], position: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """Eq. (32) raw fitness, then scaling, then sharing (see the module notes);
-        ``position`` is the population in the unit cube, ``ints / (2**n - 1)``."""
-        F = -cost
-        f = F + abs(float(F.min()))
-        if self.scaling:
-            a, b = ops._scaling_coefficients(f, self.c_mult)
-            f = a * f + b
-        if self.niching:
-            f = f / ops._niche_counts(position, self.sharing_radius(position.shape[1]), 1.0)
-        return f
-
     def _breed(
         self,
         ints: NDArray[np.int64],
-        fitness: NDArray[np.float64],
+        cost: NDArray[np.float64],
         elite: NDArray[np.int64],
         elite_key: bytes,
-        weights: NDArray[np.float64],
-        top: NDArray[np.int64],
+        tables: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
         rng: np.random.Generator,
     ) -> tuple[NDArray[np.int64], list[bytes]]:
-        """Selection, uniform crossover, jump and creep mutation, elitism: the operators of
-        :mod:`.ga_operators` (``tournament_selection``, ``uniform_crossover``,
-        ``jump_mutation``, ``creep_mutation``, ``apply_elitism``) on the coded integers, with
-        the same random draws in the same order. Returns the children, shape (N_pop,
-        n_params), and their keys."""
+        """The next generation: eq. (32) fitness, scaling and sharing (see the module
+        notes), then tournaments, uniform crossover, jump and creep mutation and elitism,
+        i.e. the operators of :mod:`.ga_operators` (``raw_fitness``, ``linear_scaling``,
+        ``share_fitness``, ``tournament_selection``, ``uniform_crossover``,
+        ``jump_mutation``, ``creep_mutation``, ``apply_elitism``) applied one after the
+        other, on the coded integers and with the same random draws in the same order.
+
+        The draws are made here (one ``permuted`` for the shuffles, one ``random`` for the
+        rest: a Generator fills an array element by element, so one call draws what the
+        operators' four calls draw); the arithmetic is one compiled call
+        (``ga_operators._generation_impl``). Returns the children, shape (N_pop, n_params),
+        and their keys.
+        """
         n, n_var = ints.shape
-        n_bits = weights.shape[0]
+        bit_var, bit_weight, top = tables
+        n_bits = bit_var.size
         n_pairs = -(-n // 2)
-        mates = ops._tournament_selection(fitness, 2 * n_pairs, rng)
-        p_jump = 1.0 / n if self.p_jump is None else self.p_jump
-        # Crossover's (n_pairs, n_bits) uniforms, jump's (n, n_bits), then creep's two
-        # (n, n_var): a Generator fills an array element by element, so one call draws what
-        # the operators' four calls draw.
+        shuffles = -(-2 * n_pairs // (n // 2))
+        perms = rng.permuted(np.broadcast_to(np.arange(n, dtype=np.int64), (shuffles, n)), axis=1)
         u = rng.random((n_pairs + n) * n_bits + 2 * n * n_var)
-        cut = (n_pairs + n) * n_bits
-        p_bit = np.empty((n_pairs + n, 1))
-        p_bit[:n_pairs] = self.p_crossover
-        p_bit[n_pairs:] = p_jump
-        # each variable's swapped (first n_pairs rows) or flipped (the others) bits as an integer
-        hit = (u[:cut].reshape(n_pairs + n, n_bits) < p_bit).astype(np.float64)
-        masks = (hit @ weights).astype(np.int64)  # exact: sums of distinct powers 2**k, k < 52
-        pair = ints[mates]  # mates a, b, a, b, ...: child a = a ^ d, child b = b ^ d
-        swap = (pair[0::2] ^ pair[1::2]) & masks[:n_pairs]
-        children = (pair ^ np.repeat(swap, 2, axis=0))[:n]
-        children ^= masks[n_pairs:]
-        creep = u[cut : cut + n * n_var].reshape(n, n_var) < self.p_creep
-        down = u[cut + n * n_var :].reshape(n, n_var) < 0.5
-        children += creep * np.where(down, -1, 1)
-        children -= 2 * (children > top)  # 2**n - 1 + 1 -> 2**n - 2
-        children += 2 * (children < 0)  # -1 -> 1
+        p_jump = 1.0 / n if self.p_jump is None else float(self.p_jump)
+        children = ops._generation_impl(
+            cost, ints, top, self.scaling, float(self.c_mult), self.niching,
+            self.sharing_radius(n_var), perms, u, bit_var, bit_weight,
+            float(self.p_crossover), p_jump, float(self.p_creep),
+        )
         keys = self._keys(children)
         if elite_key not in keys:
             slot = int(rng.integers(n))
@@ -511,8 +492,8 @@ class MultiStageGA(Strategy):
         max_gen: int,
         rng: np.random.Generator,
     ) -> _Stage:
-        weights = ops._coding_tables(lengths)[0].astype(np.float64)
-        top = ops._coding_tables(lengths)[3]
+        _, bit_var, shift, top = ops._coding_tables(lengths)
+        tables = (bit_var.astype(np.int64), np.int64(1) << shift, top)
         pop = ops.random_population(self.population_size, sum(lengths), rng)
         ints = ops._decode_integers(pop, lengths)
         keys = self._keys(ints)
@@ -528,9 +509,7 @@ class MultiStageGA(Strategy):
         lower, upper = domain.lower, domain.upper
         width = upper - lower
         for gen in range(1, max_gen + 1):
-            position = ints / top
-            # ops._decode, sharing the positions with the niche counts
-            x = np.where(ints == top, upper, lower + width * position)
+            x = np.where(ints == top, upper, lower + width * (ints / top))  # ops._decode
             cost, hits = self._evaluate(objective, x, keys, cache)
             cached += hits
             i = int(cost.argmin())
@@ -545,8 +524,7 @@ class MultiStageGA(Strategy):
                 break
             if gen == max_gen:
                 break
-            fitness = self._selection_fitness(cost, position)
-            ints, keys = self._breed(ints, fitness, ints[i].copy(), keys[i], weights, top, rng)
+            ints, keys = self._breed(ints, cost, ints[i].copy(), keys[i], tables, rng)
         return _Stage(
             x=best_x,
             cost=best_cost,

@@ -97,32 +97,58 @@ def test_tournaments_draw_one_permutation_per_shuffle(m, n):
     assert rng_a.random() == rng_b.random()  # the same amount of the stream used
 
 
-def test_breeding_on_integers_equals_the_bit_operators():
-    # One generation of the GA's integer breeding against the operators on bit strings, in
-    # the order of Carroll's driver (tournaments, uniform crossover, jump, creep, elitism).
-    lengths = (7, 8, 8, 8)
-    ga = MultiStageGA()
-    for seed in range(20):
+@pytest.mark.parametrize(
+    ("n_pop", "settings"),
+    [
+        (30, {}),
+        (31, {"p_jump": 0.05, "p_creep": 0.3}),
+        (6, {"niching": False, "scaling": True}),
+        (5, {"scaling": False, "sigma_share": 0.3}),
+        (200, {}),  # above 128 individuals NumPy sums the niche counts by halves
+    ],
+)
+def test_breeding_on_integers_equals_the_operators_one_after_the_other(n_pop, settings):
+    # One generation of the GA's compiled breeding against the public operators on bit
+    # strings, in the order of Carroll's driver: raw fitness, scaling, sharing, tournaments,
+    # uniform crossover, jump, creep, elitism. Bit for bit, and the same random numbers used.
+    lengths = (7, 8, 8, 8, 3, 12)
+    ga = MultiStageGA(**settings)
+    _, bit_var, shift, top = ops._coding_tables(lengths)
+    tables = (bit_var.astype(np.int64), np.int64(1) << shift, top)
+    for seed in range(5):
         g = np.random.default_rng(seed)
-        pop = ops.random_population(30, sum(lengths), g)
+        pop = ops.random_population(n_pop, sum(lengths), g)
         ints = ops.decode_integers(pop, lengths)
-        fit = g.random(30)
+        cost = g.random(n_pop) * 10.0 ** g.uniform(-2, 2)
+        cost[:3] = cost[3]  # ties
         elite = g.integers(0, 2, size=sum(lengths)).astype(np.uint8)  # mostly not a child
         rng_a, rng_b = np.random.default_rng(100 + seed), np.random.default_rng(100 + seed)
-        mates = ops.tournament_selection(fit, 30, rng_a)
+        fit = ops.raw_fitness(-cost)
+        if ga.scaling:
+            fit = ops.linear_scaling(fit, ga.c_mult)
+        if ga.niching:
+            fit = ops.share_fitness(fit, ints / top, ga.sharing_radius(len(lengths)))
+        n_pairs = -(-n_pop // 2)
+        mates = ops.tournament_selection(fit, 2 * n_pairs, rng_a)
         ca, cb = ops.uniform_crossover(pop[mates[0::2]], pop[mates[1::2]], 0.5, rng_a)
-        kids = np.stack((ca, cb), axis=1).reshape(-1, pop.shape[1])
-        kids = ops.jump_mutation(kids, 1.0 / 30, rng_a)
+        kids = np.stack((ca, cb), axis=1).reshape(-1, pop.shape[1])[:n_pop]
+        p_jump = 1.0 / n_pop if ga.p_jump is None else ga.p_jump
+        kids = ops.jump_mutation(kids, p_jump, rng_a)
         kids = ops.encode_integers(ops.creep_mutation(ops.decode_integers(kids, lengths),
-                                                      lengths, 0.04, rng_a), lengths)
+                                                      lengths, ga.p_creep, rng_a), lengths)
         want = ops.decode_integers(ops.apply_elitism(kids, elite, rng_a)[0], lengths)
         e_int = ops.decode_integers(elite[None], lengths)[0]
-        weights = ops._coding_tables(lengths)[0].astype(np.float64)
-        top = ops._coding_tables(lengths)[3]
-        got, keys = ga._breed(ints, fit, e_int, ga._keys(e_int[None])[0], weights, top, rng_b)
+        got, keys = ga._breed(ints, cost, e_int, ga._keys(e_int[None])[0], tables, rng_b)
         np.testing.assert_array_equal(got, want)
         assert keys == ga._keys(want)
         assert rng_a.random() == rng_b.random()
+
+
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 30, 128, 129, 200, 1000, 4097])
+def test_compiled_sum_adds_in_numpys_order(n):
+    a = np.random.default_rng(n).random(n) * 10.0 ** np.random.default_rng(n + 1).uniform(-6, 6, n)
+    assert ops._pairwise_sum(a, 0, n) == a.sum()
+    assert ops._pairwise_sum(a, 1, n - 1) == a[1:].sum()
 
 
 def test_niche_counts_sum_the_variables_in_order():
