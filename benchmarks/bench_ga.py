@@ -6,13 +6,18 @@
 key per row), kept here verbatim so that both run in the same process. The two are run
 alternately, ``--rounds`` times each, so that drift on a shared machine hits both alike::
 
-    python benchmarks/bench_ga.py [--seeds 0 1 2] [--rounds 3]
+    python benchmarks/bench_ga.py [--seeds 0 1 2] [--rounds 3] [--single]
 
 Per implementation it prints the best of the rounds: wall time ÷ ``objective.nfev`` (µs per
 evaluation, all in), the forward model's time per evaluation (``objective.model_time`` ÷
 nfev), the share of the wall time outside the model, and whether the two give the same
-estimate, nfev and generations for every seed. The last lines are the ratios (reference ÷
-new): all-in, and the time outside the model.
+estimate, nfev and generations for every seed. Then the ratios (reference ÷ new): all-in, and
+the time outside the model.
+
+Last, the single-point path (``--single`` alone): ``Objective.cost(theta)`` of one vector,
+new and ``ReferenceObjective`` (the path before issue 14), beside the bare kernel call
+``solver._run_batch`` measured in the same run; printed are µs per call, the time outside
+the kernel and its ratio.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import vehid
+from vehid.model.solver import _run_batch
 from vehid.problem.objective import Objective
 from vehid.problem.parameters import ParameterSpace
 from vehid.strategies import ga_operators as ops
@@ -158,6 +164,78 @@ class ReferenceGA(MultiStageGA):
         )
 
 
+class ReferenceObjective(Objective):
+    """The single-point path before issue 14: the private views called ``predict_batch``,
+    which validated the array again; ``_physical`` copied it before the mass floor; the
+    cost's sums and the best-so-far went through the ndarray methods' Python wrappers."""
+
+    def predict_batch(self, thetas: Any) -> NDArray[np.float64]:
+        arr = self._batch(thetas)
+        phys = np.array(arr, dtype=np.float64, copy=True, order="C")
+        if phys.size and phys.min() < 0.0:
+            raise ValueError("negative parameter")
+        np.maximum(phys, self.space._floors, out=phys)
+        return self._timed_run(phys, arr.shape[0])
+
+    def _cost(self, arr: NDArray[np.float64], form: Any) -> NDArray[np.float64]:
+        pred = self.predict_batch(arr)
+        res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
+        cost = self._cost_from_residual(res, form)
+        if form == self.cost_form:
+            self._record(cost)
+        return cost
+
+    def _cost_from_residual(self, res: NDArray[np.float64], form: str) -> NDArray[np.float64]:
+        if form == "sse":
+            return np.einsum("ij,ij->i", res, res)
+        per_station = res.reshape(res.shape[0], self.measured.shape[0], -1)
+        return np.sqrt(np.square(per_station).sum(axis=2)).sum(axis=1)
+
+    def _record(self, cost: NDArray[np.float64]) -> None:
+        if cost.size:
+            self._best = min(self._best, float(cost.min()))
+        self._trace.append((self.nfev, self._best))
+
+    def _timed_run(self, phys: NDArray[np.float64], m: int) -> NDArray[np.float64]:
+        t0 = time.perf_counter()
+        out = _run_batch(self.scenario, phys)
+        self.model_time += time.perf_counter() - t0
+        self.nfev += m
+        self.ncalls += 1
+        return out
+
+
+def single_point(rounds: int) -> None:
+    """``Objective.cost`` of one vector against the reference path and the bare kernel call
+    (``solver._run_batch``), alternating, best of ``rounds`` blocks of 500 calls."""
+    case = vehid.paper_case(1)
+    record = vehid.simulate(case.scenario).acceleration
+    new, ref = Objective(case.scenario, record), ReferenceObjective(case.scenario, record)
+    theta = case.scenario.theta()
+    phys = theta[None].copy()
+    calls = {
+        "kernel (_run_batch)": lambda: _run_batch(new.scenario, phys),
+        "reference cost(theta)": lambda: ref.cost(theta),
+        "new cost(theta)": lambda: new.cost(theta),
+    }
+    best = dict.fromkeys(calls, np.inf)
+    for _ in range(rounds):
+        for label, fn in calls.items():
+            t0 = time.perf_counter()
+            for _ in range(500):
+                fn()
+            best[label] = min(best[label], (time.perf_counter() - t0) / 500)
+    kernel = best["kernel (_run_batch)"]
+    print("Case 1, Objective.cost of one vector (us per call; outside = all - kernel)")
+    for label, t in best.items():
+        print(f"{label:24s} {t * 1e6:7.2f} us   outside the kernel {(t - kernel) * 1e6:6.2f} us")
+    out_ref = best["reference cost(theta)"] - kernel
+    out_new = best["new cost(theta)"] - kernel
+    print(f"ratio outside the kernel, reference / new: {out_ref / out_new:.2f}; "
+          f"all-in / kernel: reference {best['reference cost(theta)'] / kernel:.2f}, "
+          f"new {best['new cost(theta)'] / kernel:.2f}")
+
+
 # ---------------------------------------------------------------------- the measurement
 def _run(cls: type[MultiStageGA], objective: Objective, seed: int) -> dict[str, Any]:
     objective.reset_counters()
@@ -172,7 +250,12 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--single", action="store_true",
+                    help="only the single-point Objective.cost comparison")
     args = ap.parse_args(argv)
+    if args.single:
+        single_point(max(args.rounds, 20))
+        return
     case = vehid.paper_case(1)
     objective = vehid.Objective(case.scenario, vehid.simulate(case.scenario).acceleration)
     objective.cost_batch(case.scenario.theta()[None])  # compile / load the kernel
@@ -210,6 +293,8 @@ def main(argv: list[str] | None = None) -> None:
     model_new = tot["new"]["model"] / tot["new"]["nfev"]
     print(f"outside the model per evaluation / the model's own time per evaluation: reference "
           f"{per['reference'][1] / model_new:.2f}, new {per['new'][1] / model_new:.2f}")
+    print()
+    single_point(20)
 
 
 if __name__ == "__main__":

@@ -273,11 +273,12 @@ class Objective:
         if form == "sse":
             return np.einsum("ij,ij->i", res, res)
         per_station = res.reshape(res.shape[0], self.measured.shape[0], -1)
-        return np.sqrt(np.square(per_station).sum(axis=2)).sum(axis=1)
+        # np.add.reduce is ndarray.sum without its Python wrapper (the same arithmetic)
+        return np.add.reduce(np.sqrt(np.add.reduce(np.square(per_station), axis=2)), axis=1)
 
     def _record(self, cost: NDArray[np.float64]) -> None:
         if cost.size:
-            best = float(cost.min())
+            best = float(cost[0] if cost.size == 1 else cost.min())
             if best < self._best:
                 self._best = best
         self._trace.append((self.nfev, self._best))

@@ -116,8 +116,18 @@ class ConvoyLayout:
             return x
         out = np.empty((*x.shape[:-1], self.n_full))
         out[..., self.free] = x
-        out[..., ~self.free] = self.fixed[~self.free]
+        out[..., self._known_columns] = self._known_values
         return out
+
+    @cached_property
+    def _known_columns(self) -> NDArray[np.intp]:
+        """Indices of the known parameters in the full θ (built once, not per call)."""
+        return np.flatnonzero(~self.free)
+
+    @cached_property
+    def _known_values(self) -> NDArray[np.float64]:
+        """Their values, in that order."""
+        return self.fixed[self._known_columns]
 
     @classmethod
     def of_two_dof(cls, n_vehicles: int) -> ConvoyLayout:
@@ -334,7 +344,7 @@ class ParameterSpace:
     def _physical(self, checked: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`physical` of an array already validated by :meth:`check`."""
         arr = checked if checked.flags.c_contiguous else np.ascontiguousarray(checked)
-        if arr.size and arr.min() < 0.0:
+        if arr.size and np.minimum.reduce(arr, axis=None) < 0.0:
             flat = arr.reshape(-1, arr.shape[-1])
             i = int(np.flatnonzero((flat < 0.0).any(axis=0))[0])
             bad = float(flat[:, i].min())
