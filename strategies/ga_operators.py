@@ -37,6 +37,14 @@ Choices (and the routines of Carroll's driver, version 1.6.4, that they follow)
 - Linear fitness scaling (Goldberg 1989, ``prescale``/``scale``; the paper's eqs. 28-29) on the
   positive raw fitness ``f = F + C_min`` of eq. (32), with ``C_min = |worst F|`` of the current
   generation.
+
+One generation, compiled
+------------------------
+``_generation_impl`` (numba, cached on disk) is fitness, scaling, sharing, tournaments,
+uniform crossover, jump and creep mutation of one generation on the coded integers, from the
+random numbers drawn for them by the caller; it reproduces the operators above applied one
+after the other bit for bit (NumPy's pairwise summation included, ``_pairwise_sum``), which
+the tests check.
 """
 
 from __future__ import annotations

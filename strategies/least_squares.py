@@ -61,6 +61,8 @@ class _Scaling:
     def to_theta(self, z: Array) -> Array:
         """Physical theta from z, same shape (p,) or (n, p)."""
         lin = self.lower + z * self.width
+        if not self.log.any():  # every map linear: no exponentials to compute and discard
+            return lin
         lg = np.exp(self.log_lo + z * self.log_width)
         return np.where(self.log, lg, lin)
 

@@ -84,12 +84,28 @@ Evaluations
 Within a stage the genotype fixes the phenotype, so costs are cached per stage: each generation
 sends only the not-yet-seen individuals, in one ``objective.cost_batch`` call (none if all are
 known). The objective counts them; the strategy never counts itself.
+
+Bookkeeping
+-----------
+A stage holds its population as the coded integers (N_pop, n_params); uniform crossover and
+jump mutation are XORs with integer masks of the swapped and flipped bits. Per generation:
+one ``rng.permuted`` call draws the tournaments' shuffles, one ``rng.random`` call the
+uniforms of crossover, jump and creep (the draws, and their order, of the operators in
+:mod:`.ga_operators` called one after the other), one compiled call
+(``ga_operators._generation_impl``) does fitness, scaling, sharing, tournaments, crossover and
+mutation, and the individuals' keys for the cache and elitism are one bytes view of the
+integers. Runs are bit for bit those of the operator-by-operator loop (kept as the reference
+in ``benchmarks/bench_ga.py``; ``tests/test_overheads.py``): NumPy's summation order is
+reproduced in the compiled sums, and the niche counts' squared distances are summed over the
+variables in index order (an ``einsum`` summed them in its SIMD order before; for the seeds
+and settings tested, no run changed).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -142,6 +158,16 @@ SLIDE_FRACTION = 0.15
 #: Default ``max_stages`` is ``max(MIN_STAGES, STAGES_PER_PARAMETER * n_params)``.
 MIN_STAGES = 12
 STAGES_PER_PARAMETER = 2
+
+
+@lru_cache(maxsize=16)
+def _shuffle_base(n: int) -> NDArray[np.int64]:
+    """(shuffles, n) rows 0 .. n - 1, read-only: one row per shuffle that the tournaments of
+    a generation of ``n`` need (``ceil(2 ceil(n / 2) / floor(n / 2))``)."""
+    shuffles = -(-2 * -(-n // 2) // (n // 2))
+    base = np.broadcast_to(np.arange(n, dtype=np.int64), (shuffles, n)).copy()
+    base.setflags(write=False)
+    return base
 
 
 @dataclass
@@ -467,8 +493,7 @@ class MultiStageGA(Strategy):
         bit_var, bit_weight, top = tables
         n_bits = bit_var.size
         n_pairs = -(-n // 2)
-        shuffles = -(-2 * n_pairs // (n // 2))
-        perms = rng.permuted(np.broadcast_to(np.arange(n, dtype=np.int64), (shuffles, n)), axis=1)
+        perms = rng.permuted(_shuffle_base(n), axis=1)
         u = rng.random((n_pairs + n) * n_bits + 2 * n * n_var)
         p_jump = 1.0 / n if self.p_jump is None else float(self.p_jump)
         children = ops._generation_impl(
