@@ -84,12 +84,28 @@ Evaluations
 Within a stage the genotype fixes the phenotype, so costs are cached per stage: each generation
 sends only the not-yet-seen individuals, in one ``objective.cost_batch`` call (none if all are
 known). The objective counts them; the strategy never counts itself.
+
+Bookkeeping
+-----------
+A stage holds its population as the coded integers (N_pop, n_params); uniform crossover and
+jump mutation are XORs with integer masks of the swapped and flipped bits. Per generation:
+one ``rng.permuted`` call draws the tournaments' shuffles, one ``rng.random`` call the
+uniforms of crossover, jump and creep (the draws, and their order, of the operators in
+:mod:`.ga_operators` called one after the other), one compiled call
+(``ga_operators._generation_impl``) does fitness, scaling, sharing, tournaments, crossover and
+mutation, and the individuals' keys for the cache and elitism are one bytes view of the
+integers. Runs are bit for bit those of the operator-by-operator loop (kept as the reference
+in ``benchmarks/bench_ga.py``; ``tests/test_overheads.py``): NumPy's summation order is
+reproduced in the compiled sums, and the niche counts' squared distances are summed over the
+variables in index order (an ``einsum`` summed them in its SIMD order before; for the seeds
+and settings tested, no run changed).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -142,6 +158,16 @@ SLIDE_FRACTION = 0.15
 #: Default ``max_stages`` is ``max(MIN_STAGES, STAGES_PER_PARAMETER * n_params)``.
 MIN_STAGES = 12
 STAGES_PER_PARAMETER = 2
+
+
+@lru_cache(maxsize=16)
+def _shuffle_base(n: int) -> NDArray[np.int64]:
+    """(shuffles, n) rows 0 .. n - 1, read-only: one row per shuffle that the tournaments of
+    a generation of ``n`` need (``ceil(2 ceil(n / 2) / floor(n / 2))``)."""
+    shuffles = -(-2 * -(-n // 2) // (n // 2))
+    base = np.broadcast_to(np.arange(n, dtype=np.int64), (shuffles, n)).copy()
+    base.setflags(write=False)
+    return base
 
 
 @dataclass
@@ -413,59 +439,74 @@ class MultiStageGA(Strategy):
         return (run.position <= f) | (run.position >= 1.0 - f)
 
     # ------------------------------------------------------------------ one generation
+    # A stage keeps its population as the coded integers, shape (N_pop, n_params), int64: bit
+    # by bit, uniform crossover and jump mutation are XORs with integer masks, so the bit
+    # strings are never materialised after the initial population.
+    @staticmethod
+    def _keys(ints: NDArray[np.int64]) -> list[bytes]:
+        """One hashable key per individual (the bytes of its integers), in one call."""
+        rows = np.ascontiguousarray(ints, dtype=np.int64)
+        return rows.view(np.dtype((np.void, rows.shape[1] * 8))).ravel().tolist()
+
     def _evaluate(
         self,
         objective: Objective,
-        ints: NDArray[np.int64],
         x: NDArray[np.float64],
+        keys: list[bytes],
         cache: dict[bytes, float],
     ) -> tuple[NDArray[np.float64], int]:
-        """Costs of a population (one batched call for the unseen individuals)."""
-        keys = [row.tobytes() for row in ints]
+        """Costs of a population, shape (N_pop,): one batched call for the individuals not
+        yet in the stage's cache, in order of first appearance."""
         new: dict[bytes, int] = {}
         for i, key in enumerate(keys):
             if key not in cache and key not in new:
                 new[key] = i
         if new:
             idx = np.fromiter(new.values(), dtype=np.int64, count=len(new))
-            costs = objective.cost_batch(x[idx])
-            for key, c in zip(new, costs, strict=True):
-                cache[key] = float(c)
-        return np.array([cache[k] for k in keys]), len(keys) - len(new)
-
-    def _selection_fitness(
-        self, cost: NDArray[np.float64], ints: NDArray[np.int64], top: NDArray[np.int64]
-    ) -> NDArray[np.float64]:
-        """Eq. (32) raw fitness, then scaling, then sharing (see the module notes)."""
-        F = -cost
-        f = F + abs(float(np.min(F)))
-        if self.scaling:
-            a, b = ops._scaling_coefficients(f, self.c_mult)
-            f = a * f + b
-        if self.niching:
-            f = f / ops._niche_counts(ints / top, self.sharing_radius(ints.shape[1]), 1.0)
-        return f
+            cache.update(zip(new, objective.cost_batch(x[idx]).tolist(), strict=True))
+        cost = np.fromiter(map(cache.__getitem__, keys), dtype=np.float64, count=len(keys))
+        return cost, len(keys) - len(new)
 
     def _breed(
         self,
-        pop: NDArray[np.uint8],
-        fitness: NDArray[np.float64],
-        best: NDArray[np.uint8],
-        lengths: tuple[int, ...],
+        ints: NDArray[np.int64],
+        cost: NDArray[np.float64],
+        elite: NDArray[np.int64],
+        elite_key: bytes,
+        tables: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
         rng: np.random.Generator,
-    ) -> NDArray[np.uint8]:
-        """Selection, uniform crossover, jump and creep mutation, elitism."""
-        n = pop.shape[0]
+    ) -> tuple[NDArray[np.int64], list[bytes]]:
+        """The next generation: eq. (32) fitness, scaling and sharing (see the module
+        notes), then tournaments, uniform crossover, jump and creep mutation and elitism,
+        i.e. the operators of :mod:`.ga_operators` (``raw_fitness``, ``linear_scaling``,
+        ``share_fitness``, ``tournament_selection``, ``uniform_crossover``,
+        ``jump_mutation``, ``creep_mutation``, ``apply_elitism``) applied one after the
+        other, on the coded integers and with the same random draws in the same order.
+
+        The draws are made here (one ``permuted`` for the shuffles, one ``random`` for the
+        rest: a Generator fills an array element by element, so one call draws what the
+        operators' four calls draw); the arithmetic is one compiled call
+        (``ga_operators._generation_impl``). Returns the children, shape (N_pop, n_params),
+        and their keys.
+        """
+        n, n_var = ints.shape
+        bit_var, bit_weight, top = tables
+        n_bits = bit_var.size
         n_pairs = -(-n // 2)
-        mates = ops._tournament_selection(fitness, 2 * n_pairs, rng)
-        ca, cb = ops._uniform_crossover(pop[mates[0::2]], pop[mates[1::2]], self.p_crossover, rng)
-        children = np.stack((ca, cb), axis=1).reshape(-1, pop.shape[1])[:n]
-        p_jump = 1.0 / n if self.p_jump is None else self.p_jump
-        children = ops._jump_mutation(children, p_jump, rng)
-        top = ops._coding_tables(lengths)[3]
-        ints = ops._creep_mutation(ops._decode_integers(children, lengths), top, self.p_creep, rng)
-        children = ops._encode_integers(ints, lengths)
-        return ops._apply_elitism(children, best, rng)[0]
+        perms = rng.permuted(_shuffle_base(n), axis=1)
+        u = rng.random((n_pairs + n) * n_bits + 2 * n * n_var)
+        p_jump = 1.0 / n if self.p_jump is None else float(self.p_jump)
+        children = ops._generation_impl(
+            cost, ints, top, self.scaling, float(self.c_mult), self.niching,
+            self.sharing_radius(n_var), perms, u, bit_var, bit_weight,
+            float(self.p_crossover), p_jump, float(self.p_creep),
+        )
+        keys = self._keys(children)
+        if elite_key not in keys:
+            slot = int(rng.integers(n))
+            children[slot] = elite
+            keys[slot] = elite_key
+        return children, keys
 
     # ------------------------------------------------------------------ one stage
     def _run_stage(
@@ -476,10 +517,12 @@ class MultiStageGA(Strategy):
         max_gen: int,
         rng: np.random.Generator,
     ) -> _Stage:
+        _, bit_var, shift, top = ops._coding_tables(lengths)
+        tables = (bit_var.astype(np.int64), np.int64(1) << shift, top)
         pop = ops.random_population(self.population_size, sum(lengths), rng)
-        top = ops._coding_tables(lengths)[3]
+        ints = ops._decode_integers(pop, lengths)
+        keys = self._keys(ints)
         cache: dict[bytes, float] = {}
-        best_bits = pop[0]
         best_cost = np.inf
         best_x = np.zeros(domain.n_params)
         best_int = np.zeros(domain.n_params, dtype=np.int64)
@@ -488,17 +531,17 @@ class MultiStageGA(Strategy):
         hist_x: list[NDArray[np.float64]] = []
         hist_c: list[float] = []
         cached = 0
+        lower, upper = domain.lower, domain.upper
+        width = upper - lower
         for gen in range(1, max_gen + 1):
-            ints = ops._decode_integers(pop, lengths)
-            x = ops._decode(ints, domain.lower, domain.upper, top)
-            cost, hits = self._evaluate(objective, ints, x, cache)
+            x = np.where(ints == top, upper, lower + width * (ints / top))  # ops._decode
+            cost, hits = self._evaluate(objective, x, keys, cache)
             cached += hits
-            i = int(np.argmin(cost))
+            i = int(cost.argmin())
             if cost[i] < best_cost:
                 best_cost, best_x, best_int, since = float(cost[i]), x[i].copy(), ints[i], 0
             else:
                 since += 1
-            best_bits = pop[i].copy()
             hist_x.append(x[i].copy())
             hist_c.append(float(cost[i]))
             if self.stagnation_generations is not None and since >= self.stagnation_generations:
@@ -506,8 +549,7 @@ class MultiStageGA(Strategy):
                 break
             if gen == max_gen:
                 break
-            fitness = self._selection_fitness(cost, ints, top)
-            pop = self._breed(pop, fitness, best_bits, lengths, rng)
+            ints, keys = self._breed(ints, cost, ints[i].copy(), keys[i], tables, rng)
         return _Stage(
             x=best_x,
             cost=best_cost,

@@ -116,8 +116,18 @@ class ConvoyLayout:
             return x
         out = np.empty((*x.shape[:-1], self.n_full))
         out[..., self.free] = x
-        out[..., ~self.free] = self.fixed[~self.free]
+        out[..., self._known_columns] = self._known_values
         return out
+
+    @cached_property
+    def _known_columns(self) -> NDArray[np.intp]:
+        """Indices of the known parameters in the full θ (built once, not per call)."""
+        return np.flatnonzero(~self.free)
+
+    @cached_property
+    def _known_values(self) -> NDArray[np.float64]:
+        """Their values, in that order."""
+        return self.fixed[self._known_columns]
 
     @classmethod
     def of_two_dof(cls, n_vehicles: int) -> ConvoyLayout:
@@ -333,8 +343,8 @@ class ParameterSpace:
 
     def _physical(self, checked: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`physical` of an array already validated by :meth:`check`."""
-        arr = np.array(checked, dtype=np.float64, copy=True, order="C")
-        if arr.size and arr.min() < 0.0:
+        arr = checked if checked.flags.c_contiguous else np.ascontiguousarray(checked)
+        if arr.size and np.minimum.reduce(arr, axis=None) < 0.0:
             flat = arr.reshape(-1, arr.shape[-1])
             i = int(np.flatnonzero((flat < 0.0).any(axis=0))[0])
             bad = float(flat[:, i].min())
@@ -342,8 +352,8 @@ class ParameterSpace:
                 f"theta {self.names[i]} must be >= 0 (masses, damping and stiffness cannot be "
                 f"negative; bounds {self.lower[i]:g}..{self.upper[i]:g}), got {bad:g}"
             )
-        np.maximum(arr, self._floors, out=arr)
-        return arr
+        # a new C-contiguous array (the ufunc's output follows its C-contiguous input)
+        return np.maximum(arr, self._floors)
 
     def to_unit(self, theta: Any) -> NDArray[np.float64]:
         """Map to [0, 1]^n_params."""
