@@ -35,7 +35,10 @@ def test_cost_forms_match_definitions(case1):
     eq30 = np.linalg.norm(res[0]) + np.linalg.norm(res[1])
     assert obj.cost(theta) == pytest.approx(eq30, rel=1e-12)
     assert obj.cost(theta, "sse") == pytest.approx(np.sum(res**2), rel=1e-12)
-    np.testing.assert_allclose(obj.residual(theta), res.ravel(), rtol=1e-12, atol=1e-15)
+    # simulate records with the pivoting kernel, the objective runs the lane kernel: the same
+    # equations, rounding apart by 2e-14 of the peak
+    np.testing.assert_allclose(obj.residual(theta), res.ravel(), rtol=1e-12,
+                               atol=1e-12 * np.abs(pred).max())
 
 
 def test_log_likelihood_is_gaussian(case1):

@@ -181,7 +181,9 @@ def test_validated_once_but_a_subclass_predict_batch_is_still_the_hook(case1_noi
     base = case1_noisy
     obj = Counting(base.scenario, base.measured)
     theta = vehid.paper_case(1).scenario.theta()
-    assert obj.cost(theta) == base.cost(theta)
+    # the subclass goes through its prediction; the plain objective takes the kernel's fused
+    # misfit (summed in time order rather than pairwise: the last bits may differ)
+    assert obj.cost(theta) == pytest.approx(base.cost(theta), rel=1e-13)
     obj.cost_batch(np.stack([theta, 1.1 * theta]))
     obj.residual(theta)
     assert calls == [(1, 4), (2, 4), (1, 4)]

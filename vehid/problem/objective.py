@@ -96,6 +96,7 @@ class Objective:
                     f"(every value {float(meas[q, 0]):g} m/s²): a record without signal carries no "
                     "information about the vehicles; check the measurement file"
                 )
+        meas = np.array(meas, dtype=np.float64, order="C")  # own, contiguous copy for the kernel
         meas.setflags(write=False)
         self.measured = meas
         if space is None:
@@ -192,6 +193,19 @@ class Objective:
         self.ncalls += 1
         return out
 
+    def _fused_misfit(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Σ_k (prediction − measured)² per candidate and station, shape (m, Q), counted as
+        :meth:`_predict` counts (a validated array; the plain Scenario model only)."""
+        phys = self.space._physical(arr)
+        if not self.space.layout.all_free:
+            phys = self.space.layout.expand(phys)
+        t0 = time.perf_counter()
+        ssq = _run_batch(self.scenario, phys, measured=self.measured)
+        self.model_time += time.perf_counter() - t0
+        self.nfev += arr.shape[0]
+        self.ncalls += 1
+        return ssq
+
     def _predict_checked(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
         """The prediction of a validated array for the private views: without validating it
         again, unless a subclass replaced :meth:`predict_batch` (the model hook), which is
@@ -228,9 +242,16 @@ class Objective:
         return res
 
     def _cost(self, arr: NDArray[np.float64], form: CostForm) -> NDArray[np.float64]:
-        pred = self._predict_checked(arr)
-        res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
-        cost = self._cost_from_residual(res, form)
+        if self.record_model is None and type(self)._predict_checked is _PREDICT_CHECKED and (
+            type(self).predict_batch is Objective.predict_batch
+        ):
+            # the kernel's fused misfit: per-station Σ residual², no prediction stored
+            ssq = self._fused_misfit(arr)
+            cost = ssq.sum(axis=1) if form == "sse" else np.sqrt(ssq).sum(axis=1)
+        else:
+            pred = self._predict_checked(arr)
+            res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
+            cost = self._cost_from_residual(res, form)
         if form == self.cost_form:
             self._record(cost)
         return cost
@@ -384,3 +405,6 @@ class Objective:
             f"Objective(n_vehicles={self.scenario.n_vehicles}, stations={self.scenario.stations}, "
             f"n_steps={self.scenario.n_steps}, cost_form={self.cost_form!r}, nfev={self.nfev})"
         )
+
+
+_PREDICT_CHECKED = Objective._predict_checked
