@@ -117,7 +117,7 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     """
     from vehid.uncertainty.fisher import crlb as _crlb
 
-    from .records import DataSpec, bound_model, on_road
+    from .records import DataSpec, bound_model, crossings
     from .spec import road_of, scenario_from_dict
 
     if str(condition.get("treatment") or KNOWN) != KNOWN:
@@ -132,11 +132,12 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     stations = _maybe_json(condition["stations"])
     scenario = scenario.replace(stations=tuple(float(x) for x in stations))
     road = road_of(scen_data)
-    if road is not None:
-        scenario = on_road(scenario, road.truth_road(int(condition.get("noise_seed") or 0)))
+    data = DataSpec.from_dict(scen_data.get("data"))
+    if road is not None:  # the truth's road, covering a record's simulation too
+        scenario = crossings(scenario, road, int(condition.get("noise_seed") or 0), KNOWN,
+                             data)[0]
     bounds = _maybe_json(condition.get("bounds")) or {}
     known = dict(bounds.get("known") or {}) or None
-    data = DataSpec.from_dict(scen_data.get("data"))
     model: Any = scenario if data.is_plain else bound_model(data, scenario)
     res = _crlb(model, theta=scenario.theta(), noise_level=noise, known=known)
     return np.asarray(res.relative_std, dtype=np.float64) * 100.0
@@ -145,12 +146,13 @@ def fisher_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
 def _marginal_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
     """The road-as-nuisance bound of :func:`fisher_crlb` (a treatment other than known), %."""
     from vehid import noise_sigma
+    from vehid.model.record_model import RecordModel
     from vehid.model.road_basis import RoadBasis
     from vehid.model.solver import simulate
     from vehid.problem.parameters import ConvoyLayout
     from vehid.uncertainty.road_fisher import road_crlb
 
-    from .records import DataSpec, on_road
+    from .records import DataSpec, bound_model, on_road
     from .spec import road_of, scenario_from_dict
 
     noise = float(condition["noise"])
@@ -159,13 +161,22 @@ def _marginal_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
         return np.full(truth.size, np.nan)
     scen_data = _maybe_json(condition["scenario_json"])
     road = road_of(scen_data)
-    if road is None or not DataSpec.from_dict(scen_data.get("data")).is_plain:
-        raise ValueError("a road treatment other than 'known' needs a rough road and the plain "
-                         "data (no record, truth or model)")
+    if road is None:
+        raise ValueError("a road treatment other than 'known' needs a rough road")
+    data = DataSpec.from_dict(scen_data.get("data"))
     stations = _maybe_json(condition["stations"])
     smooth = scenario_from_dict(scen_data).replace(stations=tuple(float(x) for x in stations))
     settings = road.truth_road(int(condition.get("noise_seed") or 0))
-    clean = simulate(on_road(smooth, settings)).acceleration
+    model: Any = smooth
+    if data.is_plain:
+        clean = simulate(on_road(smooth, settings)).acceleration
+        reach = smooth
+    else:  # the record's bound: its chain, on a model fine enough for it
+        model = bound_model(data, smooth)
+        reach = model.simulation.replace(road=None, approach=0.0)
+        rough = RecordModel(on_road(reach, settings), model.chain, model.steps_per_sample,
+                            extrapolate=model.extrapolate)
+        clean = rough.predict_batch(reach.theta()[None])[0]
     sigma = noise_sigma(clean, noise)
     bounds = _maybe_json(condition.get("bounds")) or {}
     known = dict(bounds.get("known") or {})
@@ -175,7 +186,7 @@ def _marginal_crlb(condition: Mapping[str, Any]) -> NDArray[np.float64]:
         free = np.array([n not in known for n in names])
         fixed = np.array([known.get(n, math.nan) for n in names], dtype=float)
         layout = ConvoyLayout(smooth.models, free, fixed)
-    res = road_crlb(smooth, RoadBasis.from_settings(settings, smooth), sigma, layout=layout)
+    res = road_crlb(model, RoadBasis.from_settings(settings, reach), sigma, layout=layout)
     return np.asarray(res.relative_std, dtype=np.float64) * 100.0
 
 

@@ -177,6 +177,16 @@ options = {{ n_starts = 1, max_nfev = 10 }}
     errors = dict(zip(runs["treatment"], runs["max_error"], strict=True))
     # ignoring the road reads its response as vehicle dynamics
     assert errors["ignored"] > 5 * errors["known"]
+    # the report's bounds of a record on a rough road: the known road's, and the marginal one
+    # (the road a nuisance) above it on every parameter
+    from vehid.experiments.report import fisher_crlb
+
+    bound = {r["treatment"]: fisher_crlb({
+        "scenario_json": r["scenario_json"], "stations": r["stations_json"], "noise": r["noise"],
+        "truth": r["truth"], "bounds": r["bounds_json"], "noise_seed": r["noise_seed"],
+        "treatment": r["treatment"]}) for r in runs.to_dict("records")}
+    assert np.all(np.isfinite(bound["known"])) and np.all(bound["marginal"] > bound["known"])
+    np.testing.assert_array_equal(bound["ignored"], bound["marginal"])
 
 
 @pytest.mark.parametrize("treatment", ["known", "ignored", "profiled", "marginal"])
