@@ -146,10 +146,8 @@ def scaling_table(repeat: int) -> None:
     rows: list[tuple[int, int, float, bool]] = []
     base = vehid.paper_case(1).scenario
     batch = 256
-    for n in (2, 4, 8, 12, 16, 24):
-        for A in (1, 2, 3, 4, 6):
-            if n > 12 and A > 3:
-                continue
+    for n in (3, 6, 12, 24):  # 24 modes: beyond the straight-line kernels, looped
+        for A in (1, 2, 4):
             sc = base.replace(vehicles=A, spacing=15.0, n_modes=n)
             th = np.ascontiguousarray(np.tile(base.theta(), (batch, A)))
             meas = _run_batch(sc, th[:1])[0]

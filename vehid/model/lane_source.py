@@ -34,7 +34,7 @@ MAX_DOFS = 12
 MAX_STATIONS = 16
 #: Candidates per block of the straight-line kernels.
 BLOCK = 32
-_VERSION = 8
+_VERSION = 9
 
 
 def structure_key(
@@ -114,7 +114,7 @@ def source(key: tuple[Any, ...]) -> str:
                 for i in range(3):
                     w(f"{p}r{a}_{i} = road[0, k, {a}, {i}]")
         elif road == 2:  # the lanes' roads gathered into the work array
-            w(f"{p}for ln in range(L):")
+            w(f"{p}for ln in range(nl):")
             w(f"{p}    r_ = rho[ln]")
             for a in range(NA):
                 for i in range(3):
@@ -274,14 +274,15 @@ def source(key: tuple[Any, ...]) -> str:
     for qq in range(Q):
         for j in J:
             w(f"    sp{qq}_{j} = station_phi[{qq}, {j}]")
-    w(f"    st = np.zeros({ROWS * BLOCK})")
-    w(f"    ob = np.zeros({0 if fused else 1} * max(K1 - k_out, 0) * {Q * BLOCK})")
+    # every row of a lane is written before it is read (lanes past the batch are never read)
+    w(f"    st = np.empty({ROWS * BLOCK})")
+    w(f"    ob = np.empty({0 if fused else 1} * max(K1 - k_out, 0) * {Q * BLOCK})")
     w("    rho = np.zeros(L, dtype=np.int64)")
     w("    n_road = road.shape[0]")
     w("    for b0 in range(0, B, L):")
     w("        nl = min(L, B - b0)")
-    w("        for ln in range(L):")
-    w("            bb = min(b0 + ln, B - 1)")
+    w("        for ln in range(nl):")
+    w("            bb = b0 + ln")
     w("            lim = bound * weight[bb]")
     w(f"            {S(R_LIM)} = np.inf if bound == np.inf else lim")
     w(f"            {S(R_BAD)} = 0.0")
@@ -300,11 +301,11 @@ def source(key: tuple[Any, ...]) -> str:
     w("            k = ko + k_out")
     step(True, "            ")
     if not fused:  # the block's outputs, lane-major, to (candidate, station, time)
-        w("        for kk in range(max(K1 - k_out, 0)):")
+        w("        for ln in range(nl):")
         w(f"            for qq in range({Q}):")
-        w(f"                o_ = kk * {Q * BLOCK} + qq * {BLOCK}")
-        w("                for ln in range(nl):")
-        w("                    out[b0 + ln, qq, kk] = ob[o_ + ln]")
+        w(f"                o_ = qq * {BLOCK} + ln")
+        w("                for kk in range(max(K1 - k_out, 0)):")
+        w(f"                    out[b0 + ln, qq, kk] = ob[o_ + kk * {Q * BLOCK}]")
     w("        for ln in range(nl):")
     w("            b = b0 + ln")
     w(f"            if {S(R_BAD)} != 0.0:")
