@@ -135,42 +135,45 @@ def kernels_table(repeat: int) -> None:
 
 
 def scaling_table(repeat: int) -> None:
-    """Print the fused lane kernel's cost per candidate and step against modes n and axles A
-    (two_dof vehicles 15 m apart on Case 1's bridge, batch 256), and the least-squares fit of
-    the cost model ``c0 + c1 n + c2 n A + c3 n A² + c4 A³`` (ns per step)."""
-    from vehid.model.lane_source import structure_key, supported
+    """Print the fused cost per candidate and step of the straight-line and the looped lane
+    kernel against modes n and axles A (two_dof vehicles 15 m apart on Case 1's bridge, batch
+    256, the two interleaved), each with the least-squares fit of the cost model
+    ``c0 + c1 n + c2 n A + c3 n A²`` (ns per candidate and step)."""
     from vehid.model.solver import _run_batch
 
     print()
-    print(f"{'modes':>6}{'axles':>6}{'straight':>10}{'ns/step':>9}{'fit':>9}")
-    rows: list[tuple[int, int, float, bool]] = []
+    print(f"{'modes':>6}{'axles':>6}{'straight ns':>13}{'fit':>8}{'looped ns':>11}{'fit':>8}")
     base = vehid.paper_case(1).scenario
     batch = 256
-    for n in (3, 6, 12, 24):  # 24 modes: beyond the straight-line kernels, looped
-        for A in (1, 2, 4):
-            sc = base.replace(vehicles=A, spacing=15.0, n_modes=n)
-            th = np.ascontiguousarray(np.tile(base.theta(), (batch, A)))
-            meas = _run_batch(sc, th[:1])[0]
-            _run_batch(sc, th, measured=meas)
-            t = min(_timed(lambda sc=sc, th=th, m=meas: _run_batch(sc, th, measured=m), batch)
-                    for _ in range(max(1, repeat // 2)))
-            key = structure_key(((1, 1),) * A, n, 1, False, 0, True)
-            rows.append((n, A, t * 1e9 / sc.geometry.t.size, supported(key)))
-    X = np.array([[1.0, n, n * A, n * A * A, A**3] for n, A, _, _ in rows])
-    y = np.array([r[2] for r in rows])
-    straight = np.array([r[3] for r in rows])
-    for part in (True, False):
-        sel = straight == part
-        if not sel.any():
-            continue
-        coef, *_ = np.linalg.lstsq(X[sel], y[sel], rcond=None)
-        fit = X[sel] @ coef
-        for (n, A, t, _), f in zip([r for r in rows if r[3] == part], fit, strict=True):
-            print(f"{n:>6}{A:>6}{'yes' if part else 'no':>10}{t:>9.1f}{f:>9.1f}")
-        terms = " + ".join(f"{c:.3g}{t}" for c, t in zip(coef, ("", "·n", "·nA", "·nA²", "·A³"),
-                                                          strict=True))
-        kind = "straight-line" if part else "looped"
-        print(f"  {kind} kernel: ns per candidate and step ≈ {terms}")
+    grid = [(n, A) for n in (3, 6, 12) for A in (1, 2, 4)]
+    times: dict[str, list[float]] = {"auto": [], "looped": []}
+    for n, A in grid:
+        sc = base.replace(vehicles=A, spacing=15.0, n_modes=n)
+        th = np.ascontiguousarray(np.tile(base.theta(), (batch, A)))
+        meas = _run_batch(sc, th[:1])[0]
+        best = {}
+        for path in times:
+            _run_batch(sc, th, path, measured=meas)  # compile / load
+            best[path] = np.inf
+        for _ in range(max(1, repeat // 2)):
+            for path in times:
+                t = _timed(lambda sc=sc, th=th, p=path, m=meas: _run_batch(sc, th, p, measured=m),
+                           batch)
+                best[path] = min(best[path], t)
+        for path in times:
+            times[path].append(best[path] * 1e9 / sc.geometry.t.size)
+    X = np.array([[1.0, n, n * A, n * A * A] for n, A in grid])
+    fits = {}
+    for path, y in times.items():
+        coef, *_ = np.linalg.lstsq(X, np.array(y), rcond=None)
+        fits[path] = (coef, X @ coef)
+    for i, (n, A) in enumerate(grid):
+        print(f"{n:>6}{A:>6}{times['auto'][i]:>13.1f}{fits['auto'][1][i]:>8.1f}"
+              f"{times['looped'][i]:>11.1f}{fits['looped'][1][i]:>8.1f}")
+    for path, label in (("auto", "straight-line"), ("looped", "looped")):
+        c = fits[path][0]
+        print(f"  {label}: ns per candidate and step ≈ {c[0]:.3g} + {c[1]:.3g} n + {c[2]:.3g} nA"
+              f" + {c[3]:.3g} nA²")
 
 
 def _reference_us(scenario: vehid.Scenario, repeat: int) -> float:
