@@ -173,11 +173,14 @@ class LeastSquares(Strategy):
 
     Each start solves the bounded problem in scaled coordinates z ∈ [0, 1]^p (see
     ``scaling``); the starts are a scrambled Latin-hypercube design in z seeded from ``rng``.
-    The Jacobian is by default the exact one of the objective (:meth:`vehid.Objective.jacobian`,
-    the tangent-linear derivative of the discrete model, chained through the scaling), or a
-    finite difference whose p (``"2-point"``) or 2 p (``"3-point"``) perturbed vectors go to
-    the model in one batched call; steps that would leave the box are taken backwards
-    (one-sided second-order formula for ``"3-point"``).
+    The Jacobian is a finite difference whose p (``"2-point"``, the default) or 2 p
+    (``"3-point"``) perturbed vectors go to the model in one batched call (steps that would
+    leave the box are taken backwards; one-sided second-order formula for ``"3-point"``), or,
+    with ``jac="exact"``, the exact one of the objective (:meth:`vehid.Objective.jacobian`, the
+    tangent-linear derivative of the discrete model, chained through the scaling). The exact
+    one is 2-3 orders more accurate, but its march runs one candidate at a time while the
+    difference's batch runs on the lane kernels: on Case 1 it made least squares about 4x
+    slower, so it is not the default.
 
     Under i.i.d. Gaussian noise the estimate is also the maximum-likelihood estimate and the
     covariance ``s² (JᵀJ)⁻¹`` (``s² = SSE / (m − p)``, J the Jacobian of the residual in
@@ -192,9 +195,9 @@ class LeastSquares(Strategy):
         further forward simulations, which the Objective counts and scipy does not: 1 + p for
         the exact one (as the Objective charges it), p (``"2-point"``) or 2 p (``"3-point"``).
     jac : {"auto", "exact", "2-point", "3-point"}
-        ``"auto"`` (default): exact when the objective has one
-        (:attr:`vehid.Objective.has_jacobian`), else ``"2-point"``; ``"exact"``: exact or a
-        ValueError; otherwise the finite-difference scheme.
+        ``"auto"`` (default): the fastest Jacobian, today ``"2-point"``; ``"exact"``: the
+        objective's exact Jacobian (:attr:`vehid.Objective.has_jacobian`) or a ValueError;
+        otherwise the finite-difference scheme.
     diff_step : float or None
         Absolute finite-difference step in scaled coordinates, in (0, 0.1]; default 1e-7
         (2-point) or 1e-5 (3-point). Unused by the exact Jacobian.
@@ -307,8 +310,8 @@ class LeastSquares(Strategy):
 
     def _scheme(self, objective: Objective) -> str:
         """The Jacobian actually used on ``objective``."""
-        if self.jac == "auto":
-            return "exact" if objective.has_jacobian else "2-point"
+        if self.jac == "auto":  # the batched difference: cheaper than the per-candidate tangent
+            return "2-point"
         if self.jac == "exact" and not objective.has_jacobian:
             raise ValueError(
                 f"jac = 'exact' needs an objective with an exact Jacobian; "

@@ -275,7 +275,8 @@ def test_least_squares_with_the_exact_jacobian_reaches_the_finite_difference_est
     sc = vehid.paper_case(1).scenario
     measured = vehid.add_noise(vehid.simulate(sc).acceleration, 0.05, rng=4)
     space = vehid.ParameterSpace.paper_initial(1)
-    exact = LeastSquares(n_starts=3).identify(vehid.Objective(sc, measured, space), rng=0)
+    exact = LeastSquares(n_starts=3, jac="exact").identify(vehid.Objective(sc, measured, space),
+                                                           rng=0)
     fd = LeastSquares(n_starts=3, jac="3-point").identify(vehid.Objective(sc, measured, space),
                                                         rng=0)
     assert exact.extras["jacobian_method"] == "exact" and fd.extras["jacobian_method"] == "3-point"
