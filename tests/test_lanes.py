@@ -157,3 +157,15 @@ def test_unwritable_cache_dir_falls_back_to_the_temporary_directory(tmp_path, mo
         assert callable(lane_source.kernel_for(key))
     finally:
         lane_source.kernel_for.cache_clear()
+
+
+def test_simulate_gives_the_batch_accelerations_bit_for_bit():
+    # simulate() records the histories with the pivoting kernel but reports the stations as
+    # the lane kernel computes them: noise-free data fit their own parameters exactly
+    for sc in (vehid.paper_case(5).scenario, _scenario("mixed", True, True)):
+        np.testing.assert_array_equal(
+            vehid.simulate(sc).acceleration, vehid.simulate_batch(sc, sc.theta()[None])[0]
+        )
+    sc = vehid.paper_case(1).scenario
+    obj = vehid.Objective(sc, vehid.simulate(sc).acceleration)
+    assert obj.cost(sc.theta(), "sse") == 0.0

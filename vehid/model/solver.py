@@ -812,6 +812,9 @@ def simulate(scenario: Scenario, vehicles: Any = None) -> Response:
         np.isfinite(rec_q).all() and np.isfinite(rec_z).all() and np.isfinite(rec_f).all()
     ):
         _refuse(scenario, theta[None, :], acc_st, 0)
+    # the station accelerations as simulate_batch gives them (the lane kernel; the recording
+    # march rounds 1e-14 apart): noise-free data then fit their own parameters exactly
+    acc_st = _run_batch(scenario, np.ascontiguousarray(theta[None, :]))
     eta, deta, ddeta = rec_q[:, 0], rec_q[:, 1], rec_q[:, 2]
     # back to the generalised coordinates of the modified functions and to physical outputs
     q, dq, ddq = (g.psi @ e.T for e in (eta, deta, ddeta))
