@@ -34,17 +34,19 @@ MAX_DOFS = 12
 MAX_STATIONS = 16
 #: Candidates per block of the straight-line kernels.
 BLOCK = 32
-_VERSION = 10
+_VERSION = 11
 
 
 def structure_key(
     vehicles: tuple[tuple[int, int], ...], n: int, Q: int, damped: bool, roads: int,
-    fused: bool,
+    fused: bool, approach: bool = False,
 ) -> tuple[Any, ...]:
     """The structure a kernel is specialised to: ((d, A) per vehicle), modes, stations,
     whether the bridge is damped, the roads (0: smooth, 1: one road, 2: one per candidate
-    modulo R) and whether the misfit is fused."""
-    return (tuple(vehicles), int(n), int(Q), bool(damped), min(int(roads), 2), bool(fused))
+    modulo R), whether the misfit is fused and whether the grid has approach steps before
+    the output (only then is the step without output written)."""
+    return (tuple(vehicles), int(n), int(Q), bool(damped), min(int(roads), 2), bool(fused),
+            bool(approach))
 
 
 def supported(key: tuple[Any, ...]) -> bool:
@@ -61,7 +63,7 @@ def _block(d: int, A: int) -> int:
 
 def source(key: tuple[Any, ...]) -> str:
     """Python source (numba) of the kernel ``march`` for structure ``key``."""
-    vehicles, n, Q, damped, road, fused = key
+    vehicles, n, Q, damped, road, fused, approach = key
     NA = sum(a for _, a in vehicles)
     ND = sum(d for d, _ in vehicles)
     NS = 3 * n + 3 * ND  # state rows: u, v, a (modes), z, zd, zdd
@@ -299,8 +301,9 @@ def source(key: tuple[Any, ...]) -> str:
     w(f"                st[({R_SACC} + i) * {BLOCK} + ln] = 0.0")
     w(f"            for i in range({NC}):")
     w(f"                st[({R_COEF} + i) * {BLOCK} + ln] = cl[i, bb]")
-    w("        for k in range(min(k_out, K1)):")
-    step(False, "            ")
+    if approach:  # the approach: steps before the output grid, nothing written
+        w("        for k in range(min(k_out, K1)):")
+        step(False, "            ")
     w("        for ko in range(max(K1 - k_out, 0)):")
     w("            k = ko + k_out")
     step(True, "            ")

@@ -764,7 +764,8 @@ def march_lanes(
     else:
         vals = np.empty((pad, Q, g.t.size - g.k_out))
         meas, out, ssq = _NO_MEAS, vals, _NO_SSQ
-    key = (plan.vehicles, g.omega2.size, Q, plan.cdamp.size > 0, min(rd.shape[0], 2), fused)
+    key = (plan.vehicles, g.omega2.size, Q, plan.cdamp.size > 0, min(rd.shape[0], 2), fused,
+           g.k_out > 0)
     if not looped and supported(key):
         kernel_for(key)(cl, weight, g.h, g.beta, g.gamma, g.omega2, plan.cdamp, g.dg, g.packed,
                         g.station_phi, bound, rd, g.k_out, s_in, meas, out, ssq, flags)
