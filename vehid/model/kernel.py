@@ -126,8 +126,20 @@ _BLOCKS = (
 )
 
 
+def block_offsets(d: int, A: int) -> dict[str, int]:
+    """Offset of every block of :data:`_BLOCKS` in one vehicle's step class (d DOFs, A
+    axles), and the class's size under ``"size"``."""
+    sizes = {"dd": d * d, "da": d * A, "aa": A * A, "ad": A * d, "a": A}
+    out, at = {}, 0
+    for name, shape in _BLOCKS:
+        out[name] = at
+        at += sizes[shape]
+    out["size"] = at
+    return out
+
+
 def _block_size(d: int, A: int) -> int:
-    return 3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A
+    return block_offsets(d, A)["size"]
 
 
 @dataclass(frozen=True, eq=False)

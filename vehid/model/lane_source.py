@@ -25,6 +25,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from .kernel import _block_size, block_offsets
+
 __all__ = ["MAX_AXLES", "MAX_MODES", "kernel_for", "source", "structure_key", "supported"]
 
 #: Largest structures given a straight-line kernel (beyond them the looped kernel runs).
@@ -57,17 +59,13 @@ def supported(key: tuple[Any, ...]) -> bool:
     return n <= MAX_MODES and 0 < NA <= MAX_AXLES and ND <= MAX_DOFS and Q <= MAX_STATIONS
 
 
-def _block(d: int, A: int) -> int:
-    return 3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A
-
-
 def source(key: tuple[Any, ...]) -> str:
     """Python source (numba) of the kernel ``march`` for structure ``key``."""
     vehicles, n, Q, damped, road, fused, approach = key
     NA = sum(a for _, a in vehicles)
     ND = sum(d for d, _ in vehicles)
     NS = 3 * n + 3 * ND  # state rows: u, v, a (modes), z, zd, zdd
-    NC = sum(2 * _block(d, A) for d, A in vehicles)
+    NC = sum(2 * _block_size(d, A) for d, A in vehicles)
     # rows of the block's work array st[row * BLOCK + lane]: the states, then per lane the
     # sanity flag, smallest pivot, load limit, the Q misfit sums and the NC coefficients
     R_BAD, R_PIV, R_LIM, R_SACC = NS, NS + 1, NS + 2, NS + 3
@@ -82,7 +80,7 @@ def source(key: tuple[Any, ...]) -> str:
     at = a_at = z_at = 0
     for d, A in vehicles:
         offs.append((at, a_at, z_at))
-        at += 2 * _block(d, A)
+        at += 2 * _block_size(d, A)
         a_at += A
         z_at += d
     J = range(n)
@@ -98,7 +96,7 @@ def source(key: tuple[Any, ...]) -> str:
         w(f"{p}c1 = (0.5 - beta) * hk * hk")
         w(f"{p}c2 = (1.0 - gamma) * hk")
         w(f"{p}co = 0 if hk == 0.0 else 1")
-        for half in sorted({_block(d, A) for d, A in vehicles}):
+        for half in sorted({_block_size(d, A) for d, A in vehicles}):
             w(f"{p}co_{half} = co * {half}")
         for a in range(NA):
             for i in range(7):
@@ -157,20 +155,12 @@ def source(key: tuple[Any, ...]) -> str:
             w(f"{q}ht{a} = {w2}")
         for s, (d, A) in enumerate(vehicles):
             c0, a0, z0 = offs[s]
-            half = _block(d, A)
-            o_cii = d * d
-            o_kii = o_cii + d * d
-            o_cic = o_kii + d * d
-            o_kic = o_cic + d * A
-            o_xc = o_kic + d * A
-            o_xk = o_xc + d * A
-            o_mcc = o_xk + d * A
-            o_chat = o_mcc + A * A
-            o_ka = o_chat + A * A
-            o_khat = o_ka + A * A
-            o_cz = o_khat + A * A
-            o_kz = o_cz + A * d
-            o_load = o_kz + A * d
+            half = _block_size(d, A)
+            off = block_offsets(d, A)
+            o_cii, o_kii, o_cic, o_kic = off["cii"], off["kii"], off["cic"], off["kic"]
+            o_xc, o_xk, o_mcc, o_chat = off["xc"], off["xk"], off["mcc"], off["chat"]
+            o_ka, o_khat, o_cz, o_kz, o_load = (off["ka"], off["khat"], off["cz"], off["kz"],
+                                                off["load"])
 
             def c(off: int, base: int = R_COEF + c0, half: int = half) -> str:
                 return f"st[(co_{half} + {base + off}) * {BLOCK} + ln]"

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import functools
 import weakref
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,11 +34,11 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from .kernel import damping_arg
+from .kernel import _block_size, damping_arg
 from .lane_source import kernel_for, supported
 from .vehicle import VehicleModel, _patterns_of
 
-__all__ = ["LANES", "PIVOT_FLOOR", "coefficients", "lane_layout", "march_lanes"]
+__all__ = ["LANES", "PIVOT_FLOOR", "lane_layout", "march_lanes"]
 
 Array = NDArray[np.float64]
 
@@ -84,11 +83,6 @@ def lane_layout(models: tuple[VehicleModel, ...], gravity: float) -> tuple[NDArr
     for a in out:
         a.setflags(write=False)
     return out
-
-
-def _block_size(d: int, A: int) -> int:
-    """Coefficients of one vehicle and step class (the blocks of vehicid.model.kernel)."""
-    return 3 * d * d + 4 * d * A + 4 * A * A + 2 * A * d + A
 
 
 # ------------------------------------------------------------------------- coefficients
@@ -263,43 +257,11 @@ def _all_coefficients_impl(theta, vpar, vnp, vdof, vnax, poff, cof, pats, dt, be
 _all_coefficients = numba.njit(cache=True)(_all_coefficients_impl)
 
 
-def coefficients(
-    models: Sequence[VehicleModel], theta: Array, dt: float, beta: float, gamma: float,
-    gravity: float,
-) -> tuple[Array, Array]:
-    """Step coefficients and static weights of a batch, computed in the kernel's layout.
-
-    Parameters
-    ----------
-    models : sequence of VehicleModel
-    theta : ndarray, shape (B, P)
-        Full physical parameter vectors.
-    dt, beta, gamma, gravity : float
-        Grid step (s), Newmark parameters, g (m/s²).
-
-    Returns
-    -------
-    cl : ndarray, shape (n_coef, B_pad)
-        The blocks of :mod:`vehid.model.kernel` per vehicle and step class, one column per
-        candidate (B_pad: B rounded up to a multiple of :data:`LANES`; padding repeats the last).
-    weight : ndarray, shape (B_pad,)
-        Σ static axle loads, N.
-    """
-    layout = lane_layout(tuple(models), float(gravity))
-    nc = int(sum(2 * _block_size(m.n_dofs, m.n_axles) for m in models))
-    pad = -(-theta.shape[0] // LANES) * LANES
-    cl = np.empty((nc, pad))
-    weight = np.empty(pad)
-    vpar, vnp, vdof, vnax, _, _, poff, cof, pats = layout
-    _all_coefficients(theta, vpar, vnp, vdof, vnax, poff, cof, pats, float(dt), float(beta),
-                      float(gamma), cl, weight)
-    return cl, weight
-
-
 # ------------------------------------------------------------------------------ march
 def _march_impl(cl, weight, vdof, vnax, aoff, zoff, cof, h, beta, gamma, omega2, cdamp, dg,
                 vec, on, station_phi, bound, road, k_out, s_in, measured, out, ssq, flags):
-    """March every candidate (columns of the coefficients ``cl`` of :func:`coefficients`, with
+    """March every candidate (columns of the step coefficients ``cl``, (NC, B_pad), of
+    :func:`_all_coefficients_impl`, with
     their static ``weight``) over the grid; B = ``flags.shape[0]`` candidates.
 
     ``out`` (≥ B, Q, K) receives the station accelerations unless it has no time axis; then

@@ -180,31 +180,26 @@ class Objective:
 
     def _predict(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`predict_batch` of an array already validated by :meth:`_batch`."""
+        return self._counted(arr, None)
+
+    def _counted(
+        self, arr: NDArray[np.float64], measured: NDArray[np.float64] | None
+    ) -> NDArray[np.float64]:
+        """The one counted call of the model for a validated array (m, n_params): the
+        prediction (m, Q, K), or with ``measured`` (the plain Scenario model only) the
+        kernel's fused per-station Σ (prediction − measured)², shape (m, Q)."""
         phys = self.space._physical(arr)
         if not self.space.layout.all_free:
             phys = self.space.layout.expand(phys)
         t0 = time.perf_counter()
         if self.record_model is None:
-            out = _run_batch(self.scenario, phys)
+            out = _run_batch(self.scenario, phys, measured=measured)
         else:
             out = self.record_model._predict_checked(phys)
         self.model_time += time.perf_counter() - t0
         self.nfev += arr.shape[0]
         self.ncalls += 1
         return out
-
-    def _fused_misfit(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Σ_k (prediction − measured)² per candidate and station, shape (m, Q), counted as
-        :meth:`_predict` counts (a validated array; the plain Scenario model only)."""
-        phys = self.space._physical(arr)
-        if not self.space.layout.all_free:
-            phys = self.space.layout.expand(phys)
-        t0 = time.perf_counter()
-        ssq = _run_batch(self.scenario, phys, measured=self.measured)
-        self.model_time += time.perf_counter() - t0
-        self.nfev += arr.shape[0]
-        self.ncalls += 1
-        return ssq
 
     def _predict_checked(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
         """The prediction of a validated array for the private views: without validating it
@@ -246,7 +241,7 @@ class Objective:
             type(self).predict_batch is Objective.predict_batch
         ):
             # the kernel's fused misfit: per-station Σ residual², no prediction stored
-            ssq = self._fused_misfit(arr)
+            ssq = self._counted(arr, self.measured)
             cost = ssq.sum(axis=1) if form == "sse" else np.sqrt(ssq).sum(axis=1)
         else:
             pred = self._predict_checked(arr)
