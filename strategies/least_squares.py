@@ -1,4 +1,5 @@
-"""Multi-start bounded nonlinear least squares (scipy's trust-region reflective method).
+"""Multi-start nonlinear least squares: scipy's trust-region reflective method (bounded) or
+Levenberg–Marquardt (MINPACK) on a bounded-to-free transform.
 
 The residual is :meth:`vehid.Objective.residual` (model minus measurement, all stations
 stacked, m/s²), so least squares minimises the sum of squares whatever the objective's
@@ -34,6 +35,11 @@ _DEFAULT_STEP = {"2-point": 1e-7, "3-point": 1e-5}
 #: Accepted Jacobian choices: exact when the objective has one ("auto"), exact (or an error),
 #: or a finite-difference scheme.
 _JACOBIANS = ("auto", "exact", *_DEFAULT_STEP)
+#: Accepted solvers of ``scipy.optimize.least_squares``.
+_METHODS = ("trf", "dogbox", "lm")
+#: Below this |dz/du| (Levenberg–Marquardt's transform) the Jacobian in z is evaluated again
+#: rather than divided out of the one in u.
+_FLAT_TRANSFORM = 1e-3
 #: Two starts whose estimates differ by at most this (max norm, scaled coordinates) are
 #: counted as having reached the same minimum.
 _SAME_MINIMUM = 1e-3
@@ -77,6 +83,45 @@ class _Scaling:
     def dtheta_dz(self, z: Array) -> Array:
         """Diagonal of dθ/dz at z, shape (p,)."""
         return np.where(self.log, self.to_theta(z) * self.log_width, self.width)
+
+
+class _FreeProblem:
+    """The problem in free coordinates u for Levenberg–Marquardt, which has no bounds.
+
+    ``z = (1 + sin u) / 2`` maps every real u into [0, 1] (the transform MINUIT uses for
+    parameters with two bounds), so the solver cannot leave the search domain;
+    ``dz/du = cos(u) / 2``.
+    """
+
+    def __init__(self, problem: _Problem) -> None:
+        self.problem = problem
+
+    @staticmethod
+    def z(u: Array) -> Array:
+        return 0.5 * (1.0 + np.sin(u))
+
+    @staticmethod
+    def u(z: Array) -> Array:
+        return np.arcsin(np.clip(2.0 * z - 1.0, -1.0, 1.0))
+
+    def residual(self, u: Array) -> Array:
+        return self.problem.residual(self.z(u))
+
+    def jacobian(self, u: Array) -> Array:
+        return self.problem.jacobian(self.z(u)) * (0.5 * np.cos(u))
+
+    def in_z(self, sol: OptimizeResult) -> OptimizeResult:
+        """``sol`` (in u) restated in z: x, the Jacobian dr/dz at x and the active bounds."""
+        u = np.asarray(sol.x, dtype=np.float64)
+        z = self.z(u)
+        dz = 0.5 * np.cos(u)
+        if np.all(np.abs(dz) > _FLAT_TRANSFORM):
+            jac = np.asarray(sol.jac) / dz
+        else:  # at (or next to) a bound the transform is flat: evaluate dr/dz there
+            jac = self.problem.jacobian(z)
+        sol.x, sol.jac = z, jac
+        sol.active_mask = np.where(z <= 0.0, -1, np.where(z >= 1.0, 1, 0))
+        return sol
 
 
 class _Problem:
@@ -169,10 +214,14 @@ def _covariance(
 
 @dataclass(frozen=True, kw_only=True)
 class LeastSquares(Strategy):
-    """Multi-start ``scipy.optimize.least_squares`` (``method="trf"``) on the residual.
+    """Multi-start ``scipy.optimize.least_squares`` on the residual: trust-region reflective
+    (``method="trf"``, the default), dogbox, or Levenberg–Marquardt (``"lm"``).
 
-    Each start solves the bounded problem in scaled coordinates z ∈ [0, 1]^p (see
-    ``scaling``); the starts are a scrambled Latin-hypercube design in z seeded from ``rng``.
+    Each start solves the problem in scaled coordinates z ∈ [0, 1]^p (see ``scaling``); the
+    starts are a scrambled Latin-hypercube design in z seeded from ``rng``. ``"trf"`` and
+    ``"dogbox"`` keep z inside the box as bounds; MINPACK's Levenberg–Marquardt takes no
+    bounds, so it runs in free coordinates u with ``z = (1 + sin u) / 2``, which cannot leave
+    the box (its Jacobian, and the reported one, are chained through the transform).
     The Jacobian is a finite difference whose p (``"2-point"``, the default) or 2 p
     (``"3-point"``) perturbed vectors go to the model in one batched call (steps that would
     leave the box are taken backwards; one-sided second-order formula for ``"3-point"``), or,
@@ -190,6 +239,9 @@ class LeastSquares(Strategy):
     ----------
     n_starts : int
         Number of starts (>= 1).
+    method : {"trf", "dogbox", "lm"}
+        scipy's solver: trust-region reflective, dogbox, or Levenberg–Marquardt (MINPACK, on
+        the sine transform of the box).
     max_nfev : int
         Residual evaluations per start as scipy counts them (>= 1). Each Jacobian costs
         further forward simulations, which the Objective counts and scipy does not: 1 + p for
@@ -220,7 +272,7 @@ class LeastSquares(Strategy):
     linearised confidence intervals. ``extras`` holds ``correlation``, ``sigma2`` and
     ``sigma`` (noise estimate, (m/s²)² and m/s), ``dof``, ``jacobian`` (dr/dθ at the
     estimate, shape (m, p)), ``jacobian_rank``,
-    ``singular_value_ratio``, ``jacobian_method`` (``"exact"`` or the scheme used),
+    ``singular_value_ratio``, ``jacobian_method`` (``"exact"`` or the scheme used), ``method``,
     ``active_bounds`` (names of parameters on a bound), ``starts``
     (per start: ``x0``, ``x``, ``sse``, ``status``, ``message``, ``nfev`` as counted by the
     Objective), ``n_best`` (starts within 1e-3 in scaled coordinates of the best) and
@@ -230,6 +282,7 @@ class LeastSquares(Strategy):
     name: ClassVar[str] = "least_squares"
 
     n_starts: int = 8
+    method: Literal["trf", "dogbox", "lm"] = "trf"
     max_nfev: int = 100
     jac: Literal["auto", "exact", "2-point", "3-point"] = "auto"
     diff_step: float | None = None
@@ -243,6 +296,8 @@ class LeastSquares(Strategy):
     def _validate(self) -> None:
         check_int("n_starts", self.n_starts, minimum=1)
         check_int("max_nfev", self.max_nfev, minimum=1)
+        if self.method not in _METHODS:
+            raise ValueError(f"method must be one of {_METHODS}, got {self.method!r}")
         if self.jac not in _JACOBIANS:
             raise ValueError(f"jac must be one of {_JACOBIANS}, got {self.jac!r}")
         if self.diff_step is not None:
@@ -269,18 +324,26 @@ class LeastSquares(Strategy):
         return qmc.LatinHypercube(d=p, rng=rng).random(self.n_starts)
 
     def _solve(self, problem: _Problem, z0: Array) -> OptimizeResult:
-        return least_squares(
-            problem.residual,
-            z0,
-            jac=problem.jacobian,
-            bounds=(0.0, 1.0),
-            method="trf",
-            x_scale=self.x_scale,
-            ftol=self.ftol,
-            xtol=self.xtol,
-            gtol=self.gtol,
-            max_nfev=self.max_nfev,
-        )
+        """One start from ``z0``; the solution is returned in z whatever the method."""
+        options: dict[str, Any] = {
+            "x_scale": self.x_scale,
+            "ftol": self.ftol,
+            "xtol": self.xtol,
+            "gtol": self.gtol,
+            "max_nfev": self.max_nfev,
+        }
+        if self.method != "lm":
+            return least_squares(
+                problem.residual,
+                z0,
+                jac=problem.jacobian,
+                bounds=(0.0, 1.0),
+                method=self.method,
+                **options,
+            )
+        free = _FreeProblem(problem)
+        sol = least_squares(free.residual, free.u(z0), jac=free.jacobian, method="lm", **options)
+        return free.in_z(sol)
 
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
         space = objective.space
@@ -306,6 +369,7 @@ class LeastSquares(Strategy):
             )
         result = self._summarise(objective, scaling, solutions, starts)
         result.extras["jacobian_method"] = scheme
+        result.extras["method"] = self.method
         return result
 
     def _scheme(self, objective: Objective) -> str:

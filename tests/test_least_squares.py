@@ -157,6 +157,7 @@ def test_registry_resolves_the_class() -> None:
         ("n_starts", 0),
         ("n_starts", 2.5),
         ("max_nfev", 0),
+        ("method", "newton"),
         ("jac", "5-point"),
         ("diff_step", 0.5),
         ("diff_step", -1e-6),
@@ -171,3 +172,40 @@ def test_registry_resolves_the_class() -> None:
 def test_bad_option_raises_naming_it(option: str, value: object) -> None:
     with pytest.raises(ValueError, match=option):
         LeastSquares(**{option: value})
+
+
+def test_levenberg_marquardt_reaches_the_trust_region_minimum_and_its_covariance() -> None:
+    # Two different solvers (MINPACK's LM on the sine transform, scipy's TRF with bounds) from
+    # the same starts at 5 % noise: the same minimum, and so the same covariance.
+    measured = vehid.add_noise(CLEAN, 0.05, rng=1)
+    trf = LeastSquares(n_starts=4).identify(_objective(measured), rng=0)
+    obj = _objective(measured)
+    lm = LeastSquares(n_starts=4, method="lm").identify(obj, rng=0)
+    assert lm.success and trf.success
+    assert lm.extras["method"] == "lm"
+    assert lm.nfev == obj.nfev
+    np.testing.assert_allclose(lm.x, trf.x, rtol=1e-6)
+    np.testing.assert_allclose(lm.covariance, trf.covariance, rtol=1e-4)
+    x = np.array([s["x"] for s in lm.extras["starts"]])
+    assert np.all(x >= PAPER_SPACE.lower) and np.all(x <= PAPER_SPACE.upper)
+
+
+def test_levenberg_marquardt_transform_stays_in_the_box_and_restates_the_jacobian() -> None:
+    from vehid.strategies.least_squares import _FreeProblem
+
+    obj = _objective(CLEAN)
+    problem = _Problem(obj, _Scaling(PAPER_SPACE, "unit"), "exact", 0.0)
+    free = _FreeProblem(problem)
+    u = np.array([-40.0, 0.3, 1e3, np.pi / 2])  # any real u maps into [0, 1]
+    z = free.z(u)
+    assert np.all((z >= 0.0) & (z <= 1.0))
+    np.testing.assert_allclose(free.z(free.u(np.array([0.0, 0.25, 1.0]))), [0.0, 0.25, 1.0])
+    # chain rule: dr/du = dr/dz * cos(u) / 2, checked against a central difference in u
+    u0 = np.array([0.2, -0.4, 0.7, 0.1])
+    ju = free.jacobian(u0)
+    h = 1e-6
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        fd = (free.residual(u0 + e) - free.residual(u0 - e)) / (2 * h)
+        np.testing.assert_allclose(ju[:, j], fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
