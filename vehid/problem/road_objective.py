@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._threads import one_blas_thread
 from .._validation import check_number, show
 from ..model.record_model import RecordModel
 from ..model.road_basis import RoadBasis
@@ -217,13 +218,24 @@ class RoadObjective(Objective):
     def _whiten(self, res: Array, g: Array) -> Array:
         """Stacked residuals [r - U û; σ û; (σ √logdet)] per candidate (module docstring)."""
         assert self.sigma is not None and self.basis is not None
-        s2 = self.sigma**2
         root = np.sqrt(self.basis.variances)
         m, n = res.shape
         J = root.size
         extra = 1 if self.treatment == "marginal" else 0
         out = np.empty((m, n + J + extra))
         levels = np.ones(m)
+        with one_blas_thread():
+            self._whiten_rows(res, g, root, out, levels)
+        self.last_levels = levels
+        return out
+
+    def _whiten_rows(self, res: Array, g: Array, root: Array, out: Array, levels: Array) -> None:
+        """Fill ``out`` (m, n + J [+ 1]) and ``levels`` (m,) row by row (see :meth:`_whiten`)."""
+        assert self.sigma is not None
+        s2 = self.sigma**2
+        m, n = res.shape
+        J = root.size
+        extra = 1 if self.treatment == "marginal" else 0
         for b in range(m):
             u_mat = g[b] * root  # U = G S^(1/2), (n, J)
             if self.level == "estimated":
@@ -238,8 +250,6 @@ class RoadObjective(Objective):
             if extra:
                 logdet = 2.0 * np.sum(np.log(np.diag(chol))) - J * np.log(s2)
                 out[b, -1] = self.sigma * np.sqrt(max(logdet, 0.0))
-        self.last_levels = levels
-        return out
 
     def _best_level(self, u_mat: Array, r: Array) -> float:
         """The level λ that maximises the marginal likelihood of Σ = σ²I + λ U Uᵀ at one θ.
