@@ -14,3 +14,10 @@ from hypothesis import settings
 settings.register_profile("default", derandomize=True, deadline=None)
 settings.register_profile("explore", derandomize=False, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # Parallel workers already fill the cores: a multi-threaded BLAS in each would
+    # oversubscribe them (vehid._threads), so every worker runs its BLAS on one thread.
+    from vehid._threads import limit_process_blas
+
+    limit_process_blas()
