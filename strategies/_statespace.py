@@ -31,6 +31,18 @@ For fixed parameters the transition is affine in the dynamic part of the state (
 linear scheme; gravity gives the constant term); it is nonlinear only through
 :math:`\theta = \exp(\log\theta)`.
 
+An unknown road (the ``profiled`` and ``marginal`` treatments) is written as J coefficients c
+of a road basis (:class:`vehid.model.road_basis.RoadBasis`): given ``road_inputs``, the basis
+roads' motion (r, v r', v² r'' + a r') under every axle and step, shape (J, T, A, 3), the state
+is augmented with c as static states,
+
+.. math:: s = (\eta,\ \dot\eta,\ \ddot\eta,\ z,\ \dot z,\ \ddot z,\ \log\theta,\ c),
+
+and the road input of step k is :math:`\sum_j c_j\,u_{jk}` under every axle (each state of
+a batch on its own road). The step is linear in c for fixed θ (the road enters only as the
+contact's prescribed motion), so a filter is exact in c; the quasi-static start on the road
+is linear in c too (:meth:`CoupledStateSpace.initial_road_gain`).
+
 A known road (``Scenario.road``, the ``known`` treatment) is a known input of the step: the
 geometry's road motion under every axle (:func:`vehid.model.kernel.step_states` takes it from
 the geometry). With an approach the grid starts ``k_out`` steps before the output grid, every
@@ -49,7 +61,7 @@ a state) is part of the geometry (``Geometry.cdamp`` and ``dg``), so the step ca
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -87,6 +99,12 @@ class CoupledStateSpace:
     scenario : Scenario, optional
         The scenario of ``geometry``; required when it has a road (the quasi-static start on
         the road needs the vehicles' matrices). :meth:`from_scenario` sets it.
+    road_inputs : ndarray, shape (J, n_times, A, 3), optional
+        An unknown road's basis: the motion (m, m/s, m/s²) of each basis road under every axle
+        at every time point of the geometry (:meth:`vehid.model.road_basis.RoadBasis.inputs`);
+        its J coefficients are the last states. The geometry must have a road (the basis
+        scenario's flat one, :meth:`~vehid.model.road_basis.RoadBasis.scenario`), which the
+        coefficients' road is added to.
 
     Attributes
     ----------
@@ -97,8 +115,10 @@ class CoupledStateSpace:
     n_params : int
         ``p`` log vehicle parameters in the state: the layout's free ones (``4 N`` for two_dof
         with every parameter free).
+    n_road : int
+        J road coefficients in the state (0 without ``road_inputs``).
     n_state : int
-        ``n_dynamic + n_params``.
+        ``n_dynamic + n_params + n_road``.
     n_times : int
         Number of time points of the march, ``k_out + K + 1`` (steps ``k = 0 ..``).
     k_out : int
@@ -112,7 +132,9 @@ class CoupledStateSpace:
     models: tuple[VehicleModel, ...] | None = None
     layout: ConvoyLayout | None = None
     scenario: Scenario | None = field(default=None, repr=False)
+    road_inputs: Array | None = field(default=None, repr=False)
     H: Array = field(init=False, repr=False)
+    _buffers: dict[int, Geometry] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.geometry, Geometry):
@@ -155,6 +177,17 @@ class CoupledStateSpace:
                 + ")"
             )
         g = self.geometry
+        if self.road_inputs is not None:
+            u = as_finite_array("road_inputs", self.road_inputs, ndim=4)
+            want = (self.n_times, n_axles, 3)
+            if u.shape[1:] != want or u.shape[0] < 1:
+                raise ValueError(f"road_inputs must have shape (J, {want[0]}, {want[1]}, 3), "
+                                 f"got {u.shape}")
+            if not self.has_road:
+                raise ValueError("road_inputs need a geometry with a road (the road basis' "
+                                 "flat scenario, RoadBasis.scenario)")
+            u.setflags(write=False)
+            object.__setattr__(self, "road_inputs", u)
         H = np.zeros((g.station_phi.shape[0], self.n_state))
         H[:, self._slice("ddeta")] = g.station_phi
         H.setflags(write=False)
@@ -163,13 +196,15 @@ class CoupledStateSpace:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_scenario(
-        cls, scenario: Scenario, layout: ConvoyLayout | None = None
+        cls, scenario: Scenario, layout: ConvoyLayout | None = None,
+        road_inputs: Array | None = None,
     ) -> CoupledStateSpace:
         """Build from ``scenario.geometry``; ``layout`` says which parameters are in the state
-        (default all)."""
+        (default all); ``road_inputs`` (J, n_times, A, 3) adds J road coefficients."""
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario must be a vehid.Scenario, got {type(scenario).__name__}")
-        return cls(scenario.geometry, scenario.n_vehicles, scenario.models, layout, scenario)
+        return cls(scenario.geometry, scenario.n_vehicles, scenario.models, layout, scenario,
+                   road_inputs)
 
     # ------------------------------------------------------------------ sizes and layout
     @property
@@ -209,8 +244,13 @@ class CoupledStateSpace:
         return self._layout.expand(np.asarray(theta, dtype=np.float64))
 
     @property
+    def n_road(self) -> int:
+        """J road coefficients in the state (0 without ``road_inputs``)."""
+        return 0 if self.road_inputs is None else int(self.road_inputs.shape[0])
+
+    @property
     def n_state(self) -> int:
-        return self.n_dynamic + self.n_params
+        return self.n_dynamic + self.n_params + self.n_road
 
     @property
     def n_times(self) -> int:
@@ -235,7 +275,8 @@ class CoupledStateSpace:
             "z": (3 * n, 3 * n + D),
             "dz": (3 * n + D, 3 * n + 2 * D),
             "ddz": (3 * n + 2 * D, 3 * n + 3 * D),
-            "log_theta": (self.n_dynamic, self.n_state),
+            "log_theta": (self.n_dynamic, self.n_dynamic + self.n_params),
+            "road": (self.n_dynamic + self.n_params, self.n_state),
         }
         # two_dof names of the DOF blocks (y2 is z for the paper's model)
         starts |= {"y2": starts["z"], "dy2": starts["dz"], "ddy2": starts["ddz"]}
@@ -245,8 +286,8 @@ class CoupledStateSpace:
         return slice(a, b)
 
     def block(self, states: Any, name: str) -> Array:
-        """One block of the state, e.g. ``"eta"``, ``"z"`` (``"y2"``) or ``"log_theta"``, shape
-        (..., size)."""
+        """One block of the state, e.g. ``"eta"``, ``"z"`` (``"y2"``), ``"log_theta"`` or
+        ``"road"`` (the road coefficients), shape (..., size)."""
         arr = np.asarray(states, dtype=np.float64)
         return arr[..., self._slice(name)]
 
@@ -259,6 +300,11 @@ class CoupledStateSpace:
     def params(self) -> slice:
         """Slice of the log parameters in the state."""
         return self._slice("log_theta")
+
+    @cached_property
+    def road(self) -> slice:
+        """Slice of the road coefficients in the state (empty without ``road_inputs``)."""
+        return self._slice("road")
 
     def initial_state(self, theta: Any) -> Array:
         """Start state with parameters ``theta``: the rest state (vehicles before the bridge) on
@@ -309,6 +355,24 @@ class CoupledStateSpace:
         d = self.initial_state(pts)[:, : self.n_dynamic]
         return ((d[1:] - d[0]) / h).T
 
+    def initial_road_gain(self, theta: Any) -> Array:
+        """∂(dynamic start state)/∂c at ``theta``, shape (n_dynamic, J): every vehicle
+        quasi-static on the coefficients' road at the start (linear in c; for a quarter car the
+        road's height and rate under its axle).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Physical values of the state's (free) parameters, > 0.
+        """
+        th = as_finite_array("theta", theta, shape=(self.n_params,), positive=True)
+        if self.road_inputs is None:
+            return np.zeros((self.n_dynamic, 0))
+        assert self.scenario is not None
+        full = np.ascontiguousarray(np.tile(self.full_theta(th), (self.n_road, 1)))
+        # candidate j on basis road j; the start is linear in the road
+        return _initial_states(self.scenario, full, self.road_inputs).T
+
     # ------------------------------------------------------------------ model
     def _check_k(self, k: Any) -> int:
         kk = check_int("k", k, minimum=0)
@@ -341,7 +405,8 @@ class CoupledStateSpace:
         Returns
         -------
         ndarray, same shape
-            States at :math:`t_k`; the log parameters are copied unchanged. Non-finite values
+            States at :math:`t_k`; the log parameters (and road coefficients) are copied
+            unchanged. Non-finite values
             are propagated, not raised (the filters check every state with
             :meth:`state_problem`).
         """
@@ -350,14 +415,48 @@ class CoupledStateSpace:
         out = self._step(arr, k)
         return out[0] if single else out
 
+    def _road_geometry(self, s: Array, k: int) -> Geometry:
+        """The geometry with each state's own road at step k: Σ_j c_j u_jk added to the
+        geometry's (flat) road, in a buffer of one road per state (the kernel reads step k of
+        road b for state b)."""
+        assert self.road_inputs is not None
+        B = s.shape[0]
+        g = self._buffers.get(B)
+        if g is None:
+            buf = np.repeat(self.geometry.road[:1], B, axis=0)
+            g = replace(self.geometry, road=buf)
+            self._buffers.clear()  # one batch size at a time (the filters use one)
+            self._buffers[B] = g
+        A = self.road_inputs.shape[2]
+        g.road[:, k] = (s[:, self.road] @ self._inputs_by_step[k]).reshape(B, A, 3)
+        g.road[:, k] += self.geometry.road[0, k]
+        return g
+
+    @cached_property
+    def _inputs_by_step(self) -> Array:
+        """``road_inputs`` as (n_times, J, 3 A): one matrix per step."""
+        assert self.road_inputs is not None
+        u = self.road_inputs
+        return np.ascontiguousarray(np.moveaxis(u, 1, 0).reshape(u.shape[1], u.shape[0], -1))
+
     def _step(self, s: Array, k: int) -> Array:
-        g = self.geometry
+        g = self.geometry if self.road_inputs is None else self._road_geometry(s, k)
+        # the coefficients of each distinct parameter vector once (a filter's batch shares
+        # most of them: finite differences and sigma points off the parameter directions)
+        ell_all = s[:, self.params]
+        other = np.flatnonzero(np.any(ell_all != ell_all[:1], axis=1))
+        ell = np.concatenate([ell_all[:1], ell_all[other]])
+        which = np.zeros(s.shape[0], dtype=np.int64)
+        which[other] = 1 + np.arange(other.size)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            theta = self.full_theta(np.exp(s[:, self.params]))
+            theta = self.full_theta(np.exp(ell))
             coef = _coefficients(self._models, theta, self._dt, g, 0 if g.h[k] == 0.0 else 1)
+        if ell.shape[0] < s.shape[0]:
+            coef = type(coef)(coef.coef[which], coef.voff, coef.vdof, coef.vnax, coef.aoff,
+                              coef.zoff, coef.weight[which])
         out = np.empty_like(s)
         out[:, : self.n_dynamic] = step_states(s[:, : self.n_dynamic], k, coef, g)
-        out[:, self.params] = s[:, self.params]
+        out[:, self.n_dynamic :] = s[:, self.n_dynamic :]
         return out
 
     def state_problem(self, state: Any) -> str:
@@ -427,13 +526,16 @@ class CoupledStateSpace:
         out = arr @ self.H.T
         return out[0] if single else out
 
-    def simulate(self, theta: Any) -> Array:
+    def simulate(self, theta: Any, coefficients: Any = None) -> Array:
         """March the model with fixed parameters; station accelerations.
 
         Parameters
         ----------
         theta : array_like, shape (m, p) or (p,)
             Physical values of the state's (free) parameters, > 0.
+        coefficients : array_like, shape (J,), optional
+            The road coefficients (m) of every candidate, with ``road_inputs`` (default 0:
+            the geometry's own road).
 
         Returns
         -------
@@ -449,6 +551,11 @@ class CoupledStateSpace:
                 f"got {th.shape}"
             )
         s = np.atleast_2d(self.initial_state(th2))
+        if coefficients is not None:
+            c = as_finite_array("coefficients", coefficients, shape=(self.n_road,))
+            s[:, self.road] = c
+            for i in range(th2.shape[0]):
+                s[i, self.dynamic] += self.initial_road_gain(th2[i]) @ c
         ko = self.k_out
         out = np.empty((th2.shape[0], self.n_stations, self.n_times - ko))
         for k in range(self.n_times):

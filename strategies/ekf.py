@@ -85,6 +85,7 @@ the step ``fd_step``); the UKF uses ``2 n_state + 1`` sigma points per step.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -94,6 +95,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int, check_number
+from vehid.model.road_basis import RoadBasis
 from vehid.problem.objective import Objective
 from vehid.problem.parameters import ParameterSpace
 from vehid.problem.result import IdentificationResult
@@ -115,6 +117,20 @@ PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
 #: The message notes an estimate this many bound standard deviations (or more) from the
 #: record's least-squares optimum (:func:`vehid.optimum_distance`).
 STALL_DISTANCE = 1.0
+#: Grid step (m) of the reported road profile of an unknown road (``extras["road_x"]``).
+ROAD_DX = 0.1
+
+
+def _one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+    """One BLAS thread for the filter's many small dense products (with threadpoolctl, the
+    ``kalman`` extra; else the BLAS as configured). Measured on the 2-core machine under load:
+    the EKF's predict and update with a 103-state road-augmented filter took 49 ms per step
+    with OpenBLAS's two threads and 0.8 ms with one."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - the extra is in the test environment
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _sample_map(objective: Objective, n_times: int, k_out: int = 0) -> Array:
@@ -143,17 +159,22 @@ def _sample_map(objective: Objective, n_times: int, k_out: int = 0) -> Array:
     return out
 
 
-def check_road_treatment(objective: Objective) -> None:
-    """Refuse an objective whose road is unknown and modelled by a basis (treatments
-    ``profiled`` and ``marginal``): the filters take the road as a known input."""
-    treatment = getattr(objective, "treatment", None)
-    if getattr(objective, "basis", None) is not None:
+def check_road_treatment(objective: Objective) -> RoadBasis | None:
+    """The unknown road's basis of an objective (``profiled`` / ``marginal``), None for a
+    known, ignored or absent road; an estimated road level is refused."""
+    basis = getattr(objective, "basis", None)
+    if basis is None:
+        return None
+    level = getattr(objective, "level", "class")
+    if level != "class":
         raise ValueError(
-            f"the Kalman filters take the road as a known input and cannot profile or "
-            f"integrate out an unknown one (treatment {treatment!r}); use treatment 'known' or "
-            f"'ignored' with a filter, or a misfit-based strategy (least_squares, ...) for "
-            f"{treatment!r}"
+            f"level must be 'class' for the Kalman filters on an unknown road (the road's "
+            f"coefficients are states with the class's prior variances), got {level!r}; use a "
+            "misfit-based strategy (least_squares, ...) to estimate the level"
         )
+    if not isinstance(basis, RoadBasis):
+        raise ValueError(f"objective.basis must be a vehid RoadBasis, got {type(basis).__name__}")
+    return basis
 
 
 class FilterFailure(Exception):
@@ -169,6 +190,8 @@ class _PassOutput:
     std_trace: Array  # (K+1, p)
     n_evals: int
     failure: str = ""
+    road: Array | None = None  # (J,) final posterior mean of the road coefficients
+    road_cov: Array | None = None  # (J, J) their final posterior covariance
 
 
 def observability_issues(
@@ -366,6 +389,7 @@ class KalmanIdentifier(Strategy):
         R: Array,
         measured: Array,
         sample_at: Array,
+        road_var: Array | None = None,
     ) -> _PassOutput:
         n, par = ss.n_state, ss.params
         p = ss.n_params
@@ -376,14 +400,23 @@ class KalmanIdentifier(Strategy):
         filt.P = np.zeros((n, n))
         filt.P[par, par] = P_ell
         if ss.has_road:
-            # quasi-static on the known road, its dependence on the parameters (if any)
-            # carried into the covariance to first order
+            # quasi-static on the road, its dependence on the parameters (if any) carried
+            # into the covariance to first order; an unknown road's coefficients start at
+            # their prior N(0, S) every pass, the start on their road linear in them
             theta = np.exp(ell)
+            J = ss.n_road
             filt.x[ss.dynamic] = ss.initial_state(theta)[ss.dynamic]
-            T = np.zeros((n, p))
-            T[par] = np.eye(p)
-            T[ss.dynamic] = ss.initial_jacobian(theta)
-            filt.P = T @ P_ell @ T.T
+            T = np.zeros((n, p + J))
+            T[par, :p] = np.eye(p)
+            T[ss.dynamic, :p] = ss.initial_jacobian(theta)
+            prior = np.zeros((p + J, p + J))
+            prior[:p, :p] = P_ell
+            if J:
+                assert road_var is not None
+                T[ss.road, p:] = np.eye(J)
+                T[ss.dynamic, p:] = ss.initial_road_gain(theta)
+                prior[p:, p:] = np.diag(road_var)
+            filt.P = T @ prior @ T.T
         filt.Q = np.zeros((n, n))
         filt.Q[par, par] = walk**2 * np.eye(p)
         filt.R = R
@@ -392,6 +425,7 @@ class KalmanIdentifier(Strategy):
         std_tr = np.full((K1, p), np.nan)
         evals = 0
         last_ell, last_P = ell.copy(), P_ell.copy()
+        road = road_cov = None
         failure = ""
         for k in range(K1):
             i = sample_at[k]
@@ -403,18 +437,27 @@ class KalmanIdentifier(Strategy):
                 failure = f"filter diverged at t_{k} (t = {ss.geometry.t[k]:.3f} s): {exc}"
                 break
             last_ell, last_P = filt.x[par].copy(), filt.P[par, par].copy()
+            if ss.n_road:
+                road, road_cov = filt.x[ss.road].copy(), filt.P[ss.road, ss.road].copy()
             nis[k] = filt.nis if i >= 0 else np.nan
             ell_tr[k] = last_ell
             std_tr[k] = np.sqrt(np.diag(last_P))
-        return _PassOutput(last_ell, last_P, nis, ell_tr, std_tr, evals, failure)
+        return _PassOutput(last_ell, last_P, nis, ell_tr, std_tr, evals, failure, road, road_cov)
 
 
     # ------------------------------------------------------------------ driver
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
+        with _one_blas_thread():
+            return self._identify_in(objective)
+
+    def _identify_in(self, objective: Objective) -> IdentificationResult:
         space = objective.space
-        check_road_treatment(objective)
-        # only the identified parameters are in the state; the known ones are filled in
-        ss = CoupledStateSpace.from_scenario(objective.scenario, space.layout)
+        basis = check_road_treatment(objective)
+        # only the identified parameters are in the state; the known ones are filled in; an
+        # unknown road's coefficients are states too
+        inputs = None if basis is None else basis.inputs(objective.scenario)
+        ss = CoupledStateSpace.from_scenario(objective.scenario, space.layout, inputs)
+        road_var = None if basis is None else basis.variances
         sample_at = _sample_map(objective, ss.n_times, ss.k_out)
         theta0, std0 = self._initial(space)
         meas = np.asarray(objective.measured)
@@ -435,7 +478,7 @@ class KalmanIdentifier(Strategy):
                     P_prior = np.diag(s**2)
                 scale = self.cooling**ip if self.pass_prior == "cooled" else 1.0
                 out = self._run_pass(
-                    ss, ell, P_prior, self.param_walk * scale, R, meas, sample_at
+                    ss, ell, P_prior, self.param_walk * scale, R, meas, sample_at, road_var
                 )
                 n_evals += out.n_evals
                 passes.append(out)
@@ -453,6 +496,8 @@ class KalmanIdentifier(Strategy):
             objective, space, ss, passes, failure, sigma, theta0, std0, n_evals,
             ell_prev, P_last_prior, ell,
         )
+        if basis is not None:
+            res.extras.update(_road_extras(basis, passes[-1] if passes else None))
         res.history = history
         return res
 
@@ -566,6 +611,25 @@ class KalmanIdentifier(Strategy):
             covariance=cov,
             extras=extras,
         )
+
+
+def _road_extras(basis: RoadBasis, last: _PassOutput | None) -> dict[str, Any]:
+    """The road estimate of the last pass: posterior mean and std of the coefficients, and
+    the profile they give on a grid of ``ROAD_DX`` over the basis window with its std."""
+    J = basis.n_coefficients
+    x = np.arange(basis.start, basis.end + 0.5 * ROAD_DX, ROAD_DX)
+    if last is None or last.road is None or last.road_cov is None:
+        mean, cov = np.full(J, np.nan), np.full((J, J), np.nan)
+    else:
+        mean, cov = last.road, last.road_cov
+    V = basis.values(x)  # (x, J)
+    return {
+        "road_coefficients": mean,
+        "road_coefficient_std": np.sqrt(np.clip(np.diag(cov), 0.0, None)),
+        "road_x": x,
+        "road_profile": V @ mean,
+        "road_profile_std": np.sqrt(np.clip(np.sum((V @ cov) * V, axis=1), 0.0, None)),
+    }
 
 
 def _bounds_log_std(space: ParameterSpace) -> Array:

@@ -1,10 +1,18 @@
-"""The Kalman filters on a rough road: the road known (an input of every step) or ignored.
+"""The Kalman filters on a rough road: known (an input of every step), ignored, or unknown with
+its basis coefficients as states (``marginal`` and ``profiled``).
 
 Case 1's bridge with a quarter car (tyre known), 300 steps, 3 modes, on a class-B road with a
 20 m approach. The state space marches the approach from the quasi-static start on the road
 and must then give the forward model's record; the EKF must recover noise-free parameters
-from the centre of bounds 50 % either side; the road's unknown treatments are refused with
-their name.
+from the centre of bounds 50 % either side.
+
+On an unknown road (200 steps, a class-C road drawn by the generator, band 0.011-0.2 cycle/m:
+J = 54 coefficients, to keep the filters cheap) the augmented state space must give the
+forward model's record on the coefficients' road; with θ held fixed the filters' posterior of
+the coefficients must be the ridge (Gaussian-process) posterior of RoadObjective's profiled
+solve, an independent batch computation on the kernel's basis columns; at 5 % noise the
+filters with ``marginal`` must beat ``ignored`` and their road estimate must follow the true
+road with honest standard errors.
 """
 
 from __future__ import annotations
@@ -99,14 +107,103 @@ def test_ignoring_the_road_in_a_filter_is_far_off() -> None:
     assert not res.success
 
 
-@pytest.mark.parametrize("treatment", ["profiled", "marginal"])
+# ---------------------------------------------------------------- an unknown road
+UNKNOWN_BAND = (0.011, 0.2)
+
+
+def _unknown(seed: int = 0) -> tuple[vehid.Scenario, vehid.RoadSettings, np.ndarray, float]:
+    """Scenario, the class-C road's settings, a 5 % noise record on it and its sigma."""
+    sc = _scenario(200)
+    rs = vehid.RoadSettings(road_class="C", band=UNKNOWN_BAND, approach=20.0,
+                            contact_length=0.2, seed=seed)
+    clean = vehid.simulate(rs.apply(sc)).acceleration
+    sigma = vehid.noise_sigma(clean, 0.05)
+    return sc, rs, vehid.add_noise(clean, 0.05, rng=seed), sigma
+
+
+def test_augmented_state_space_rides_the_coefficients_road() -> None:
+    sc, rs, record, sigma = _unknown()
+    obj = RoadObjective(sc, record, _space(sc), treatment="marginal", road=rs, sigma=sigma)
+    basis = obj.basis
+    assert basis is not None
+    ss = CoupledStateSpace.from_scenario(obj.scenario, obj.space.layout,
+                                         basis.inputs(obj.scenario))
+    assert ss.n_road == basis.n_coefficients == 54
+    c = np.random.default_rng(4).normal(size=ss.n_road) * np.sqrt(basis.variances)
+    theta = sc.theta()[:4] * np.array([1.1, 0.9, 1.2, 0.8])
+    full = np.concatenate([theta, [5e6, 1e3]])
+    # the forward model on the profile of c (an interpolated road: a different code path)
+    expected = vehid.simulate_batch(sc.replace(road=basis.profile(c, 0.01),
+                                               approach=basis.approach), full[None])[0]
+    got = ss.simulate(theta, c)
+    # measured: 2.5e-11 of the peak (the profile's linear interpolation on a 1 cm grid)
+    assert np.max(np.abs(got - expected)) < 1e-8 * np.max(np.abs(expected))
+
+
 @pytest.mark.parametrize("strategy", ["ekf", "ukf"])
-def test_unknown_road_treatments_are_refused_by_name(strategy: str, treatment: str) -> None:
-    sc = _scenario(100)
-    record = vehid.simulate(_settings().apply(sc)).acceleration
-    obj = RoadObjective(sc, record, _space(sc), treatment=treatment, road=_settings(),
-                        sigma=1e-3)
-    with pytest.raises(ValueError, match=f"treatment '{treatment}'.*least_squares"):
+def test_filters_posterior_of_the_road_is_the_ridge_posterior(strategy: str) -> None:
+    sc, rs, record, sigma = _unknown()
+    theta = sc.theta()[:4]
+    est = {}
+    for treatment in ("marginal", "profiled"):
+        obj = RoadObjective(sc, record, _space(sc), treatment=treatment, road=rs, sigma=sigma)
+        # θ held at the truth: one pass from it with a negligible parameter prior
+        res = vehid.identify(obj, strategy, x0=tuple(theta), init_std=1e-9, n_passes=1,
+                             sigma=sigma, rng=0)
+        est[treatment] = res.extras
+    # the same filter: profiled reports the same posterior (the MAP of c given θ)
+    np.testing.assert_array_equal(est["profiled"]["road_coefficients"],
+                                  est["marginal"]["road_coefficients"])
+    # the ridge solve of RoadObjective (profiled) on the kernel's basis columns G(θ)
+    ridge = RoadObjective(sc, record, _space(sc), treatment="profiled", road=rs, sigma=sigma)
+    assert ridge.basis is not None
+    mean = ridge.road_estimate(theta)
+    g = ridge.columns_batch(theta[None])[0]  # (Q K, J)
+    s = ridge.basis.variances
+    cov = np.linalg.inv(g.T @ g / sigma**2 + np.diag(1.0 / s))
+    got = est["marginal"]
+    scale = np.sqrt(s)
+    # measured: EKF 2.2e-8 and UKF 2.2e-8 of the prior std on the means, 1.7e-7 / 1.7e-7
+    # on the posterior std (relative)
+    assert np.max(np.abs(got["road_coefficients"] - mean) / scale) < 1e-5
+    np.testing.assert_allclose(got["road_coefficient_std"], np.sqrt(np.diag(cov)), rtol=1e-5)
+    # the profile is the basis applied to the coefficients
+    np.testing.assert_allclose(got["road_profile"],
+                               ridge.basis.values(got["road_x"]) @ got["road_coefficients"])
+
+
+@pytest.mark.parametrize("strategy", ["ekf", "ukf"])
+def test_filters_with_the_road_integrated_out_beat_ignoring_it(strategy: str) -> None:
+    sc, rs, record, sigma = _unknown()
+    theta = sc.theta()[:4]
+    errors = {}
+    for treatment in ("ignored", "marginal"):
+        extra = {} if treatment == "ignored" else {"road": rs, "sigma": sigma}
+        obj = RoadObjective(sc, record, _space(sc), treatment=treatment, **extra)
+        res = vehid.identify(obj, strategy, sigma=sigma, rng=0)
+        errors[treatment] = float(np.max(np.abs(res.x / theta - 1.0)))
+    # measured (largest error of M1, M2, c, k): EKF 50 % ignored (at the bounds) against
+    # 10 % marginal, UKF 50 % against 32 %
+    assert errors["marginal"] < 0.7 * errors["ignored"]
+    # the road estimate against the generated road on the reported grid
+    x = res.extras["road_x"]
+    true = rs.apply(sc).road.evaluate(x)[0]
+    est, std = res.extras["road_profile"], res.extras["road_profile_std"]
+    assert np.all(np.isfinite(est)) and np.all(std > 0.0)
+    # measured: correlation 0.38 (EKF) and 0.37 (UKF); the data fix only part of the road
+    # (the ridge estimate at the true θ gets the same 0.38): a quarter car passes little of
+    # the longest and shortest waves to the bridge
+    assert np.corrcoef(true, est)[0, 1] > 0.3
+    # its standard errors are honest: mean squared normalised error measured 1.00 / 1.01
+    assert 0.8 < np.mean(((true - est) / std) ** 2) < 1.25
+
+
+@pytest.mark.parametrize("strategy", ["ekf", "ukf"])
+def test_an_estimated_road_level_is_refused_by_name(strategy: str) -> None:
+    sc, rs, record, sigma = _unknown()
+    obj = RoadObjective(sc, record, _space(sc), treatment="marginal", road=rs, sigma=sigma,
+                        level="estimated")
+    with pytest.raises(ValueError, match="level must be 'class'.*'estimated'.*least_squares"):
         vehid.identify(obj, strategy)
 
 

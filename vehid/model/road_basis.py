@@ -158,6 +158,13 @@ class RoadBasis:
         x = np.arange(self.start, self.end + 0.5 * dx, dx)
         return RoadProfile(x, self._values(x, 0) @ c)
 
+    def values(self, x: object) -> Array:
+        """The elevation of every basis road at ``x`` (m, 1-D), shape (x.size, J): a road of
+        coefficients c is ``values(x) @ c`` (its variance ``diag(V C Vᵀ)`` for coefficient
+        covariance C)."""
+        xs = as_finite_array("x", x, ndim=1)
+        return self._values(xs, 0)
+
     def _values(self, x: Array, nu: int) -> Array:
         """The ``nu``-th x-derivative of every basis road at ``x``, shape (x.shape..., J)."""
         k = 2.0 * np.pi * self.frequencies
