@@ -68,13 +68,23 @@ squares' 6 %.
 Roads. A known road (a scenario with ``road``, or
 :class:`~vehid.problem.road_objective.RoadObjective` with ``treatment="known"``) is a known
 input of every step (:mod:`vehid.strategies._statespace`); ``"ignored"`` is the smooth model
-and runs as any smooth objective. ``"profiled"`` and ``"marginal"`` are refused
-(:func:`check_road_treatment`): in a filter they need the road as part of the state, a
-shaping filter of the class's PSD under every axle (delayed copies of one process for a
-multi-axle convoy) whose output enters the step as displacement, rate and acceleration of the
-contact, i.e. a road model at least twice differentiable, and a step that takes the road
-from the state instead of the geometry. That is a new model of the road, not a treatment of
-the present one; least squares and the other misfit strategies run those treatments.
+and runs as any smooth objective. An unknown road (``"marginal"``, ``"profiled"``) is the
+objective's road basis (:class:`~vehid.model.road_basis.RoadBasis`): its J coefficients c
+join the state as static states (no process noise) with the basis' prior N(0, diag(S)) at the
+start of every pass (the start on the road, linear in c, correlated with them), and the road
+under each axle at each step is the basis roads times the state's c. For fixed θ the model is
+linear in c, so the filter is exact in c: its likelihood (the innovations') is the marginal
+likelihood of the record with the road integrated out, which the cooled passes climb, and at
+fixed θ its posterior of c is the ridge (Gaussian-process) posterior of
+:meth:`RoadObjective.road_estimate <vehid.problem.road_objective.RoadObjective.road_estimate>`
+(tested to 1e-8 of the prior std). ``"marginal"`` is this filter. ``"profiled"`` runs the same
+filter: a filter cannot leave the road's uncertainty out of the parameters' update, which is
+what the profiled cost does (no log-determinant); what the two treatments share is the road
+estimate, the posterior mean of c = the ridge MAP of c given θ. The extras hold the last pass's
+road estimate (:func:`_road_extras`). The road's level must be the class's
+(``level="estimated"`` is refused, naming the option): the filter's prior of c is fixed when
+the pass starts. Cost: the state grows by J (282 for Case 1's window at 0.011-1 cycle/m), the
+EKF's finite differences by J states per step and the UKF's sigma points by 2 J.
 
 Cost accounting: each filter step evaluates the one-step model for a batch of states; the
 strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF
@@ -264,7 +274,11 @@ class KalmanIdentifier(Strategy):
     ``parameter_trace`` (passes, n_steps + 1, 4 N; physical), ``log_std_trace``, ``nis``
     (passes, n_steps + 1), ``mean_nis`` (last pass, per station), ``sigma``,
     ``initial_theta``, ``initial_log_std``, ``n_step_evaluations``, ``time`` and
-    ``theta_unclipped``; ``history`` has one record per pass.
+    ``theta_unclipped``; on an unknown road (``marginal``, ``profiled``) also
+    ``road_coefficients`` and ``road_coefficient_std`` (J,; m: the last pass's posterior mean
+    and std of the road's basis coefficients), ``road_x`` (m, a grid of ``ROAD_DX`` over the
+    basis window), ``road_profile`` and ``road_profile_std`` (m, the road they give there);
+    ``history`` has one record per pass.
 
     Parameters
     ----------

@@ -136,8 +136,8 @@ def test_augmented_state_space_rides_the_coefficients_road() -> None:
     expected = vehid.simulate_batch(sc.replace(road=basis.profile(c, 0.01),
                                                approach=basis.approach), full[None])[0]
     got = ss.simulate(theta, c)
-    # measured: 2.5e-11 of the peak (the profile's linear interpolation on a 1 cm grid)
-    assert np.max(np.abs(got - expected)) < 1e-8 * np.max(np.abs(expected))
+    # measured: 7.6e-13 of the peak (the profile's spline on a 1 cm grid)
+    assert np.max(np.abs(got - expected)) < 1e-10 * np.max(np.abs(expected))
 
 
 @pytest.mark.parametrize("strategy", ["ekf", "ukf"])
@@ -163,10 +163,11 @@ def test_filters_posterior_of_the_road_is_the_ridge_posterior(strategy: str) -> 
     cov = np.linalg.inv(g.T @ g / sigma**2 + np.diag(1.0 / s))
     got = est["marginal"]
     scale = np.sqrt(s)
-    # measured: EKF 2.2e-8 and UKF 2.2e-8 of the prior std on the means, 1.7e-7 / 1.7e-7
-    # on the posterior std (relative)
-    assert np.max(np.abs(got["road_coefficients"] - mean) / scale) < 1e-5
-    np.testing.assert_allclose(got["road_coefficient_std"], np.sqrt(np.diag(cov)), rtol=1e-5)
+    # measured: EKF 6.8e-12 and UKF 3.1e-10 of the prior std on the means, 3.7e-12 and
+    # 1.6e-11 on the posterior std (relative); the data shrink the prior std to 0.09-1x
+    # (median 0.40)
+    assert np.max(np.abs(got["road_coefficients"] - mean) / scale) < 1e-8
+    np.testing.assert_allclose(got["road_coefficient_std"], np.sqrt(np.diag(cov)), rtol=1e-8)
     # the profile is the basis applied to the coefficients
     np.testing.assert_allclose(got["road_profile"],
                                ridge.basis.values(got["road_x"]) @ got["road_coefficients"])
@@ -203,7 +204,7 @@ def test_an_estimated_road_level_is_refused_by_name(strategy: str) -> None:
     sc, rs, record, sigma = _unknown()
     obj = RoadObjective(sc, record, _space(sc), treatment="marginal", road=rs, sigma=sigma,
                         level="estimated")
-    with pytest.raises(ValueError, match="level must be 'class'.*'estimated'.*least_squares"):
+    with pytest.raises(ValueError, match=r"level must be 'class'.*'estimated'.*least_squares"):
         vehid.identify(obj, strategy)
 
 

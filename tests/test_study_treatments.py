@@ -137,21 +137,26 @@ def test_known_runs_keep_the_keys_of_the_spec_without_treatments(tmp_path: Path)
     assert len(others) == 4  # ignored and marginal, two seeds each, all distinct
 
 
-def test_a_kalman_filter_runs_the_known_road_and_refuses_the_marginal(tmp_path: Path) -> None:
+def test_a_kalman_filter_runs_the_known_and_the_marginal_road(tmp_path: Path) -> None:
+    # a band to 0.2 cycle/m: 54 road coefficients in the filter's state instead of 282
     text = _spec(treatments='road_treatments = ["known", "marginal"]',
+                 road=ROAD.replace("[0.011, 1.0]", "[0.011, 0.2]"),
                  strategies='[[strategies]]\nname = "ekf"\n')
     text = text.replace("[[scenarios]]", "[[scenarios]]\nstrategies = [\"ekf\"]", 1)
     spec = load_spec(_write(tmp_path, text))
     summary = run_study(spec, tmp_path / "k.db", workers=1, progress=False)
-    assert (summary["ran"], summary["failed"]) == (4, 2)
+    assert (summary["ran"], summary["failed"]) == (4, 0)
     df = load_runs(tmp_path / "k.db")
-    refused = df[df["treatment"] == "marginal"]["message"]
-    assert refused.str.contains("ValueError").all()
-    assert refused.str.contains("treatment 'marginal'").all()
+    assert not df["message"].str.contains("Error").any()
+    # every run is the filter's own report (the marginal runs were ValueError rows before the
+    # road's coefficients became states)
+    assert df["message"].str.startswith("EKF:").all()
     known = df[df["treatment"] == "known"]
-    assert not known["message"].str.contains("Error").any()
-    # the road known to the filter: within a few percent at 5 % noise (measured 0.58, 2.6 %)
-    assert (known["max_error"] < 5.0).all()
+    # the road known to the filter, at 5 % noise on this band: measured 8.7 and 9.1 %
+    assert (known["max_error"] < 15.0).all()
+    # the road unknown: measured 21.5 % and 50 % (M1 at its bound, reported as a loss of
+    # observability); tests/test_kalman_road.py compares it with ignoring the road
+    assert df[df["treatment"] == "marginal"]["max_error"].notna().all()
 
 
 @pytest.mark.parametrize(
