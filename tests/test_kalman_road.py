@@ -212,3 +212,14 @@ def test_a_state_space_with_a_road_needs_its_scenario() -> None:
     rough = _settings().apply(_scenario(100))
     with pytest.raises(ValueError, match="scenario must be given for a geometry with a road"):
         CoupledStateSpace(rough.geometry, 1, rough.models)
+
+
+def test_road_inputs_are_checked() -> None:
+    rough = _settings().apply(_scenario(100))
+    n_times = rough.geometry.t.size
+    with pytest.raises(ValueError, match=r"road_inputs must have shape \(J, "):
+        CoupledStateSpace.from_scenario(rough, None, np.zeros((3, n_times + 1, 1, 3)))
+    with pytest.raises(ValueError, match="road_inputs need a geometry with a road"):
+        smooth = _scenario(100)
+        CoupledStateSpace.from_scenario(smooth, None,
+                                        np.zeros((3, smooth.geometry.t.size, 1, 3)))
