@@ -68,13 +68,23 @@ squares' 6 %.
 Roads. A known road (a scenario with ``road``, or
 :class:`~vehid.problem.road_objective.RoadObjective` with ``treatment="known"``) is a known
 input of every step (:mod:`vehid.strategies._statespace`); ``"ignored"`` is the smooth model
-and runs as any smooth objective. ``"profiled"`` and ``"marginal"`` are refused
-(:func:`check_road_treatment`): in a filter they need the road as part of the state, a
-shaping filter of the class's PSD under every axle (delayed copies of one process for a
-multi-axle convoy) whose output enters the step as displacement, rate and acceleration of the
-contact, i.e. a road model at least twice differentiable, and a step that takes the road
-from the state instead of the geometry. That is a new model of the road, not a treatment of
-the present one; least squares and the other misfit strategies run those treatments.
+and runs as any smooth objective. An unknown road (``"marginal"``, ``"profiled"``) is the
+objective's road basis (:class:`~vehid.model.road_basis.RoadBasis`): its J coefficients c
+join the state as static states (no process noise) with the basis' prior N(0, diag(S)) at the
+start of every pass (the start on the road, linear in c, correlated with them), and the road
+under each axle at each step is the basis roads times the state's c. For fixed θ the model is
+linear in c, so the filter is exact in c: its likelihood (the innovations') is the marginal
+likelihood of the record with the road integrated out, which the cooled passes climb, and at
+fixed θ its posterior of c is the ridge (Gaussian-process) posterior of
+:meth:`RoadObjective.road_estimate <vehid.problem.road_objective.RoadObjective.road_estimate>`
+(tested to 1e-8 of the prior std). ``"marginal"`` is this filter. ``"profiled"`` runs the same
+filter: a filter cannot leave the road's uncertainty out of the parameters' update, which is
+what the profiled cost does (no log-determinant); what the two treatments share is the road
+estimate, the posterior mean of c = the ridge MAP of c given θ. The extras hold the last pass's
+road estimate (:func:`_road_extras`). The road's level must be the class's
+(``level="estimated"`` is refused, naming the option): the filter's prior of c is fixed when
+the pass starts. Cost: the state grows by J (282 for Case 1's window at 0.011-1 cycle/m), the
+EKF's finite differences by J states per step and the UKF's sigma points by 2 J.
 
 Cost accounting: each filter step evaluates the one-step model for a batch of states; the
 strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF
@@ -93,7 +103,9 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from vehid._threads import one_blas_thread
 from vehid._validation import as_finite_array, check_int, check_number
+from vehid.model.road_basis import RoadBasis
 from vehid.problem.objective import Objective
 from vehid.problem.parameters import ParameterSpace
 from vehid.problem.result import IdentificationResult
@@ -115,6 +127,8 @@ PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
 #: The message notes an estimate this many bound standard deviations (or more) from the
 #: record's least-squares optimum (:func:`vehid.optimum_distance`).
 STALL_DISTANCE = 1.0
+#: Grid step (m) of the reported road profile of an unknown road (``extras["road_x"]``).
+ROAD_DX = 0.1
 
 
 def _sample_map(objective: Objective, n_times: int, k_out: int = 0) -> Array:
@@ -143,17 +157,22 @@ def _sample_map(objective: Objective, n_times: int, k_out: int = 0) -> Array:
     return out
 
 
-def check_road_treatment(objective: Objective) -> None:
-    """Refuse an objective whose road is unknown and modelled by a basis (treatments
-    ``profiled`` and ``marginal``): the filters take the road as a known input."""
-    treatment = getattr(objective, "treatment", None)
-    if getattr(objective, "basis", None) is not None:
+def check_road_treatment(objective: Objective) -> RoadBasis | None:
+    """The unknown road's basis of an objective (``profiled`` / ``marginal``), None for a
+    known, ignored or absent road; an estimated road level is refused."""
+    basis = getattr(objective, "basis", None)
+    if basis is None:
+        return None
+    level = getattr(objective, "level", "class")
+    if level != "class":
         raise ValueError(
-            f"the Kalman filters take the road as a known input and cannot profile or "
-            f"integrate out an unknown one (treatment {treatment!r}); use treatment 'known' or "
-            f"'ignored' with a filter, or a misfit-based strategy (least_squares, ...) for "
-            f"{treatment!r}"
+            f"level must be 'class' for the Kalman filters on an unknown road (the road's "
+            f"coefficients are states with the class's prior variances), got {level!r}; use a "
+            "misfit-based strategy (least_squares, ...) to estimate the level"
         )
+    if not isinstance(basis, RoadBasis):
+        raise ValueError(f"objective.basis must be a vehid RoadBasis, got {type(basis).__name__}")
+    return basis
 
 
 class FilterFailure(Exception):
@@ -169,6 +188,8 @@ class _PassOutput:
     std_trace: Array  # (K+1, p)
     n_evals: int
     failure: str = ""
+    road: Array | None = None  # (J,) final posterior mean of the road coefficients
+    road_cov: Array | None = None  # (J, J) their final posterior covariance
 
 
 def observability_issues(
@@ -241,7 +262,11 @@ class KalmanIdentifier(Strategy):
     ``parameter_trace`` (passes, n_steps + 1, 4 N; physical), ``log_std_trace``, ``nis``
     (passes, n_steps + 1), ``mean_nis`` (last pass, per station), ``sigma``,
     ``initial_theta``, ``initial_log_std``, ``n_step_evaluations``, ``time`` and
-    ``theta_unclipped``; ``history`` has one record per pass.
+    ``theta_unclipped``; on an unknown road (``marginal``, ``profiled``) also
+    ``road_coefficients`` and ``road_coefficient_std`` (J,; m: the last pass's posterior mean
+    and std of the road's basis coefficients), ``road_x`` (m, a grid of ``ROAD_DX`` over the
+    basis window), ``road_profile`` and ``road_profile_std`` (m, the road they give there);
+    ``history`` has one record per pass.
 
     Parameters
     ----------
@@ -366,6 +391,7 @@ class KalmanIdentifier(Strategy):
         R: Array,
         measured: Array,
         sample_at: Array,
+        road_var: Array | None = None,
     ) -> _PassOutput:
         n, par = ss.n_state, ss.params
         p = ss.n_params
@@ -376,14 +402,23 @@ class KalmanIdentifier(Strategy):
         filt.P = np.zeros((n, n))
         filt.P[par, par] = P_ell
         if ss.has_road:
-            # quasi-static on the known road, its dependence on the parameters (if any)
-            # carried into the covariance to first order
+            # quasi-static on the road, its dependence on the parameters (if any) carried
+            # into the covariance to first order; an unknown road's coefficients start at
+            # their prior N(0, S) every pass, the start on their road linear in them
             theta = np.exp(ell)
+            J = ss.n_road
             filt.x[ss.dynamic] = ss.initial_state(theta)[ss.dynamic]
-            T = np.zeros((n, p))
-            T[par] = np.eye(p)
-            T[ss.dynamic] = ss.initial_jacobian(theta)
-            filt.P = T @ P_ell @ T.T
+            T = np.zeros((n, p + J))
+            T[par, :p] = np.eye(p)
+            T[ss.dynamic, :p] = ss.initial_jacobian(theta)
+            prior = np.zeros((p + J, p + J))
+            prior[:p, :p] = P_ell
+            if J:
+                assert road_var is not None
+                T[ss.road, p:] = np.eye(J)
+                T[ss.dynamic, p:] = ss.initial_road_gain(theta)
+                prior[p:, p:] = np.diag(road_var)
+            filt.P = T @ prior @ T.T
         filt.Q = np.zeros((n, n))
         filt.Q[par, par] = walk**2 * np.eye(p)
         filt.R = R
@@ -392,6 +427,7 @@ class KalmanIdentifier(Strategy):
         std_tr = np.full((K1, p), np.nan)
         evals = 0
         last_ell, last_P = ell.copy(), P_ell.copy()
+        road = road_cov = None
         failure = ""
         for k in range(K1):
             i = sample_at[k]
@@ -403,18 +439,27 @@ class KalmanIdentifier(Strategy):
                 failure = f"filter diverged at t_{k} (t = {ss.geometry.t[k]:.3f} s): {exc}"
                 break
             last_ell, last_P = filt.x[par].copy(), filt.P[par, par].copy()
+            if ss.n_road:
+                road, road_cov = filt.x[ss.road].copy(), filt.P[ss.road, ss.road].copy()
             nis[k] = filt.nis if i >= 0 else np.nan
             ell_tr[k] = last_ell
             std_tr[k] = np.sqrt(np.diag(last_P))
-        return _PassOutput(last_ell, last_P, nis, ell_tr, std_tr, evals, failure)
+        return _PassOutput(last_ell, last_P, nis, ell_tr, std_tr, evals, failure, road, road_cov)
 
 
     # ------------------------------------------------------------------ driver
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
+        with one_blas_thread():  # many small dense products (vehid._threads)
+            return self._identify_in(objective)
+
+    def _identify_in(self, objective: Objective) -> IdentificationResult:
         space = objective.space
-        check_road_treatment(objective)
-        # only the identified parameters are in the state; the known ones are filled in
-        ss = CoupledStateSpace.from_scenario(objective.scenario, space.layout)
+        basis = check_road_treatment(objective)
+        # only the identified parameters are in the state; the known ones are filled in; an
+        # unknown road's coefficients are states too
+        inputs = None if basis is None else basis.inputs(objective.scenario)
+        ss = CoupledStateSpace.from_scenario(objective.scenario, space.layout, inputs)
+        road_var = None if basis is None else basis.variances
         sample_at = _sample_map(objective, ss.n_times, ss.k_out)
         theta0, std0 = self._initial(space)
         meas = np.asarray(objective.measured)
@@ -435,7 +480,7 @@ class KalmanIdentifier(Strategy):
                     P_prior = np.diag(s**2)
                 scale = self.cooling**ip if self.pass_prior == "cooled" else 1.0
                 out = self._run_pass(
-                    ss, ell, P_prior, self.param_walk * scale, R, meas, sample_at
+                    ss, ell, P_prior, self.param_walk * scale, R, meas, sample_at, road_var
                 )
                 n_evals += out.n_evals
                 passes.append(out)
@@ -453,6 +498,8 @@ class KalmanIdentifier(Strategy):
             objective, space, ss, passes, failure, sigma, theta0, std0, n_evals,
             ell_prev, P_last_prior, ell,
         )
+        if basis is not None:
+            res.extras.update(_road_extras(basis, passes[-1] if passes else None))
         res.history = history
         return res
 
@@ -566,6 +613,25 @@ class KalmanIdentifier(Strategy):
             covariance=cov,
             extras=extras,
         )
+
+
+def _road_extras(basis: RoadBasis, last: _PassOutput | None) -> dict[str, Any]:
+    """The road estimate of the last pass: posterior mean and std of the coefficients, and
+    the profile they give on a grid of ``ROAD_DX`` over the basis window with its std."""
+    J = basis.n_coefficients
+    x = np.arange(basis.start, basis.end + 0.5 * ROAD_DX, ROAD_DX)
+    if last is None or last.road is None or last.road_cov is None:
+        mean, cov = np.full(J, np.nan), np.full((J, J), np.nan)
+    else:
+        mean, cov = last.road, last.road_cov
+    V = basis.values(x)  # (x, J)
+    return {
+        "road_coefficients": mean,
+        "road_coefficient_std": np.sqrt(np.clip(np.diag(cov), 0.0, None)),
+        "road_x": x,
+        "road_profile": V @ mean,
+        "road_profile_std": np.sqrt(np.clip(np.sum((V @ cov) * V, axis=1), 0.0, None)),
+    }
 
 
 def _bounds_log_std(space: ParameterSpace) -> Array:
