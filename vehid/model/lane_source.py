@@ -27,7 +27,10 @@ from typing import Any
 
 from .kernel import _block_size, block_offsets
 
-__all__ = ["MAX_AXLES", "MAX_MODES", "kernel_for", "source", "structure_key", "supported"]
+__all__ = [
+    "BLOCK", "MAX_AXLES", "MAX_MODES", "StepWriter", "kernel_for", "load_kernel", "source",
+    "structure_key", "supported",
+]
 
 #: Largest structures given a straight-line kernel (beyond them the looped kernel runs).
 MAX_MODES = 16
@@ -59,36 +62,104 @@ def supported(key: tuple[Any, ...]) -> bool:
     return n <= MAX_MODES and 0 < NA <= MAX_AXLES and ND <= MAX_DOFS and Q <= MAX_STATIONS
 
 
-def source(key: tuple[Any, ...]) -> str:
-    """Python source (numba) of the kernel ``march`` for structure ``key``."""
-    vehicles, n, Q, damped, road, fused, approach = key
-    NA = sum(a for _, a in vehicles)
-    ND = sum(d for d, _ in vehicles)
-    NS = 3 * n + 3 * ND  # state rows: u, v, a (modes), z, zd, zdd
-    NC = sum(2 * _block_size(d, A) for d, A in vehicles)
-    # rows of the block's work array st[row * BLOCK + lane]: the states, then per lane the
-    # sanity flag, smallest pivot, load limit, the Q misfit sums and the NC coefficients
-    R_BAD, R_PIV, R_LIM, R_SACC = NS, NS + 1, NS + 2, NS + 3
-    R_COEF = R_SACC + Q
-    R_ROAD = R_COEF + NC  # road == 2: (r, ṙ, r̈) under every axle for each lane
-    R_OUT = R_ROAD + (3 * NA if road == 2 else 0)  # the step's station accelerations
-    ROWS = R_OUT + Q
+class StepWriter:
+    """The straight-line time step of a structure, as source lines (shared with the tangent
+    kernels of :mod:`vehid.model.tangent_source`).
 
+    The block's work array ``st[row * BLOCK + lane]`` holds, per lane, the rows named by the
+    ``R_*`` attributes (states, sanity flag, smallest pivot, load limit, misfit sums,
+    coefficients, roads, outputs); a kernel may append rows of its own from :attr:`ROWS` on.
+    """
+
+    def __init__(self, key: tuple[Any, ...], lines: list[str]) -> None:
+        vehicles, n, Q, damped, road, fused, _ = key
+        self.vehicles, self.n, self.Q = vehicles, n, Q
+        self.damped, self.road, self.fused = damped, road, fused
+        self.NA = sum(a for _, a in vehicles)
+        self.ND = sum(d for d, _ in vehicles)
+        self.NS = 3 * n + 3 * self.ND  # state rows: u, v, a (modes), z, zd, zdd
+        self.NC = sum(2 * _block_size(d, A) for d, A in vehicles)
+        self.R_BAD, self.R_PIV, self.R_LIM = self.NS, self.NS + 1, self.NS + 2
+        self.R_SACC = self.NS + 3
+        self.R_COEF = self.R_SACC + Q
+        self.R_ROAD = self.R_COEF + self.NC  # road == 2: (r, ṙ, r̈) under every axle per lane
+        self.R_OUT = self.R_ROAD + (3 * self.NA if road == 2 else 0)  # station accelerations
+        self.ROWS = self.R_OUT + Q
+        #: per vehicle (first coefficient, first axle, first DOF)
+        self.offs = []
+        at = a_at = z_at = 0
+        for d, A in vehicles:
+            self.offs.append((at, a_at, z_at))
+            at += 2 * _block_size(d, A)
+            a_at += A
+            z_at += d
+        self.w = lines.append
+
+    @staticmethod
     def S(row: int) -> str:
+        """Row ``row`` of the current lane."""
         return f"st[{row * BLOCK} + ln]"
-    offs = []
-    at = a_at = z_at = 0
-    for d, A in vehicles:
-        offs.append((at, a_at, z_at))
-        at += 2 * _block_size(d, A)
-        a_at += A
-        z_at += d
-    J = range(n)
-    lines: list[str] = []
-    w = lines.append
 
-    def step(output: bool, ind: str) -> None:
-        """Emit one time step's lane loop (``output``: stations written/accumulated)."""
+    def c(self, s: int, off: int) -> str:
+        """Coefficient ``off`` of vehicle ``s``'s block in the step's class."""
+        d, A = self.vehicles[s]
+        half = _block_size(d, A)
+        return f"st[(co_{half} + {self.R_COEF + self.offs[s][0] + off}) * {BLOCK} + ln]"
+
+    def constants(self) -> None:
+        """The kernel's θ-independent scalars: ω², the damping, the station shapes."""
+        w = self.w
+        for j in range(self.n):
+            w(f"    w2_{j} = omega2[{j}]")
+            if self.damped:
+                w(f"    cd{j} = cdamp[{j}]")
+        for qq in range(self.Q):
+            for j in range(self.n):
+                w(f"    sp{qq}_{j} = station_phi[{qq}, {j}]")
+
+    def init_lanes(self) -> None:
+        """Load a block's lanes: limits, flags, roads, initial states, coefficients."""
+        w, S, B_ = self.w, self.S, BLOCK
+        w("        for ln in range(nl):")
+        w("            bb = b0 + ln")
+        w("            lim = bound * weight[bb]")
+        w(f"            {S(self.R_LIM)} = np.inf if bound == np.inf else lim")
+        w(f"            {S(self.R_BAD)} = 0.0")
+        w(f"            {S(self.R_PIV)} = np.inf")
+        w("            if n_road > 0:")
+        w("                rho[ln] = bb % n_road")
+        w(f"            for i in range({self.NS}):")
+        w(f"                st[i * {B_} + ln] = s_in[bb, i] if s_in.shape[0] > 0 else 0.0")
+        w(f"            for i in range({self.Q}):")
+        w(f"                st[({self.R_SACC} + i) * {B_} + ln] = 0.0")
+        w(f"            for i in range({self.NC}):")
+        w(f"                st[({self.R_COEF} + i) * {B_} + ln] = cl[i, bb]")
+
+    def flag_lanes(self) -> None:
+        """Open the loop over a block's lanes after the march and set their flags."""
+        w, S = self.w, self.S
+        w("        for ln in range(nl):")
+        w("            b = b0 + ln")
+        w(f"            if {S(self.R_BAD)} != 0.0:")
+        w("                flags[b] = 1")
+        w(f"            elif {S(self.R_PIV)} < {_PIVOT_FLOOR!r}:")
+        w("                flags[b] = 2")
+        w("            else:")
+        w("                flags[b] = 0")
+
+    def step(self, output: bool, ind: str, inner: Any = None, outer: Any = None) -> None:
+        """Emit one time step's lane loop (``output``: stations written/accumulated).
+
+        ``inner(indent)`` emits more of the lane loop after the state update (before the
+        stations), ``outer(indent)`` more of the step after the lane loop and its output.
+        """
+        w, S = self.w, self.S
+        vehicles, n, Q, damped, road, fused = (self.vehicles, self.n, self.Q, self.damped,
+                                              self.road, self.fused)
+        NA, ND, offs = self.NA, self.ND, self.offs
+        R_BAD, R_PIV, R_LIM, R_SACC = self.R_BAD, self.R_PIV, self.R_LIM, self.R_SACC
+        R_ROAD, R_OUT = self.R_ROAD, self.R_OUT
+        J = range(n)
         p = ind
         w(f"{p}hk = h[k]")
         w(f"{p}hb = beta * hk * hk")
@@ -154,16 +225,15 @@ def source(key: tuple[Any, ...]) -> str:
             w(f"{q}wdt{a} = {w1}")
             w(f"{q}ht{a} = {w2}")
         for s, (d, A) in enumerate(vehicles):
-            c0, a0, z0 = offs[s]
-            half = _block_size(d, A)
+            _, a0, z0 = offs[s]
             off = block_offsets(d, A)
             o_cii, o_kii, o_cic, o_kic = off["cii"], off["kii"], off["cic"], off["kic"]
             o_xc, o_xk, o_mcc, o_chat = off["xc"], off["xk"], off["mcc"], off["chat"]
             o_ka, o_khat, o_cz, o_kz, o_load = (off["ka"], off["khat"], off["cz"], off["kz"],
                                                 off["load"])
 
-            def c(off: int, base: int = R_COEF + c0, half: int = half) -> str:
-                return f"st[(co_{half} + {base + off}) * {BLOCK} + ln]"
+            def c(off: int, s: int = s) -> str:
+                return self.c(s, off)
 
             for i in range(d):
                 terms = [f"{c(o_cii + i * d + jd)} * zdt{z0 + jd} + "
@@ -235,6 +305,8 @@ def source(key: tuple[Any, ...]) -> str:
                 w(f"{q}{S(3 * n + z0 + i)} = zt{z0 + i} + hb * zdd_")
                 w(f"{q}{S(3 * n + ND + z0 + i)} = zdt{z0 + i} + hg * zdd_")
                 w(f"{q}{S(3 * n + 2 * ND + z0 + i)} = zdd_")
+        if inner is not None:
+            inner(q)
         if output:
             w(f"{q}lim = {S(R_LIM)}")
             w(f"{q}bd = {S(R_BAD)}")
@@ -252,6 +324,16 @@ def source(key: tuple[Any, ...]) -> str:
                 w(f"{p}for qq in range({Q}):")
                 w(f"{p}    for ln in range(nl):")
                 w(f"{p}        out[b0 + ln, qq, ko] = st[({R_OUT} + qq) * {BLOCK} + ln]")
+        if outer is not None:
+            outer(p)
+
+
+def source(key: tuple[Any, ...]) -> str:
+    """Python source (numba) of the kernel ``march`` for structure ``key``."""
+    lines: list[str] = []
+    sw = StepWriter(key, lines)
+    w, step = sw.w, sw.step
+    Q, fused, approach, R_SACC, ROWS = sw.Q, sw.fused, key[6], sw.R_SACC, sw.ROWS
 
     w('"""Generated by vehid.model.lane_source; do not edit (rewritten when it changes)."""')
     w("import numba")
@@ -264,47 +346,21 @@ def source(key: tuple[Any, ...]) -> str:
     w(f"    L = {BLOCK}")
     w("    B = flags.shape[0]")
     w("    K1 = h.shape[0]")
-    for j in J:
-        w(f"    w2_{j} = omega2[{j}]")
-        if damped:
-            w(f"    cd{j} = cdamp[{j}]")
-    for qq in range(Q):
-        for j in J:
-            w(f"    sp{qq}_{j} = station_phi[{qq}, {j}]")
+    sw.constants()
     # every row of a lane is written before it is read (lanes past the batch are never read)
     w(f"    st = np.empty({ROWS * BLOCK})")
     w("    rho = np.zeros(L, dtype=np.int64)")
     w("    n_road = road.shape[0]")
     w("    for b0 in range(0, B, L):")
     w("        nl = min(L, B - b0)")
-    w("        for ln in range(nl):")
-    w("            bb = b0 + ln")
-    w("            lim = bound * weight[bb]")
-    w(f"            {S(R_LIM)} = np.inf if bound == np.inf else lim")
-    w(f"            {S(R_BAD)} = 0.0")
-    w(f"            {S(R_PIV)} = np.inf")
-    w("            if n_road > 0:")
-    w("                rho[ln] = bb % n_road")
-    w(f"            for i in range({NS}):")
-    w(f"                st[i * {BLOCK} + ln] = s_in[bb, i] if s_in.shape[0] > 0 else 0.0")
-    w(f"            for i in range({Q}):")
-    w(f"                st[({R_SACC} + i) * {BLOCK} + ln] = 0.0")
-    w(f"            for i in range({NC}):")
-    w(f"                st[({R_COEF} + i) * {BLOCK} + ln] = cl[i, bb]")
+    sw.init_lanes()
     if approach:  # the approach: steps before the output grid, nothing written
         w("        for k in range(min(k_out, K1)):")
         step(False, "            ")
     w("        for ko in range(max(K1 - k_out, 0)):")
     w("            k = ko + k_out")
     step(True, "            ")
-    w("        for ln in range(nl):")
-    w("            b = b0 + ln")
-    w(f"            if {S(R_BAD)} != 0.0:")
-    w("                flags[b] = 1")
-    w(f"            elif {S(R_PIV)} < {_PIVOT_FLOOR!r}:")
-    w("                flags[b] = 2")
-    w("            else:")
-    w("                flags[b] = 0")
+    sw.flag_lanes()
     if fused:
         w(f"            for qq in range({Q}):")
         w(f"                ssq[b, qq] = st[({R_SACC} + qq) * {BLOCK} + ln]")
@@ -338,18 +394,24 @@ def _writable(path: Path) -> bool:
 @functools.lru_cache(maxsize=128)
 def kernel_for(key: tuple[Any, ...]) -> Any:
     """The compiled ``march`` of structure ``key`` (written and imported on first use)."""
-    text = source(key)
-    digest = hashlib.sha256(f"{_VERSION}\n{text}".encode()).hexdigest()[:16]
+    return load_kernel(source(key), "lanes", _VERSION)
+
+
+def load_kernel(text: str, prefix: str, version: int) -> Any:
+    """The function ``march`` of generated source ``text``, written to the cache directory as
+    ``{prefix}_{digest}.py`` (atomically, once) and imported by name, so that numba's on-disk
+    cache applies to it."""
+    digest = hashlib.sha256(f"{version}\n{text}".encode()).hexdigest()[:16]
     base = _cache_dir() / "kernels"
     if not _writable(base):
         base = Path(tempfile.gettempdir()) / f"vehid-kernels-{os.getuid()}"
         base.mkdir(parents=True, exist_ok=True)
-    path = base / f"lanes_{digest}.py"
+    path = base / f"{prefix}_{digest}.py"
     if not path.exists() or path.read_text() != text:
-        tmp = base / f".lanes_{digest}.{os.getpid()}.tmp"
+        tmp = base / f".{prefix}_{digest}.{os.getpid()}.tmp"
         tmp.write_text(text)
         os.replace(tmp, path)  # atomic: concurrent workers see one whole file
-    name = f"vehid_lanes_{digest}"
+    name = f"vehid_{prefix}_{digest}"
     if name not in sys.modules:  # numba's cache re-imports the module by name when loading
         spec = importlib.util.spec_from_file_location(name, path)
         assert spec is not None and spec.loader is not None
