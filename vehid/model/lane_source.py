@@ -147,10 +147,12 @@ class StepWriter:
         w("            else:")
         w("                flags[b] = 0")
 
-    def step(self, output: bool, ind: str, inner: Any = None, outer: Any = None) -> None:
+    def step(self, output: bool, ind: str, inner: Any = None, outer: Any = None,
+             pre: Any = None) -> None:
         """Emit one time step's lane loop (``output``: stations written/accumulated).
 
-        ``inner(indent)`` emits more of the lane loop after the state update (before the
+        ``pre(indent)`` emits more of the step before its lane loop (the step class ``co`` is
+        known), ``inner(indent)`` more of the lane loop after the state update (before the
         stations), ``outer(indent)`` more of the step after the lane loop and its output.
         """
         w, S = self.w, self.S
@@ -169,6 +171,8 @@ class StepWriter:
         w(f"{p}co = 0 if hk == 0.0 else 1")
         for half in sorted({_block_size(d, A) for d, A in vehicles}):
             w(f"{p}co_{half} = co * {half}")
+        if pre is not None:
+            pre(p)
         for a in range(NA):
             for i in range(7):
                 for j in J:

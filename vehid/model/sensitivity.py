@@ -89,6 +89,9 @@ Array = NDArray[np.float64]
 _LANES = 4
 #: Complex-step size (absolute; the parameters are O(1) .. O(1e8) SI values).
 _COMPLEX_STEP = 1e-30
+#: Smallest batch marched by the straight-line tangent kernel (candidates in the SIMD lanes);
+#: smaller batches run the per-candidate march (measured: docs/sensitivities.md, Cost).
+LANE_MIN_BATCH = 2
 
 
 # ---------------------------------------------------------------------------- coefficients
@@ -1025,9 +1028,49 @@ def simulate_tangent(
 
 
 def _tangent_checked(
+    scenario: Scenario, theta: Array, columns: NDArray[np.int64], path: str = "auto"
+) -> tuple[Array, Array]:
+    """:func:`simulate_tangent` for validated theta (C-contiguous) and columns.
+
+    Batches of at least :data:`LANE_MIN_BATCH` candidates run on the straight-line tangent
+    kernel with the candidates in the SIMD lanes (:mod:`vehid.model.tangent_lanes`), where the
+    structure has one; the rows it flags, smaller batches and other structures on the
+    per-candidate march. ``path`` (private, tests and benchmarks): ``"lanes"`` the lane kernel
+    whatever the batch, ``"generic"`` the per-candidate march only.
+    """
+    if path == "lanes" or (path == "auto" and theta.shape[0] >= LANE_MIN_BATCH):
+        from .tangent_lanes import march_tangent_lanes
+
+        g = scenario.geometry
+        s_in, ds_in = _initial_state_tangents(scenario, theta, columns)
+        got = march_tangent_lanes(
+            scenario, theta, columns, s_in if s_in.shape[0] else _EMPTY2,
+            ds_in if ds_in.shape[0] else _EMPTY3,
+            _solver.RESPONSE_BOUND_FACTOR * g.accel_scale,
+        )
+        if got is not None:
+            out, jac, flags = got
+            if flags.any():
+                redo = np.flatnonzero(flags)
+                out[redo], jac[redo] = _generic_tangent(
+                    scenario, np.ascontiguousarray(theta[redo]), columns)
+            _check_finite(jac)
+            return out, jac
+    return _generic_tangent(scenario, theta, columns)
+
+
+def _check_finite(jac: Array) -> None:
+    if not np.isfinite(jac).all():
+        raise NonFiniteResponse(
+            "the forward model's sensitivities are not finite although its response is; "
+            "check the scenario settings and the parameters (a zero mass?)"
+        )
+
+
+def _generic_tangent(
     scenario: Scenario, theta: Array, columns: NDArray[np.int64]
 ) -> tuple[Array, Array]:
-    """:func:`simulate_tangent` for validated theta (C-contiguous) and columns."""
+    """The per-candidate tangent march (:func:`_march_tangent_impl`) of validated input."""
     g = scenario.geometry
     T = columns.size
     TP = -(-T // _LANES) * _LANES  # the march takes the directions in chunks of _LANES
@@ -1052,11 +1095,7 @@ def _tangent_checked(
         _refuse(scenario, theta, out, bad)
     if TP > T:
         jac = np.ascontiguousarray(jac[..., :T])
-    if not np.isfinite(jac).all():
-        raise NonFiniteResponse(
-            "the forward model's sensitivities are not finite although its response is; "
-            "check the scenario settings and the parameters (a zero mass?)"
-        )
+    _check_finite(jac)
     return out, jac
 
 
