@@ -27,8 +27,9 @@ The last table prices records: the model at the settings ``vehid converge`` reco
 200 Hz record (0.5 s lead and tail, 4th-order zero-phase Butterworth low-pass) at the noise of
 the case, as a ratio to the paper's settings (3 modes, 200 steps) measured in the same run,
 with the share of the time spent in the measurement chain (padding, filter, sampling).
-The Jacobian table (:func:`jacobian_table`) prices the exact Jacobian of Case 1 in
-forward-evaluation equivalents beside the finite differences it replaced.
+The Jacobian table (:func:`jacobian_table`) prices the exact Jacobian of Cases 1 and 5 at
+batches 1, 30 and 256 in lane forward-evaluation equivalents beside the per-candidate tangent
+march and the finite differences it replaced (target: at most 6 for Case 1 in batches).
 """
 
 from __future__ import annotations
@@ -347,45 +348,52 @@ def _best_seconds(fn, n_calls: int) -> float:
 def jacobian_table(repeat: int) -> None:
     """The exact Jacobian's cost in forward-evaluation equivalents (``--no-jacobian`` skips).
 
-    Per candidate, Case 1: the time of :func:`vehid.model.sensitivity.simulate_tangent`
-    (prediction and the 4 derivative columns) over the time of one ``simulate_batch``
-    candidate at the same batch size, measured interleaved in the same run (best of
-    ``repeat``). Beside it the finite-difference Jacobians the project used before, each one
-    batched call: least squares' forward differences (1 + P rows per candidate) and the
-    Fisher information's central differences (1 + 2P rows). The last column is the exact
-    Jacobian over one candidate of the 0.2 kernel (``benchmarks/_previous_kernel.py``).
+    Per candidate, Cases 1 (4 parameters) and 5 (12): the time of
+    :func:`vehid.model.sensitivity.simulate_tangent` (prediction and every derivative column;
+    the lane tangent kernel from ``LANE_MIN_BATCH`` candidates on, else the per-candidate
+    march) over the time of one lane forward candidate (``simulate_batch``) at the same batch
+    size, measured interleaved in the same run (best of ``repeat``); beside it the
+    per-candidate march alone (``generic``) and the finite-difference Jacobians the project
+    used before, each one batched call: least squares' forward differences (1 + P rows per
+    candidate) and the Fisher information's central differences (1 + 2P rows).
     """
-    from vehid.model.sensitivity import simulate_tangent
+    from vehid.model.sensitivity import LANE_MIN_BATCH, _tangent_checked, simulate_tangent
 
-    sc = vehid.paper_case(1).scenario
-    P = sc.n_params
-    rng = np.random.default_rng(0)
-    print("Jacobian of Case 1 (4 parameters), per candidate, in forward-evaluation "
-          "equivalents (same batch, same run)")
-    print(f"{'batch':>7}{'forward us':>12}{'exact us':>11}{'exact':>8}{'FD 1+P':>9}"
-          f"{'FD 1+2P':>9}{'exact / 0.2 fwd':>17}")
-    for batch in (1, 30):
-        theta = sc.theta() * rng.uniform(0.8, 1.2, size=(batch, P))
-        fd2 = np.repeat(theta, 1 + P, axis=0)
-        fdc = np.repeat(theta, 1 + 2 * P, axis=0)
-        fns = {
-            "forward": lambda th=theta: vehid.simulate_batch(sc, th),
-            "exact": lambda th=theta: simulate_tangent(sc, th),
-            "fd2": lambda th=fd2: vehid.simulate_batch(sc, th),
-            "fdc": lambda th=fdc: vehid.simulate_batch(sc, th),
-            "prev": lambda th=theta: previous_batch(sc, np.ascontiguousarray(th)),
-        }
-        for fn in fns.values():
-            fn()  # compile / load
-        n_calls = max(1, int(2000 / batch))
-        best = dict.fromkeys(fns, np.inf)
-        for _ in range(repeat):
-            for name, fn in fns.items():
-                best[name] = min(best[name], _best_seconds(fn, n_calls) / batch)
-        fwd = best["forward"]
-        print(f"{batch:>7}{fwd * 1e6:>12.2f}{best['exact'] * 1e6:>11.2f}"
-              f"{best['exact'] / fwd:>8.2f}{best['fd2'] / fwd:>9.2f}{best['fdc'] / fwd:>9.2f}"
-              f"{best['exact'] / best['prev']:>17.2f}")
+    print()
+    print("Exact Jacobian per candidate, in lane forward-evaluation equivalents (same batch, "
+          f"same run; lane tangent kernel from batch {LANE_MIN_BATCH}); "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'scenario':<10}{'batch':>7}{'forward us':>12}{'exact us':>11}{'exact':>8}"
+          f"{'generic':>9}{'FD 1+P':>9}{'FD 1+2P':>9}")
+    for case in (1, 5):
+        sc = vehid.paper_case(case).scenario
+        P = sc.n_params
+        cols = np.arange(P, dtype=np.int64)
+        rng = np.random.default_rng(0)
+        for batch in (1, 30, 256):
+            theta = np.ascontiguousarray(sc.theta() * rng.uniform(0.8, 1.2, size=(batch, P)))
+            fd2 = np.repeat(theta, 1 + P, axis=0)
+            fdc = np.repeat(theta, 1 + 2 * P, axis=0)
+            fns = {
+                "forward": lambda th=theta, sc=sc: vehid.simulate_batch(sc, th),
+                "exact": lambda th=theta, sc=sc: simulate_tangent(sc, th),
+                "generic": lambda th=theta, sc=sc, c=cols: _tangent_checked(sc, th, c,
+                                                                            path="generic"),
+                "fd2": lambda th=fd2, sc=sc: vehid.simulate_batch(sc, th),
+                "fdc": lambda th=fdc, sc=sc: vehid.simulate_batch(sc, th),
+            }
+            for fn in fns.values():
+                fn()  # compile / load
+            n_calls = max(1, int(600 / batch))
+            best = dict.fromkeys(fns, np.inf)
+            for _ in range(repeat):
+                for name, fn in fns.items():
+                    best[name] = min(best[name], _best_seconds(fn, n_calls) / batch)
+            fwd = best["forward"]
+            print(f"{'Case ' + str(case):<10}{batch:>7}{fwd * 1e6:>12.2f}"
+                  f"{best['exact'] * 1e6:>11.2f}{best['exact'] / fwd:>8.2f}"
+                  f"{best['generic'] / fwd:>9.2f}{best['fd2'] / fwd:>9.2f}"
+                  f"{best['fdc'] / fwd:>9.2f}")
 
 
 def main() -> None:
@@ -403,7 +411,12 @@ def main() -> None:
                         help="skip the table of unknown-road treatments")
     parser.add_argument("--no-jacobian", action="store_true",
                         help="skip the table of the exact Jacobian's cost")
+    parser.add_argument("--only-jacobian", action="store_true",
+                        help="print only the table of the exact Jacobian's cost")
     args = parser.parse_args()
+    if args.only_jacobian:
+        jacobian_table(args.repeat)
+        return
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
         warm = _startup_seconds(cache)

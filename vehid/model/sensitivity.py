@@ -90,8 +90,10 @@ _LANES = 4
 #: Complex-step size (absolute; the parameters are O(1) .. O(1e8) SI values).
 _COMPLEX_STEP = 1e-30
 #: Smallest batch marched by the straight-line tangent kernel (candidates in the SIMD lanes);
-#: smaller batches run the per-candidate march (measured: docs/sensitivities.md, Cost).
-LANE_MIN_BATCH = 2
+#: smaller batches (the Fisher information's and least squares' single vectors) run the
+#: per-candidate march, which is faster for one vector and compiles nothing per structure
+#: (docs/sensitivities.md, Cost).
+LANE_MIN_BATCH = 4
 
 
 # ---------------------------------------------------------------------------- coefficients

@@ -40,7 +40,7 @@ __all__ = ["MAX_DIRECTIONS", "kernel_for", "source", "tangent_key"]
 
 #: Most tangent directions given a straight-line kernel (beyond: the per-candidate march).
 MAX_DIRECTIONS = 24
-_VERSION = 1
+_VERSION = 2
 
 
 def tangent_key(
@@ -153,7 +153,7 @@ def source(key: tuple[Any, ...]) -> str:
                 minus = "".join(f" - {c} * {x}" for c, x in pairs[2 * d:] if c is not None)
                 w(f"{q}{S(R_F + row + NA + z0 + i)} = {plus}{minus}")
 
-    def tangent(output: bool):
+    def tangent(output: bool) -> Any:
         def emit(p: str) -> None:
             """After the primal lane loop: the tangent step of every direction."""
             w(f"{p}for t in range({T}):")
@@ -279,11 +279,10 @@ def source(key: tuple[Any, ...]) -> str:
     w(f"            for i in range({T * NF}):")
     w(f"                st[({R_F} + i) * {BLOCK} + ln] = 0.0")
     w("        cur = -1")
-    if base[6]:  # the approach: steps before the output grid, nothing written
-        w("        for k in range(min(k_out, K1)):")
-        step(False, "            ", forcing, tangent(False), switch)
-    w("        for ko in range(max(K1 - k_out, 0)):")
-    w("            k = ko + k_out")
+    # one step for the approach and the output grid (an approach step writes its stations to
+    # index 0, which the first output step overwrites): half the source of two steps
+    w("        for k in range(K1):")
+    w("            ko = max(k - k_out, 0)")
     step(True, "            ", forcing, tangent(True), switch)
     sw.flag_lanes()
     w("    return 0")

@@ -287,8 +287,11 @@ class Objective:
 
         Charged as ``1 + n_params`` forward evaluations per vector in ``nfev`` (the primal
         march and one tangent per parameter; the measured cost is lower, see
-        ``benchmarks/bench_forward.py --jacobian``) and one call in ``ncalls``; the time goes
-        to ``model_time`` and the residual's cost to the trace, as for :meth:`residual`.
+        ``benchmarks/bench_forward.py``'s Jacobian table) and one call in ``ncalls``; the time
+        goes to ``model_time`` and the residual's cost to the trace, as for :meth:`residual`.
+        A batch (:meth:`jacobian_batch`) runs on the tangent kernel with the candidates in the
+        SIMD lanes, one vector on the per-candidate march
+        (:func:`vehid.model.sensitivity._tangent_checked`).
 
         Raises
         ------
@@ -360,7 +363,9 @@ class Objective:
         self.ncalls += 1
         res = (pred - self.measured[None]).reshape(m, -1)
         self._record(self._cost_from_residual(res, self.cost_form))
-        jac = jac.reshape(m, res.shape[1], -1) * live[:, None, :]
+        jac = jac.reshape(m, res.shape[1], -1)
+        if not live.all():  # a floored mass: its column is 0 (no copy of the Jacobian else)
+            jac = jac * live[:, None, :]
         return res, jac
 
     # ------------------------------------------------------------------ helpers
