@@ -2,7 +2,8 @@
 in the same run.
 
 Run: python benchmarks/bench_forward.py [--repeat R] [--no-scaling] [--no-records]
-[--no-models] [--no-roads] [--no-treatments] [--no-jacobian]
+[--no-models] [--no-roads] [--no-treatments] [--no-jacobian] [--only-jacobian]
+[--least-squares]
 
 Absolute times drift on shared machines, so every figure is also a ratio to a reference timed
 in the same run, interleaved. The one-off numba compile cost is measured in a fresh process
@@ -338,11 +339,11 @@ def treatments_table(repeat: int) -> None:
 
 
 # ---------------------------------------------------------------------------------- Jacobian
-def _best_seconds(fn, n_calls: int) -> float:
-    t0 = time.perf_counter()
+def _best_seconds(fn, n_calls: int, clock: Any = time.perf_counter) -> float:
+    t0 = clock()
     for _ in range(n_calls):
         fn()
-    return (time.perf_counter() - t0) / n_calls
+    return (clock() - t0) / n_calls
 
 
 def jacobian_table(repeat: int) -> None:
@@ -355,13 +356,15 @@ def jacobian_table(repeat: int) -> None:
     size, measured interleaved in the same run (best of ``repeat``); beside it the
     per-candidate march alone (``generic``) and the finite-difference Jacobians the project
     used before, each one batched call: least squares' forward differences (1 + P rows per
-    candidate) and the Fisher information's central differences (1 + 2P rows).
+    candidate) and the Fisher information's central differences (1 + 2P rows). Times are the
+    process's CPU time (``time.process_time``), which waiting for a busy machine's cores does
+    not inflate.
     """
     from vehid.model.sensitivity import LANE_MIN_BATCH, _tangent_checked, simulate_tangent
 
     print()
     print("Exact Jacobian per candidate, in lane forward-evaluation equivalents (same batch, "
-          f"same run; lane tangent kernel from batch {LANE_MIN_BATCH}); "
+          f"same run, CPU time; lane tangent kernel from batch {LANE_MIN_BATCH}); "
           f"load average {os.getloadavg()[0]:.1f}")
     print(f"{'scenario':<10}{'batch':>7}{'forward us':>12}{'exact us':>11}{'exact':>8}"
           f"{'generic':>9}{'FD 1+P':>9}{'FD 1+2P':>9}")
@@ -384,16 +387,49 @@ def jacobian_table(repeat: int) -> None:
             }
             for fn in fns.values():
                 fn()  # compile / load
-            n_calls = max(1, int(600 / batch))
+            n_calls = max(2, int(1200 / batch))
             best = dict.fromkeys(fns, np.inf)
             for _ in range(repeat):
                 for name, fn in fns.items():
-                    best[name] = min(best[name], _best_seconds(fn, n_calls) / batch)
+                    best[name] = min(best[name],
+                                     _best_seconds(fn, n_calls, time.process_time) / batch)
             fwd = best["forward"]
             print(f"{'Case ' + str(case):<10}{batch:>7}{fwd * 1e6:>12.2f}"
                   f"{best['exact'] * 1e6:>11.2f}{best['exact'] / fwd:>8.2f}"
                   f"{best['generic'] / fwd:>9.2f}{best['fd2'] / fwd:>9.2f}"
                   f"{best['fdc'] / fwd:>9.2f}")
+
+
+def least_squares_table(repeat: int) -> None:
+    """Least squares on Case 1 (5 % noise, the paper's domains, 8 starts) with the exact
+    Jacobian and with the batched 2-point difference, fit by fit interleaved: wall and CPU
+    time per fit, evaluations, and the exact / 2-point ratio per fit (``--least-squares``)."""
+    from vehid.strategies.least_squares import LeastSquares
+
+    sc = vehid.paper_case(1).scenario
+    clean = vehid.simulate(sc).acceleration
+    space = vehid.ParameterSpace.paper_initial(1)
+    records = [vehid.add_noise(clean, 0.05, rng=s) for s in range(max(2, repeat))]
+    runs: dict[str, list[tuple[float, float, int]]] = {"exact": [], "2-point": []}
+    for jac in runs:  # compile / load
+        LeastSquares(jac=jac).identify(vehid.Objective(sc, records[0], space), rng=0)
+    for i, rec in enumerate(records):
+        for jac, rows in runs.items():
+            obj = vehid.Objective(sc, rec, space)
+            w0, c0 = time.perf_counter(), time.process_time()
+            res = LeastSquares(jac=jac).identify(obj, rng=i)
+            rows.append((time.perf_counter() - w0, time.process_time() - c0, res.nfev))
+    print()
+    print(f"Least squares, Case 1, 5 % noise, {len(records)} records (load average "
+          f"{os.getloadavg()[0]:.1f})")
+    print(f"{'jac':<9}{'wall ms':>9}{'cpu ms':>9}{'nfev':>7}")
+    for jac, rows in runs.items():
+        a = np.array(rows)
+        print(f"{jac:<9}{1e3 * np.median(a[:, 0]):>9.1f}{1e3 * np.median(a[:, 1]):>9.1f}"
+              f"{np.median(a[:, 2]):>7.0f}")
+    r = np.array(runs["exact"])[:, 1] / np.array(runs["2-point"])[:, 1]
+    print(f"exact / 2-point CPU time per fit: median {np.median(r):.2f} "
+          f"(range {r.min():.2f}-{r.max():.2f})")
 
 
 def main() -> None:
@@ -411,11 +447,16 @@ def main() -> None:
                         help="skip the table of unknown-road treatments")
     parser.add_argument("--no-jacobian", action="store_true",
                         help="skip the table of the exact Jacobian's cost")
+    parser.add_argument("--least-squares", action="store_true",
+                        help="print only least squares' time per fit, exact vs 2-point Jacobian")
     parser.add_argument("--only-jacobian", action="store_true",
                         help="print only the table of the exact Jacobian's cost")
     args = parser.parse_args()
     if args.only_jacobian:
         jacobian_table(args.repeat)
+        return
+    if args.least_squares:
+        least_squares_table(args.repeat)
         return
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)

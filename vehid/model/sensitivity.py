@@ -51,9 +51,12 @@ vehicle starts quasi-static, :math:`z_0 = G w_0`, :math:`\dot z_0 = G\dot w_0` w
 pseudo-inverse is used in the same formula). The approach's ``k_out`` steps are marched and
 differentiated like the others; only steps from ``k_out`` on are output.
 
-Cost. The tangent march does the primal step plus, per direction, the linear work of the step
-with the directions innermost (contiguous, vectorised). ``benchmarks/bench_forward.py`` prints
-the measured cost in forward-evaluation equivalents.
+Cost. The per-candidate tangent march (:func:`_march_tangent_impl`) does the primal step
+plus, per direction, the linear work of the step with the directions innermost (contiguous,
+vectorised). Batches of :data:`LANE_MIN_BATCH` or more run instead on the straight-line
+tangent kernel with the candidates in the SIMD lanes (:mod:`vehid.model.tangent_lanes`, the
+same equations). ``benchmarks/bench_forward.py`` prints the measured cost of both in
+forward-evaluation equivalents.
 """
 
 from __future__ import annotations
