@@ -2,7 +2,8 @@
 in the same run.
 
 Run: python benchmarks/bench_forward.py [--repeat R] [--no-scaling] [--no-records]
-[--no-models] [--no-roads] [--no-treatments] [--no-jacobian]
+[--no-models] [--no-roads] [--no-treatments] [--no-jacobian] [--only-jacobian]
+[--least-squares]
 
 Absolute times drift on shared machines, so every figure is also a ratio to a reference timed
 in the same run, interleaved. The one-off numba compile cost is measured in a fresh process
@@ -27,8 +28,9 @@ The last table prices records: the model at the settings ``vehid converge`` reco
 200 Hz record (0.5 s lead and tail, 4th-order zero-phase Butterworth low-pass) at the noise of
 the case, as a ratio to the paper's settings (3 modes, 200 steps) measured in the same run,
 with the share of the time spent in the measurement chain (padding, filter, sampling).
-The Jacobian table (:func:`jacobian_table`) prices the exact Jacobian of Case 1 in
-forward-evaluation equivalents beside the finite differences it replaced.
+The Jacobian table (:func:`jacobian_table`) prices the exact Jacobian of Cases 1 and 5 at
+batches 1, 30 and 256 in lane forward-evaluation equivalents beside the per-candidate tangent
+march and the finite differences it replaced (target: at most 6 for Case 1 in batches).
 """
 
 from __future__ import annotations
@@ -337,55 +339,97 @@ def treatments_table(repeat: int) -> None:
 
 
 # ---------------------------------------------------------------------------------- Jacobian
-def _best_seconds(fn, n_calls: int) -> float:
-    t0 = time.perf_counter()
+def _best_seconds(fn, n_calls: int, clock: Any = time.perf_counter) -> float:
+    t0 = clock()
     for _ in range(n_calls):
         fn()
-    return (time.perf_counter() - t0) / n_calls
+    return (clock() - t0) / n_calls
 
 
 def jacobian_table(repeat: int) -> None:
     """The exact Jacobian's cost in forward-evaluation equivalents (``--no-jacobian`` skips).
 
-    Per candidate, Case 1: the time of :func:`vehid.model.sensitivity.simulate_tangent`
-    (prediction and the 4 derivative columns) over the time of one ``simulate_batch``
-    candidate at the same batch size, measured interleaved in the same run (best of
-    ``repeat``). Beside it the finite-difference Jacobians the project used before, each one
-    batched call: least squares' forward differences (1 + P rows per candidate) and the
-    Fisher information's central differences (1 + 2P rows). The last column is the exact
-    Jacobian over one candidate of the 0.2 kernel (``benchmarks/_previous_kernel.py``).
+    Per candidate, Cases 1 (4 parameters) and 5 (12): the time of
+    :func:`vehid.model.sensitivity.simulate_tangent` (prediction and every derivative column;
+    the lane tangent kernel from ``LANE_MIN_BATCH`` candidates on, else the per-candidate
+    march) over the time of one lane forward candidate (``simulate_batch``) at the same batch
+    size, measured interleaved in the same run (best of ``repeat``); beside it the
+    per-candidate march alone (``generic``) and the finite-difference Jacobians the project
+    used before, each one batched call: least squares' forward differences (1 + P rows per
+    candidate) and the Fisher information's central differences (1 + 2P rows). Times are the
+    process's CPU time (``time.process_time``), which waiting for a busy machine's cores does
+    not inflate.
     """
-    from vehid.model.sensitivity import simulate_tangent
+    from vehid.model.sensitivity import LANE_MIN_BATCH, _tangent_checked, simulate_tangent
+
+    print()
+    print("Exact Jacobian per candidate, in lane forward-evaluation equivalents (same batch, "
+          f"same run, CPU time; lane tangent kernel from batch {LANE_MIN_BATCH}); "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'scenario':<10}{'batch':>7}{'forward us':>12}{'exact us':>11}{'exact':>8}"
+          f"{'generic':>9}{'FD 1+P':>9}{'FD 1+2P':>9}")
+    for case in (1, 5):
+        sc = vehid.paper_case(case).scenario
+        P = sc.n_params
+        cols = np.arange(P, dtype=np.int64)
+        rng = np.random.default_rng(0)
+        for batch in (1, 30, 256):
+            theta = np.ascontiguousarray(sc.theta() * rng.uniform(0.8, 1.2, size=(batch, P)))
+            fd2 = np.repeat(theta, 1 + P, axis=0)
+            fdc = np.repeat(theta, 1 + 2 * P, axis=0)
+            fns = {
+                "forward": lambda th=theta, sc=sc: vehid.simulate_batch(sc, th),
+                "exact": lambda th=theta, sc=sc: simulate_tangent(sc, th),
+                "generic": lambda th=theta, sc=sc, c=cols: _tangent_checked(sc, th, c,
+                                                                            path="generic"),
+                "fd2": lambda th=fd2, sc=sc: vehid.simulate_batch(sc, th),
+                "fdc": lambda th=fdc, sc=sc: vehid.simulate_batch(sc, th),
+            }
+            for fn in fns.values():
+                fn()  # compile / load
+            n_calls = max(2, int(1200 / batch))
+            best = dict.fromkeys(fns, np.inf)
+            for _ in range(repeat):
+                for name, fn in fns.items():
+                    best[name] = min(best[name],
+                                     _best_seconds(fn, n_calls, time.process_time) / batch)
+            fwd = best["forward"]
+            print(f"{'Case ' + str(case):<10}{batch:>7}{fwd * 1e6:>12.2f}"
+                  f"{best['exact'] * 1e6:>11.2f}{best['exact'] / fwd:>8.2f}"
+                  f"{best['generic'] / fwd:>9.2f}{best['fd2'] / fwd:>9.2f}"
+                  f"{best['fdc'] / fwd:>9.2f}")
+
+
+def least_squares_table(repeat: int) -> None:
+    """Least squares on Case 1 (5 % noise, the paper's domains, 8 starts) with the exact
+    Jacobian and with the batched 2-point difference, fit by fit interleaved: wall and CPU
+    time per fit, evaluations, and the exact / 2-point ratio per fit (``--least-squares``)."""
+    from vehid.strategies.least_squares import LeastSquares
 
     sc = vehid.paper_case(1).scenario
-    P = sc.n_params
-    rng = np.random.default_rng(0)
-    print("Jacobian of Case 1 (4 parameters), per candidate, in forward-evaluation "
-          "equivalents (same batch, same run)")
-    print(f"{'batch':>7}{'forward us':>12}{'exact us':>11}{'exact':>8}{'FD 1+P':>9}"
-          f"{'FD 1+2P':>9}{'exact / 0.2 fwd':>17}")
-    for batch in (1, 30):
-        theta = sc.theta() * rng.uniform(0.8, 1.2, size=(batch, P))
-        fd2 = np.repeat(theta, 1 + P, axis=0)
-        fdc = np.repeat(theta, 1 + 2 * P, axis=0)
-        fns = {
-            "forward": lambda th=theta: vehid.simulate_batch(sc, th),
-            "exact": lambda th=theta: simulate_tangent(sc, th),
-            "fd2": lambda th=fd2: vehid.simulate_batch(sc, th),
-            "fdc": lambda th=fdc: vehid.simulate_batch(sc, th),
-            "prev": lambda th=theta: previous_batch(sc, np.ascontiguousarray(th)),
-        }
-        for fn in fns.values():
-            fn()  # compile / load
-        n_calls = max(1, int(2000 / batch))
-        best = dict.fromkeys(fns, np.inf)
-        for _ in range(repeat):
-            for name, fn in fns.items():
-                best[name] = min(best[name], _best_seconds(fn, n_calls) / batch)
-        fwd = best["forward"]
-        print(f"{batch:>7}{fwd * 1e6:>12.2f}{best['exact'] * 1e6:>11.2f}"
-              f"{best['exact'] / fwd:>8.2f}{best['fd2'] / fwd:>9.2f}{best['fdc'] / fwd:>9.2f}"
-              f"{best['exact'] / best['prev']:>17.2f}")
+    clean = vehid.simulate(sc).acceleration
+    space = vehid.ParameterSpace.paper_initial(1)
+    records = [vehid.add_noise(clean, 0.05, rng=s) for s in range(max(2, repeat))]
+    runs: dict[str, list[tuple[float, float, int]]] = {"exact": [], "2-point": []}
+    for jac in runs:  # compile / load
+        LeastSquares(jac=jac).identify(vehid.Objective(sc, records[0], space), rng=0)
+    for i, rec in enumerate(records):
+        for jac, rows in runs.items():
+            obj = vehid.Objective(sc, rec, space)
+            w0, c0 = time.perf_counter(), time.process_time()
+            res = LeastSquares(jac=jac).identify(obj, rng=i)
+            rows.append((time.perf_counter() - w0, time.process_time() - c0, res.nfev))
+    print()
+    print(f"Least squares, Case 1, 5 % noise, {len(records)} records (load average "
+          f"{os.getloadavg()[0]:.1f})")
+    print(f"{'jac':<9}{'wall ms':>9}{'cpu ms':>9}{'nfev':>7}")
+    for jac, rows in runs.items():
+        a = np.array(rows)
+        print(f"{jac:<9}{1e3 * np.median(a[:, 0]):>9.1f}{1e3 * np.median(a[:, 1]):>9.1f}"
+              f"{np.median(a[:, 2]):>7.0f}")
+    r = np.array(runs["exact"])[:, 1] / np.array(runs["2-point"])[:, 1]
+    print(f"exact / 2-point CPU time per fit: median {np.median(r):.2f} "
+          f"(range {r.min():.2f}-{r.max():.2f})")
 
 
 def main() -> None:
@@ -403,7 +447,17 @@ def main() -> None:
                         help="skip the table of unknown-road treatments")
     parser.add_argument("--no-jacobian", action="store_true",
                         help="skip the table of the exact Jacobian's cost")
+    parser.add_argument("--least-squares", action="store_true",
+                        help="print only least squares' time per fit, exact vs 2-point Jacobian")
+    parser.add_argument("--only-jacobian", action="store_true",
+                        help="print only the table of the exact Jacobian's cost")
     args = parser.parse_args()
+    if args.only_jacobian:
+        jacobian_table(args.repeat)
+        return
+    if args.least_squares:
+        least_squares_table(args.repeat)
+        return
     with tempfile.TemporaryDirectory() as cache:
         cold = _startup_seconds(cache)
         warm = _startup_seconds(cache)
