@@ -254,7 +254,10 @@ class EmceeMCMC(Strategy):
     The result's ``samples`` are the pooled post-burn-in draws in physical units, shape
     (ensembles × kept steps × walkers, p), so ``interval(level)`` is the central credible
     interval; ``extras`` hold the posterior summaries (``posterior_mean``, ``_median``,
-    ``_std``, ``map``) and the sampler diagnostics (``rhat``, ``ess``, ``autocorr_time``, ...).
+    ``_std``, ``map``) and the sampler diagnostics (``rhat``, ``ess``, ``autocorr_time``, ...);
+    ``extras["chains"]`` the kept draws per walker, shape (ensembles × walkers, kept steps, p),
+    with ``sample_stats["lp"]`` (and ``sigma_chains``), for
+    :func:`vehid.uncertainty.inference_data.inference_data`.
 
     Parameters
     ----------
@@ -482,7 +485,12 @@ class EmceeMCMC(Strategy):
             "init": self.init,
             **init_info,
         }
+        # per-walker chains for vehid.uncertainty.inference_data (each walker one chain)
+        walkers = np.swapaxes(samples, 1, 2).reshape(-1, n_kept, coords.ndim)
+        extras["chains"] = coords.theta(walkers)
+        extras["sample_stats"] = {"lp": np.swapaxes(logp, 1, 2).reshape(-1, n_kept)}
         if coords.sigma is None:
+            extras["sigma_chains"] = np.exp(walkers[..., -1])
             sig = np.exp(flat_z[:, -1])
             extras["sigma_samples"] = sig
             extras["sigma_median"] = float(np.median(sig))

@@ -30,6 +30,8 @@ FAST: dict[str, dict] = {
     "ekf": {"n_passes": 1},
     "ukf": {"n_passes": 1},
     "cma_es": {"max_nfev": 120},
+    "nuts": {"draws": 20, "tune": 20, "chains": 2, "max_treedepth": 5, "n_init_starts": 8,
+             "init_max_nfev": 20},
 }
 
 #: A real option of each strategy with a value outside its allowed range.
@@ -47,6 +49,7 @@ BAD: dict[str, tuple[str, object]] = {
     "ekf": ("n_passes", 0),
     "ukf": ("n_passes", 0),
     "cma_es": ("sigma0", 0.0),
+    "nuts": ("target_accept", 1.5),
 }
 
 NAMES = vehid.available_strategies()
