@@ -2,57 +2,53 @@
 
 Model
 -----
-The same posterior as :mod:`vehid.strategies.mcmc_emcee`: the measured accelerations are the
-model plus i.i.d. Gaussian noise of standard deviation σ (m/s²), so the log-likelihood is
-``-SSE(θ) / (2 σ²) - n log σ - n log(2π) / 2`` with n the number of measured values. Priors:
-
-* θ: uniform on the box of ``objective.space`` (one ``pm.Uniform`` per parameter, named as
-  ``objective.space.names``);
-* σ, when it is sampled: log-uniform (Jeffreys p(σ) ∝ 1/σ) on ``sigma_range``, i.e. a
-  ``pm.Uniform`` on log σ named ``log_sigma``.
+The posterior of :mod:`vehid.strategies.mcmc_emcee`: the measured accelerations are the model
+plus i.i.d. Gaussian noise of standard deviation σ (m/s²), so the log-likelihood is
+``-SSE(θ) / (2 σ²) - n log σ - n log(2π) / 2`` with n the number of measured values; θ is
+uniform on the box of ``objective.space`` and σ, when sampled, log-uniform (Jeffreys,
+p(σ) ∝ 1/σ) on ``sigma_range``. ``sigma`` and ``sigma_range`` mean what they mean for emcee.
 
 Sampling coordinates
 --------------------
-NUTS needs an unconstrained space. PyMC's default transform of a ``pm.Uniform(lo, hi)`` is the
-log-odds ``y = log((θ - lo) / (hi - θ))``, i.e. the logit of emcee's unit coordinate
-``z = (θ - lo) / (hi - lo)``; the log-Jacobian ``log(z (1 - z)) + log(hi - lo)`` of the
-transform is added to the log-density by PyMC, so the prior stays uniform on the box.
+NUTS needs an unconstrained space. emcee's ``"unit"`` coordinates v (z = (θ - lower) /
+(upper - lower) in [0, 1]^p, and log σ in its prior range) lie in a box [a, b]; NUTS samples
+``y = logit((v - a) / (b - a))``, with the log-Jacobian of that map in the density
+(:class:`UnconstrainedDensity`), so the prior stays uniform on the box. The PyMC model is a
+flat vector ``y`` and one Potential: a black-box PyTensor Op over the density, whose
+``perform`` makes one call to :meth:`vehid.Objective.residual_and_jacobian` (exact
+sensitivities, charged ``1 + p`` evaluations) and whose ``grad`` is its own second output, so
+value and gradient cost one model call per leapfrog step. The graph is that Op and a sum, so
+it is compiled in PyTensor's Python mode (no C compilation).
 
-Gradient
---------
-The log-likelihood is one black-box PyTensor Op whose ``perform`` makes one call to
-:meth:`vehid.Objective.residual_and_jacobian` (the exact tangent-linear Jacobian J of the
-residual r, charged ``1 + p`` evaluations) and returns the log-likelihood with its gradients
-``∂/∂θ = -Jᵀ r / σ²`` and ``∂/∂σ = SSE / σ³ - n / σ``; the Op's ``grad`` hands PyTensor those
-outputs of the same node, so PyTensor merges value and gradient into one model call per
-leapfrog step. PyTensor then chains them through the transforms.
-
-Initial points
---------------
-``init="optimize"`` (default): emcee's start (``_laplace_start``: a Latin-hypercube design,
-least squares from its best point and the Laplace covariance), and every chain's initial
-point drawn from that Gaussian with ``init_spread`` (``_ball_walkers``, emcee's walkers).
-``init="prior"``: every chain starts from a point drawn from the prior. PyMC's mass matrix
-adaptation (``adapt_diag``, no jitter) runs during ``tune``.
+Initial points and mass matrix
+------------------------------
+``init="optimize"`` (default): emcee's start (a Latin-hypercube design, least squares from
+its best point and the Laplace covariance); each chain starts from a point drawn from that
+Gaussian widened by ``init_spread`` (emcee's walkers), and the dense mass matrix adaptation
+starts from the Laplace covariance mapped to y (weight :data:`_LAPLACE_WEIGHT` draws).
+``init="prior"``: each chain starts from a prior draw, with PyMC's diagonal adaptation.
 
 Budget
 ------
-Every draw and tuning step costs one leapfrog trajectory of at most ``2**max_treedepth``
-gradient evaluations, each charged ``1 + p`` forward evaluations, so
-``nfev <= chains (tune + draws) 2**max_treedepth (1 + p)`` plus the start (``n_init_starts``
-plus at most ``init_max_nfev (1 + p)`` least-squares evaluations) and a few evaluations of the
-initial points. A well-adapted run on a near-Gaussian posterior takes 3-7 leapfrog steps.
+Every tuning step and draw is one trajectory of at most ``2**max_treedepth`` leapfrog steps,
+each one Jacobian (``1 + p`` evaluations), so
+``nfev <= chains (tune + draws) 2**max_treedepth (1 + p)``, plus the start (at most
+``n_init_starts + init_max_nfev (1 + p)``), PyMC's check of the initial points and one cost
+at the estimate. On Case 1 at 5 % noise a tuned chain takes 2-3 doublings (4-7 steps).
 
 Convergence
 -----------
-ArviZ's rank-normalised split R-hat, bulk and tail ESS (Vehtari et al. 2021) over the
-``chains`` chains. ``success`` requires every R-hat <= ``rhat_threshold`` (1.01, their
-recommendation), the number of post-tuning divergent transitions <= ``max_divergences``
-(0 by default: a divergence after tuning means the sampler missed part of the posterior), and
-every bulk and tail ESS >= ``min_ess``.
+ArviZ's rank-normalised split R-hat and bulk and tail ESS (Vehtari et al. 2021) over the
+chains. ``success`` requires every R-hat <= ``rhat_threshold`` (1.01, their recommendation),
+at most ``max_divergences`` divergent transitions after tuning over all chains (0 by default:
+one divergence means the sampler failed to explore part of the posterior, and its draws may
+be biased), and every bulk and tail ESS >= ``min_ess`` (400 by default, their 100 per chain
+for 4 chains).
 
-PyMC and ArviZ are optional (the ``nuts`` extra), imported when a run starts; chains run one
-after another in this process (``cores=1``), so the Objective counts every evaluation.
+PyMC and ArviZ are optional (the ``nuts`` extra), imported when a run starts. Chains run one
+after another in this process (``cores=1``), so the Objective counts every evaluation; all
+randomness comes from the ``rng`` handed to :meth:`~vehid.Strategy.identify` (one seed for
+PyMC and the start's stream; NumPy's global state is not touched).
 """
 
 from __future__ import annotations
@@ -68,13 +64,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._optional import require
-from vehid._validation import as_finite_array, check_int, check_number
+from vehid._validation import check_int, check_number
 from vehid.model.solver import NonFiniteResponse
 from vehid.problem.objective import Objective
 from vehid.problem.result import IdentificationResult
 from vehid.problem.strategy import Strategy
 from vehid.strategies.mcmc_emcee import (
-    _SIGMA_RANGE_FACTORS,
+    EmceeMCMC,
     _ball_walkers,
     _Coordinates,
     _laplace_start,
@@ -300,14 +296,8 @@ class NUTS(Strategy):
 
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
-        if self.sigma is not None:
-            check_number("sigma", self.sigma, positive=True)
-        if self.sigma_range is not None:
-            rng_ = as_finite_array("sigma_range", self.sigma_range, shape=(2,))
-            if not 0.0 < rng_[0] < rng_[1]:
-                raise ValueError(
-                    f"sigma_range must satisfy 0 < low < high, got {tuple(self.sigma_range)!r}"
-                )
+        # sigma and sigma_range mean what they mean for emcee, and are checked by it
+        EmceeMCMC(sigma=self.sigma, sigma_range=self.sigma_range)
         check_int("draws", self.draws, minimum=4)
         check_int("tune", self.tune, minimum=0)
         check_int("chains", self.chains, minimum=2)
@@ -369,18 +359,8 @@ class NUTS(Strategy):
 
     # ------------------------------------------------------------------ helpers
     def _coordinates(self, objective: Objective) -> _Coordinates:
-        """emcee's unit coordinates of the box (and the log σ prior range)."""
-        space = objective.space
-        if self.sigma_range is not None:
-            s_lo, s_hi = (float(v) for v in self.sigma_range)
-        else:
-            rms = float(np.sqrt(np.mean(objective.measured**2)))
-            s_lo, s_hi = (f * rms for f in _SIGMA_RANGE_FACTORS)
-        sigma = None if self.sigma is None else float(self.sigma)
-        return _Coordinates(
-            np.asarray(space.lower), np.asarray(space.upper), "unit", sigma,
-            (float(np.log(s_lo)), float(np.log(s_hi))),
-        )
+        """emcee's ``"unit"`` coordinates of the box (and the log σ prior range)."""
+        return EmceeMCMC(sigma=self.sigma, sigma_range=self.sigma_range)._coordinates(objective)
 
     def _initial_points(
         self, objective: Objective, density: UnconstrainedDensity, gen: np.random.Generator

@@ -45,10 +45,11 @@ def problem():
 @pytest.fixture(scope="module")
 def run(problem):
     scenario, measured, space, sigma = problem
-    state = np.random.get_state()[1].copy()
+    state = np.random.get_state()[1].copy()  # noqa: NPY002 (checked, not used)
     obj = vehid.Objective(scenario, measured, space)
     res = NUTS(sigma=sigma, **OPTIONS).identify(obj, rng=2024)
-    assert np.array_equal(np.random.get_state()[1], state)  # NumPy's global state untouched
+    # NumPy's global state untouched
+    assert np.array_equal(np.random.get_state()[1], state)  # noqa: NPY002
     return res, obj
 
 
@@ -66,7 +67,7 @@ def test_posterior_agrees_with_the_cramer_rao_bound(problem, run):
 
 
 def test_diagnostics_are_reported_and_decide_success(run):
-    res, obj = run
+    res, _ = run
     e = res.extras
     for key in ("rhat", "ess_bulk", "ess_tail"):
         assert e[key].shape == (4,) and np.all(np.isfinite(e[key])), key

@@ -30,7 +30,7 @@ FAST: dict[str, dict] = {
     "ekf": {"n_passes": 1},
     "ukf": {"n_passes": 1},
     "cma_es": {"max_nfev": 120},
-    "nuts": {"draws": 20, "tune": 20, "chains": 2, "max_treedepth": 5, "n_init_starts": 8,
+    "nuts": {"draws": 20, "tune": 20, "chains": 2, "max_treedepth": 3, "n_init_starts": 8,
              "init_max_nfev": 20},
 }
 
