@@ -8,9 +8,10 @@ The design of ``tests/test_coverage.py`` (issue 6): ``N`` noise records of the p
 both ``nuts`` and ``mcmc_emcee`` run; a calibrated 90 % interval holds the truth in a
 Binomial(N, 0.9) number of records, accepted in its central 95 % region (41..49 for N = 50).
 
-ESS per second: each strategy's own minimum ESS over the parameters (nuts: ArviZ's bulk ESS;
-emcee: Σ over ensembles of n_kept n_walkers / τ) divided by the identify call's wall and CPU
-(process) time, which include the least-squares start both share.
+ESS per second: each strategy's own smallest ESS over the parameters (nuts: ArviZ's
+min(bulk, tail) and its bulk ESS; emcee: Σ over ensembles of n_kept n_walkers / τ, one figure
+for both columns) divided by the identify call's CPU (process) and wall time, which include the
+least-squares start both share; medians over the records.
 
 Run (results appended, one JSON line per record, to ``--out``; a rerun skips records already
 there, so an interrupted run resumes)::
@@ -107,9 +108,9 @@ def summarise(rows: list[dict[str, Any]]) -> str:
         f"{n} records; 90 % intervals accepted when {lo_acc}..{hi_acc} of {n} cover the truth",
         "",
         "| sampler | covered (M1, M2, c, k) | inside? | width / (2 z CRLB) | converged | "
-        "max R-hat | divergences | median ESS/s (wall) | median ESS/s (CPU) | "
-        "median ESS per 1000 nfev | median wall s |",
-        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "max R-hat | divergences | ESS/s, CPU | bulk ESS/s, CPU | bulk ESS/s, wall | "
+        "bulk ESS per 1000 nfev | CPU s | wall s |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for label in ("nuts", "emcee"):
         lo = np.array([r[label]["lower"] for r in rows])
@@ -121,14 +122,16 @@ def summarise(rows: list[dict[str, Any]]) -> str:
         rhat = max(r[label]["rhat_max"] for r in rows)
         div = sum(r[label]["divergences"] for r in rows)
         ess = np.array([r[label]["ess_min"] for r in rows])
+        bulk = np.array([r[label]["ess_bulk_min"] for r in rows])
         wall = np.array([r[label]["wall"] for r in rows])
         cpu = np.array([r[label]["cpu"] for r in rows])
         nfev = np.array([r[label]["nfev"] for r in rows])
         lines.append(
             f"| {label} | {counts.tolist()} | {'yes' if inside else 'NO'} | "
             f"{np.round(width, 3).tolist()} | {ok}/{n} | {rhat:.4f} | {div} | "
-            f"{np.median(ess / wall):.0f} | {np.median(ess / cpu):.0f} | "
-            f"{np.median(1000 * ess / nfev):.2f} | {np.median(wall):.1f} |"
+            f"{np.median(ess / cpu):.0f} | {np.median(bulk / cpu):.0f} | "
+            f"{np.median(bulk / wall):.1f} | {np.median(1000 * bulk / nfev):.1f} | "
+            f"{np.median(cpu):.1f} | {np.median(wall):.1f} |"
         )
     return "\n".join(lines)
 
