@@ -338,6 +338,8 @@ class NUTS(Strategy):
             step = pm.NUTS(
                 target_accept=self.target_accept,
                 max_treedepth=self.max_treedepth,
+                # PyMC's first 200 tuning steps allow depth 8 unless told otherwise
+                early_max_treedepth=min(8, self.max_treedepth),
                 mode=_COMPILE_MODE,
                 **kwargs,
             )
