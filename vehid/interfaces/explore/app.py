@@ -100,7 +100,7 @@ def make_document(doc: Any) -> None:
     force = ColumnDataSource(data={"t": [], "f0": [], "g0": [], "f1": [], "g1": []})
 
     names = FactorRange()
-    fig_b = figure(x_range=names, height=260, width=760, toolbar_location=None,
+    fig_b = figure(x_range=names, height=240, width=760, toolbar_location=None,
                    title=f"fit error (dot) and its {100 * LEVEL:g} % interval; grey: ± z·CRLB, "
                          "the narrowest unbiased 90 % interval", y_axis_label="% of truth")
     fig_b.vbar(x="name", bottom="nb", top="b", width=0.6, source=pars, color="#cccccc")
@@ -108,13 +108,13 @@ def make_document(doc: Any) -> None:
     fig_b.segment(x0="name", x1="name", y0="lo", y1="hi", source=pars, color="#d62728")
     for end in ("lo", "hi"):
         fig_b.scatter(x="name", y=end, marker="dash", size=14, source=pars, color="#d62728")
-    fig_r = figure(height=230, width=760, toolbar_location=None, x_axis_label="t (s)",
+    fig_r = figure(height=210, width=760, toolbar_location=None, x_axis_label="t (s)",
                    y_axis_label="m/s²", title="record at the first station")
     fig_r.scatter("t", "measured", source=record, size=3, color="#999999", legend_label="noisy")
     fig_r.line("t", "clean", source=record, color="#1f77b4", legend_label="noise-free")
     fig_r.line("t", "fitted", source=record, color="#d62728", line_dash="dashed",
                legend_label="fit")
-    fig_f = figure(height=230, width=760, toolbar_location=None, x_axis_label="t (s)",
+    fig_f = figure(height=210, width=760, toolbar_location=None, x_axis_label="t (s)",
                    y_axis_label="kN", title="contact force (truth solid, fit dashed)")
     fig_f.line("t", "f0", source=force, color="#1f77b4", legend_label="axle 1")
     fig_f.line("t", "g0", source=force, color="#1f77b4", line_dash="dashed")
