@@ -56,6 +56,14 @@ def bound_html(state: ExploreState) -> str:
             f"{''.join(rows)}</table>")
 
 
+#: Kernel structures this process has computed (vehicle model, stations, road or not).
+_SEEN: set[tuple[str, str, bool]] = set()
+
+
+def _structure(model: str, stations: str, road: str) -> tuple[str, str, bool]:
+    return model, stations, road != "none"
+
+
 def _options(values: tuple[str, ...]) -> list[Any]:
     return list(values)
 
@@ -64,7 +72,8 @@ def _status(state: ExploreState, seconds: float) -> str:
     parts = ", ".join(f"{k} {v:.2f}" for k, v in state.timings.items())
     notes = "".join(f"<br>⚠ {html.escape(n)}" for n in state.notes)
     return (f"updated in {seconds:.2f} s ({parts}; fit {state.nfev} model evaluations){notes}"
-            "<br><i>A new structure (model, stations, road) compiles its kernel once, 2–8 s.</i>")
+            "<br><i>A new structure (model, stations, road) compiles its kernels once: "
+            "seconds for two_dof, up to minutes for half_car on a busy machine.</i>")
 
 
 def make_document(doc: Any) -> None:
@@ -163,11 +172,15 @@ def make_document(doc: Any) -> None:
                       "f1": f[1] if n_axles > 1 else zeros, "g1": g[1] if n_axles > 1 else zeros}
         for line in second:
             line.visible = n_axles > 1
+        _SEEN.add(_structure(model.value, stations.value, road.value))
         table.text = bound_html(state)
         status.text = _status(state, time.perf_counter() - t0)
 
     def schedule() -> None:
-        status.text = "computing…"
+        key = _structure(model.value, stations.value, road.value)
+        status.text = ("computing…" if key in _SEEN else
+                       "compiling the kernels of a new structure, once: seconds for "
+                       "two_dof, up to minutes for half_car on a busy machine…")
         doc.add_next_tick_callback(update)
 
     def on_model(attr: str, old: Any, new: Any) -> None:
@@ -230,6 +243,7 @@ def serve(port: int = 0, open_browser: bool = True, prewarm: bool = True) -> Non
     server = make_server(port)  # binds first: a bad port fails before any work
     if prewarm:
         explore_state(ExploreInputs())
+        _SEEN.add(_structure("two_dof", "1", "none"))
     server.start()
     print(f"vehid explore: serving on http://{HOST}:{server.port}/ (Ctrl-C to stop)",
           flush=True)
