@@ -62,6 +62,7 @@ from .cli_records import (
     record_sampling,
 )
 from .cli_road import road_args, road_run
+from .cli_select import select_args, select_run
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main", "parse_option"]
 
@@ -632,6 +633,8 @@ COMMANDS: tuple[Command, ...] = (
             _report_args, _report_run),
     Command("road", "an ISO 8608 road profile over a config's bridge as CSV (and a PNG)",
             road_args, road_run),
+    Command("select", "Bayesian model choice: evidence and Bayes factors of candidate models",
+            select_args, select_run),
 )
 
 

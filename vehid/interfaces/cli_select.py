@@ -1,0 +1,150 @@
+"""``vehid select``: Bayesian model choice, the evidence of candidate models of records.
+
+::
+
+    vehid select a.csv b.csv --candidate one=one_vehicle.toml --candidate two=two.toml \\
+        --seed 0 [--sigma S | --noise LEVEL] [--json]
+
+Every candidate is an identification config (its ``[low, high]`` bounds are the uniform
+prior); each record gets a table of log Z, its error, the log Bayes factor of the preferred
+candidate over each other, forward evaluations and wall time
+(:func:`vehid.uncertainty.evidence.compare_models`), then the priors and the noise treatment.
+Expected errors are ValueError / OSError / ImportError, printed in one line by
+:func:`vehid.interfaces.cli.main`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from .cli_records import _nonneg_int, _positive_float
+
+__all__ = ["select_args", "select_run"]
+
+#: ``vehid.uncertainty.evidence.SAMPLE_METHODS``, spelled out: building the parser must not
+#: import the library (a test checks they agree).
+SAMPLE_METHODS = ("auto", "unif", "rwalk", "slice", "rslice")
+
+
+def _positive_int(text: str) -> int:
+    value = _nonneg_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def _level(text: str) -> float:
+    value = _positive_float(text)
+    if value > 10.0:
+        raise argparse.ArgumentTypeError(
+            f"expected a fraction in (0, 10] (0.05 = 5 %), got {text!r}")
+    return value
+
+
+def select_args(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``vehid select``."""
+    p.add_argument("records", nargs="+", metavar="RECORD.csv",
+                   help="measured accelerations in the layout 'vehid simulate' writes; one "
+                        "table per record")
+    p.add_argument("--candidate", action="append", required=True, metavar="[NAME=]ID.toml",
+                   help="a candidate model: an identification config whose [low, high] bounds "
+                        "are the uniform prior (repeatable; NAME defaults to the file's stem)")
+    noise = p.add_mutually_exclusive_group()
+    noise.add_argument("--sigma", type=_positive_float, default=None, metavar="S",
+                       help="known noise standard deviation, m/s2")
+    noise.add_argument("--noise", type=_level, default=None, metavar="LEVEL",
+                       help="known noise level of eq. 27: sigma = LEVEL x RMS(record) / "
+                            "sqrt(1 + LEVEL^2)")
+    noise.add_argument("--sigma-bounds", type=_positive_float, nargs=2, default=None,
+                       metavar=("LOW", "HIGH"),
+                       help="sigma estimated with a log-uniform prior on [LOW, HIGH] m/s2 "
+                            "(the default, with [1e-3, 1] x the record RMS)")
+    p.add_argument("--nlive", type=_positive_int, default=200, metavar="N",
+                   help="live points (default 200)")
+    p.add_argument("--dlogz", type=_positive_float, default=0.1, metavar="D",
+                   help="stop when the remaining log-evidence is below D (default 0.1)")
+    p.add_argument("--sample", choices=SAMPLE_METHODS, default="auto",
+                   help="dynesty's proposals (default auto)")
+    p.add_argument("--queue-size", type=_positive_int, default=32, metavar="Q",
+                   help="proposals evaluated as one batch (default 32)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S",
+                   help="seed of the nested sampler (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _candidates(texts: list[str]) -> list[tuple[str, str]]:
+    out: list[tuple[str, str]] = []
+    for text in texts:
+        name, sep, path = text.partition("=")
+        if not sep:
+            name, path = Path(text).stem, text
+        name, path = name.strip(), path.strip()
+        if not name or not path:
+            raise ValueError(f"--candidate must be [NAME=]ID.toml, got {text!r}")
+        if name in (n for n, _ in out):
+            raise ValueError(f"--candidate name {name!r} given twice; name them NAME=ID.toml")
+        out.append((name, path))
+    return out
+
+
+def _objective(path: str, record: str) -> Any:
+    from ..problem.objective import Objective
+    from .config import load_config, load_identification
+    from .io import read_record, select_stations
+
+    scenario, space = load_identification(path)
+    cfg = load_config(path)
+    sampling, stations, acc = read_record(record, units=cfg.units)
+    measured = select_stations(scenario.stations, stations, acc, source=record)
+    model = cfg.record_model(sampling)
+    target = model.simulation if model.is_plain else model
+    return Objective(target, measured, space, cost_form="sse")
+
+
+def select_run(args: argparse.Namespace) -> int:
+    """Run ``vehid select``; returns the exit code."""
+    import numpy as np
+
+    from ..uncertainty.evidence import compare_models
+
+    cands = _candidates(args.candidate)
+    seeds = np.random.SeedSequence(args.seed).spawn(len(args.records))
+    out = []
+    for record, seed in zip(args.records, seeds, strict=True):
+        objectives = [(name, _objective(path, record)) for name, path in cands]
+        first = objectives[0][1]
+        for name, obj in objectives[1:]:
+            if obj.scenario.stations != first.scenario.stations:
+                raise ValueError(
+                    f"candidate {name!r} measures stations {list(obj.scenario.stations)} m but "
+                    f"{objectives[0][0]!r} {list(first.scenario.stations)} m: candidates must "
+                    "explain the same data")
+        sigma = args.sigma
+        if args.noise is not None:
+            rms = float(np.sqrt(np.mean(first.measured**2)))
+            sigma = args.noise * rms / math.sqrt(1.0 + args.noise**2)
+        bounds = None if args.sigma_bounds is None else tuple(args.sigma_bounds)
+        table = compare_models(objectives, sigma=sigma, sigma_bounds=bounds,
+                               rng=np.random.default_rng(seed), nlive=args.nlive,
+                               dlogz=args.dlogz, sample=args.sample,
+                               queue_size=args.queue_size)
+        out.append((record, first, table))
+    if args.json:
+        print(json.dumps({
+            "records": [{"record": rec, **table.to_dict()} for rec, _, table in out],
+            "seed": args.seed, "nlive": args.nlive, "dlogz": args.dlogz,
+            "sample": args.sample,
+        }))
+        return 0
+    for i, (record, first, table) in enumerate(out):
+        if i:
+            print()
+        q, k = first.measured.shape
+        print(f"record {record}: {q} station(s) x {k} samples; evidence by nested sampling "
+              f"(dynesty, {args.nlive} live points, dlogz {args.dlogz:g}, seed {args.seed})")
+        print(table.to_text())
+    return 0
