@@ -14,8 +14,8 @@ Two questions, each on records with 5 % noise (eq. 27), one noise seed per recor
 Every candidate simulates on the record's own time grid (``t_end`` = the true crossing's T,
 200 steps), so the candidates differ in their vehicles only. σ is estimated (log-uniform prior
 on [1e-3, 1] x the record RMS, integrated out). Nested sampling with 75 live points and
-dlogz 0.5 by default (dynesty's ``auto`` proposals: uniform in ellipsoids below 10
-dimensions, random walks from 10). Command line (from the repository root)::
+dlogz 0.5 by default, random-walk proposals (``--sample``). Command line (from the
+repository root)::
 
     python -m vehid.experiments.select_study --seeds 10 --out /tmp/select
 
@@ -129,6 +129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     choices=["count", "model"])
     ap.add_argument("--nlive", type=int, default=75)
     ap.add_argument("--dlogz", type=float, default=0.5)
+    ap.add_argument("--sample", default="rwalk")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -138,7 +139,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         for q in args.questions:
             table = compare_models(build[q](seed), rng=1000 + seed, nlive=args.nlive,
-                                   dlogz=args.dlogz)
+                                   dlogz=args.dlogz, sample=args.sample)
             rows += _rows(q, seed, table)
             print(f"[{time.perf_counter() - t0:.0f} s] {q} seed {seed}\n{table.to_text()}",
                   flush=True)

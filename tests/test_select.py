@@ -55,7 +55,7 @@ def test_linear_gaussian_evidence_matches_closed_form() -> None:
     log_z = (-0.5 * r @ r / s**2 - n * math.log(s) - 0.5 * n * math.log(2 * math.pi)
              + 0.5 * p * math.log(2 * math.pi) - 0.5 * np.linalg.slogdet(a.T @ a / s**2)[1]
              - p * math.log(2.0))
-    run = nested_evidence(loglike, lo, hi, nlive=50, dlogz=0.5, rng=0)
+    run = nested_evidence(loglike, lo, hi, nlive=50, dlogz=0.5, sample="unif", rng=0)
     assert abs(run.log_z - log_z) < TOL * run.log_z_err, (run.log_z, log_z, run.log_z_err)
     assert run.batch_mean > 2.0  # the queue's proposals were evaluated in batches
     mean = run.weights @ run.samples / run.weights.sum()
@@ -93,7 +93,7 @@ def test_ordering_exchangeable_members_keeps_the_k_factorial() -> None:
                 - 1.5 * math.log(2 * math.pi * s * s))
 
     run = nested_evidence(loglike, np.zeros(3), np.ones(3), groups=[((0,), (1,), (2,))],
-                          nlive=60, dlogz=0.5, rng=1)
+                          nlive=60, dlogz=0.5, sample="unif", rng=1)
     assert abs(run.log_z - math.log(6.0)) < TOL * run.log_z_err, (run.log_z, run.log_z_err)
     assert abs(run.log_z) > TOL * run.log_z_err
     mean = run.weights @ run.samples / run.weights.sum()
@@ -168,7 +168,8 @@ def test_compare_models_prefers_the_right_model_and_refuses_other_records() -> N
                           fixed=[4800.0, np.nan, 86000.0, 7.0e6])  # k known, wrong
     wrong = vehid.Objective(good.model, good.measured, ParameterSpace([25000.0], [29000.0],
                                                                       layout), "sse")
-    table = compare_models({"free k": good, "k = 7e6": wrong}, rng=0, nlive=40, dlogz=0.5)
+    table = compare_models({"free k": good, "k = 7e6": wrong}, rng=0, nlive=40, dlogz=0.5,
+                           sample="unif")
     assert table.best.name == "free k"
     lb, err = table.log_bayes_factor(1)
     assert lb > 50.0 and err > 0.0

@@ -67,8 +67,8 @@ def select_args(p: argparse.ArgumentParser) -> None:
                    help="live points (default 200)")
     p.add_argument("--dlogz", type=_positive_float, default=0.1, metavar="D",
                    help="stop when the remaining log-evidence is below D (default 0.1)")
-    p.add_argument("--sample", choices=SAMPLE_METHODS, default="auto",
-                   help="dynesty's proposals (default auto)")
+    p.add_argument("--sample", choices=SAMPLE_METHODS, default="rwalk",
+                   help="dynesty's proposals (default rwalk, random walks)")
     p.add_argument("--queue-size", type=_positive_int, default=32, metavar="Q",
                    help="proposals evaluated as one batch (default 32)")
     p.add_argument("--seed", type=_nonneg_int, default=0, metavar="S",

@@ -300,7 +300,7 @@ def nested_evidence(
     groups: Sequence[Sequence[Sequence[int]]] = (),
     nlive: int = 200,
     dlogz: float = 0.1,
-    sample: str = "auto",
+    sample: str = "rwalk",
     queue_size: int = 32,
     maxcall: int | None = None,
     rng: Any = 0,
@@ -320,9 +320,11 @@ def nested_evidence(
         Live points (>= 2 p + 2).
     dlogz : float
         dynesty's stopping criterion: the estimated remaining log-evidence, > 0.
-    sample : {"auto", "unif", "rwalk", "slice", "rslice"}
-        dynesty's proposal method (``auto``: uniform in the bounding ellipsoids below 10
-        dimensions, random walks up to 20).
+    sample : {"rwalk", "auto", "unif", "slice", "rslice"}
+        dynesty's proposal method. Default random walks (a fixed number of likelihood calls
+        per new point, so every round of a queue is a full batch); ``auto`` is dynesty's own
+        choice (uniform in the bounding ellipsoids below 10 dimensions), which is far slower
+        on the strongly correlated posteriors of a convoy (docs/model_choice.md).
     queue_size : int
         Proposals per queue, evaluated in lock-step batches (:class:`LockstepPool`).
     maxcall : int, optional
@@ -507,7 +509,7 @@ def model_evidence(
     sigma_bounds: tuple[float, float] | None = None,
     nlive: int = 200,
     dlogz: float = 0.1,
-    sample: str = "auto",
+    sample: str = "rwalk",
     queue_size: int = 32,
     maxcall: int | None = None,
     rng: Any = 0,
