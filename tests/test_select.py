@@ -78,6 +78,10 @@ def test_ordered_transform_has_the_law_of_uniform_order_statistics() -> None:
     # onto: the region {x1 < x2 < x3} has volume 1/k!, so its density is k! (the mean of the
     # j-th order statistic is j/(k+1))
     np.testing.assert_allclose(keys.mean(axis=0), [0.25, 0.5, 0.75], atol=0.01)
+    with pytest.raises(ValueError, match="unit cube"):
+        ordered_transform([0.5, 1.5], [0.0, 0.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="one shape"):
+        ordered_transform([0.5], [0.0, 0.0], [1.0, 1.0])
 
 
 def test_ordering_exchangeable_members_keeps_the_k_factorial() -> None:
@@ -177,6 +181,8 @@ def test_compare_models_prefers_the_right_model_and_refuses_other_records() -> N
     assert "preferred: free k" in text and "M2_1 U(25000, 29000) kg" in text
     d = table.to_dict()
     assert d["preferred"] == "free k" and d["candidates"][1]["log_bayes_factor_best"] == lb
+    with pytest.raises(ValueError, match="candidate index"):
+        table.log_bayes_factor(2)
     other = _two_parameter_objective(seed=6)
     with pytest.raises(ValueError, match="another record"):
         compare_models({"a": good, "b": other}, nlive=40)

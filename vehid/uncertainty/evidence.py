@@ -59,6 +59,8 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+#: Checked exchangeable groups: per group, per member, its column indices.
+Groups = tuple[tuple[tuple[int, ...], ...], ...]
 #: Default bounds of the log-uniform prior of an estimated σ, as fractions of the record RMS.
 SIGMA_PRIOR_FRACTIONS: tuple[float, float] = (1e-3, 1.0)
 SAMPLE_METHODS = ("auto", "unif", "rwalk", "slice", "rslice")
@@ -155,21 +157,27 @@ def ordered_transform(
     -------
     ndarray, shape (p,)
     """
-    uu = np.asarray(u, dtype=np.float64)
-    lo = np.asarray(lower, dtype=np.float64)
-    width = np.asarray(upper, dtype=np.float64) - lo
+    lo = as_finite_array("lower", lower, ndim=1)
+    hi = as_finite_array("upper", upper, ndim=1)
+    uu = as_finite_array("u", u, ndim=1)
+    if uu.shape != lo.shape or hi.shape != lo.shape or not np.all(hi > lo):
+        raise ValueError(f"u, lower and upper must have one shape (p,) with upper > lower, got "
+                         f"{uu.shape}, {lo.shape}, {hi.shape}")
+    if np.any((uu < 0.0) | (uu > 1.0)):
+        raise ValueError("u must lie in the unit cube [0, 1]^p")
+    return _ordered(uu, lo, hi - lo, _check_groups(groups, lo, hi))
+
+
+def _ordered(uu: Array, lo: Array, width: Array, groups: Groups) -> Array:
+    """:func:`ordered_transform` of checked arguments (dynesty's prior transform)."""
     x = uu.copy()
     for group in groups:
         keys = [block[0] for block in group]
-        k = len(keys)
         val = 1.0
-        for j in range(k - 1, -1, -1):  # from the largest key down
+        for j in range(len(keys) - 1, -1, -1):  # from the largest key down
             val *= float(uu[keys[j]]) ** (1.0 / (j + 1))
             x[keys[j]] = val
     return lo + x * width
-
-
-Groups = tuple[tuple[tuple[int, ...], ...], ...]
 
 
 def _check_groups(groups: Any, lower: Array, upper: Array) -> Groups:
@@ -353,8 +361,10 @@ def nested_evidence(
     gen = as_generator(rng)
     pool = LockstepPool(log_likelihood_batch, queue_size)
 
+    width = hi - lo
+
     def transform(u: Array) -> Array:
-        return ordered_transform(u, lo, hi, grp)
+        return _ordered(np.asarray(u, dtype=np.float64), lo, width, grp)
 
     t0 = time.perf_counter()
     sampler = dynesty.NestedSampler(
@@ -451,6 +461,10 @@ class EvidenceTable:
 
     def log_bayes_factor(self, i: int) -> tuple[float, float]:
         """(log B, its error) of the best over candidate ``i``, nats."""
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not (
+                0 <= i < len(self.results)):
+            raise ValueError(f"i must be a candidate index 0..{len(self.results) - 1}, "
+                             f"got {show(i)}")
         b, r = self.best, self.results[i]
         if r is b:
             return 0.0, 0.0
