@@ -330,7 +330,7 @@ def nested_evidence(
         dynesty's stopping criterion: the estimated remaining log-evidence, > 0.
     sample : {"rwalk", "auto", "unif", "slice", "rslice"}
         dynesty's proposal method. Default random walks (a fixed number of likelihood calls
-        per new point, so every round of a queue is a full batch); ``auto`` is dynesty's own
+        per new point, so the proposals of a queue stay in step); ``auto`` is dynesty's own
         choice (uniform in the bounding ellipsoids below 10 dimensions), which is far slower
         on the strongly correlated posteriors of a convoy (docs/model_choice.md).
     queue_size : int
