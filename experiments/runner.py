@@ -71,7 +71,6 @@ import numpy as np
 
 import vehid
 from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance
-from vehid._threads import one_blas_thread
 from vehid.model.record_model import RecordModel
 from vehid.problem.parameters import ConvoyLayout
 from vehid.problem.result import IdentificationResult
@@ -375,9 +374,7 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     )
     t_start = time.perf_counter()
     try:
-        # one BLAS thread: a study's runs already fill the cores (vehid._threads)
-        with one_blas_thread():
-            row.update(_identify(task))
+        row.update(_identify(task))
     except Exception as exc:
         row["message"] = " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
         row["error"] = traceback.format_exc()

@@ -444,7 +444,9 @@ class CoupledStateSpace:
         # the coefficients of each distinct parameter vector once (a filter's batch shares
         # most of them: finite differences and sigma points off the parameter directions)
         ell_all = s[:, self.params]
-        other = np.flatnonzero(np.any(ell_all != ell_all[:1], axis=1))
+        differs = np.any(ell_all != ell_all[:1], axis=1)
+        differs[0] = False  # row 0 is the reference (NaN != NaN would count it twice)
+        other = np.flatnonzero(differs)
         ell = np.concatenate([ell_all[:1], ell_all[other]])
         which = np.zeros(s.shape[0], dtype=np.int64)
         which[other] = 1 + np.arange(other.size)

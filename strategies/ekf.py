@@ -103,7 +103,6 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from vehid._threads import one_blas_thread
 from vehid._validation import as_finite_array, check_int, check_number
 from vehid.model.road_basis import RoadBasis
 from vehid.problem.objective import Objective
@@ -449,10 +448,6 @@ class KalmanIdentifier(Strategy):
 
     # ------------------------------------------------------------------ driver
     def _identify(self, objective: Objective, rng: np.random.Generator) -> IdentificationResult:
-        with one_blas_thread():  # many small dense products (vehid._threads)
-            return self._identify_in(objective)
-
-    def _identify_in(self, objective: Objective) -> IdentificationResult:
         space = objective.space
         basis = check_road_treatment(objective)
         # only the identified parameters are in the state; the known ones are filled in; an

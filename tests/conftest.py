@@ -9,15 +9,17 @@ way becomes an explicit test.
 
 import os
 
-from hypothesis import settings
+# One BLAS thread in the test processes (and everything they start: the pytest-xdist workers,
+# notebook kernels, CLI subprocesses), set before NumPy loads OpenBLAS: parallel workers
+# already fill the cores, where a multi-threaded BLAS in each oversubscribes them (a 282 x 282
+# Cholesky 28x slower on the loaded 2-core machine). Set only where unset, so a run can still
+# choose.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from hypothesis import settings  # noqa: E402
 
 settings.register_profile("default", derandomize=True, deadline=None)
 settings.register_profile("explore", derandomize=False, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
-if os.environ.get("PYTEST_XDIST_WORKER"):
-    # Parallel workers already fill the cores: a multi-threaded BLAS in each would
-    # oversubscribe them (vehid._threads), so every worker runs its BLAS on one thread.
-    from vehid._threads import limit_process_blas
-
-    limit_process_blas()

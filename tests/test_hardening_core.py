@@ -169,7 +169,9 @@ def test_run_that_cannot_fit_in_memory_is_refused(case1, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize(
-    ("spans", "n_modes"), [((36.0, 48.0, 36.0), 200), ((20.0, 50.0), 70)]
+    # the two-span count sits well past the edge: with scipy 1.17.1 / numpy 2.4.6 70 modes were
+    # still orthonormal to the tolerance (100: 1.2e-4, 150: 2.5e-2 against 1e-4)
+    ("spans", "n_modes"), [((36.0, 48.0, 36.0), 200), ((20.0, 50.0), 150)]
 )
 def test_degenerate_modal_basis_is_a_clear_error(spans, n_modes):
     bridge = vehid.Bridge(list(spans), 30e9, 2400.0, 3.46, 3.854)

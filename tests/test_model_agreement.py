@@ -112,6 +112,24 @@ def test_state_space_validates_inputs():
     assert ss.H.shape == (1, ss.n_state)
     nonfinite = ss.step(np.full(ss.n_state, np.nan), 5)
     assert np.all(np.isnan(nonfinite[ss.dynamic]))
+    # NaN rows beside finite ones: each row keeps its own coefficients (NaN != NaN once made
+    # row 0 count twice, and the kernel wrote past the states)
+    mixed = np.vstack([np.full(ss.n_state, np.nan), ss.initial_state(sc.theta()),
+                       np.full(ss.n_state, np.nan)])
+    out = ss.step(mixed, 5)
+    assert np.all(np.isnan(out[[0, 2]][:, ss.dynamic]))
+    np.testing.assert_array_equal(out[1], ss.step(mixed[1], 5))
+
+
+def test_one_step_refuses_coefficients_of_another_batch():
+    from vehid.model.kernel import step_states, vehicle_coefficients
+
+    sc = vehid.paper_case(1).scenario
+    c = vehicle_coefficients(sc.models, np.vstack([sc.theta()] * 2), sc.dt, sc.beta, sc.gamma,
+                             sc.gravity)
+    n_state = 3 * sc.n_modes + 3 * 2
+    with pytest.raises(ValueError, match="B = 2 rows"):
+        step_states(np.zeros((3, n_state)), 1, c, sc.geometry)
 
 
 # ---------------------------------------------------------------------- lane vs pivoting kernel

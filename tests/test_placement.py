@@ -139,7 +139,9 @@ def test_greedy_history_and_fixed_sigma_monotone_in_k(case4):
     for res in results:
         greedy = [h for h in res.history if h[0] == "greedy"]
         assert len(greedy) == len(res.stations)
-        assert res.logdet >= res.greedy_logdet
+        # the exchange never loses information; when it keeps the greedy layout the two log
+        # dets are the same number summed in another order (equal to the last bit or two)
+        assert res.logdet >= res.greedy_logdet - 1e-12 * abs(res.greedy_logdet)
         assert res.sigma == pytest.approx(_reference_sigma(case4, LEVEL), rel=1e-12)
     # with a fixed sigma another sensor never removes information
     assert np.all(np.diff([r.logdet for r in results]) > 0.0)

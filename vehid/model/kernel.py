@@ -600,6 +600,13 @@ def step_states(states: Array, k: int, c: Coefficients, geometry: Any) -> Array:
     """
     g = geometry
     s_in = np.ascontiguousarray(states, dtype=np.float64)
+    if s_in.ndim != 2 or c.coef.shape[0] != s_in.shape[0]:
+        # the kernel indexes states by the coefficients' rows: a mismatch would write out of
+        # bounds (no bounds checks in compiled code)
+        raise ValueError(
+            f"states must have shape (B, 3n + 3D) with B = {c.coef.shape[0]} rows, one per "
+            f"row of the coefficients, got {s_in.shape}"
+        )
     s_out = np.empty_like(s_in)
     _march_generic(
         c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, g.h, g.beta, g.gamma,

@@ -44,7 +44,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._threads import one_blas_thread
 from .._validation import check_number, show
 from ..model.record_model import RecordModel
 from ..model.road_basis import RoadBasis
@@ -224,8 +223,7 @@ class RoadObjective(Objective):
         extra = 1 if self.treatment == "marginal" else 0
         out = np.empty((m, n + J + extra))
         levels = np.ones(m)
-        with one_blas_thread():
-            self._whiten_rows(res, g, root, out, levels)
+        self._whiten_rows(res, g, root, out, levels)
         self.last_levels = levels
         return out
 
