@@ -232,7 +232,9 @@ _coefficients = numba.njit(cache=True)(_coefficients_impl)
 def _all_coefficients_impl(theta, vpar, vnp, vdof, vnax, poff, cof, pats, dt, beta, gamma,
                            cl, weight):
     """:func:`_coefficients_impl` for every block of the batch: ``cl`` (NC, B_pad), ``weight``
-    (B_pad,) with B_pad a multiple of :data:`LANES`."""
+    (B_pad,) with B_pad a multiple of :data:`LANES`. The work arrays take ``cl``'s dtype, so
+    the same code runs for complex ``theta``, ``cl`` and ``weight`` (the complex step of
+    :mod:`vehid.model.tangent_lanes`; numba compiles one specialisation per dtype)."""
     L = LANES
     N = vdof.shape[0]
     CM = 1
@@ -242,13 +244,13 @@ def _all_coefficients_impl(theta, vpar, vnp, vdof, vnax, poff, cof, pats, dt, be
         CM = max(CM, vdof[s] + vnax[s])
         DM = max(DM, vdof[s])
         AM = max(AM, vnax[s])
-    wm = np.zeros((CM, CM, L))
-    wc = np.zeros((CM, CM, L))
-    wk = np.zeros((CM, CM, L))
-    wd = np.zeros((DM, DM, L))
-    wi = np.zeros((DM, DM, L))
-    ws = np.zeros((AM, DM, L))
-    we = np.zeros((AM, DM, L))
+    wm = np.zeros((CM, CM, L), dtype=cl.dtype)
+    wc = np.zeros((CM, CM, L), dtype=cl.dtype)
+    wk = np.zeros((CM, CM, L), dtype=cl.dtype)
+    wd = np.zeros((DM, DM, L), dtype=cl.dtype)
+    wi = np.zeros((DM, DM, L), dtype=cl.dtype)
+    ws = np.zeros((AM, DM, L), dtype=cl.dtype)
+    we = np.zeros((AM, DM, L), dtype=cl.dtype)
     for b0 in range(0, cl.shape[1], L):
         _coefficients(theta, b0, vpar, vnp, vdof, vnax, poff, cof, pats, dt, beta, gamma,
                       cl, wm, wc, wk, wd, wi, ws, we, weight)

@@ -14,12 +14,11 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from .kernel import _block_size
-from .lanes import LANES, _all_coefficients, _coefficients, _plan
+from .lanes import LANES, _all_coefficients, _plan
 from .tangent_source import kernel_for, tangent_key, tangent_supported
 from .vehicle import VehicleModel
 
@@ -31,32 +30,6 @@ Array = NDArray[np.float64]
 COMPLEX_STEP = 1e-30
 
 
-def _complex_coefficients_impl(theta, vpar, vnp, vdof, vnax, poff, cof, pats, dt, beta, gamma,
-                               cl, weight):
-    """:func:`vehid.model.lanes._all_coefficients_impl` for complex ``theta``, ``cl`` and
-    ``weight`` (the same lane code, complex work arrays)."""
-    L = LANES
-    N = vdof.shape[0]
-    CM = 1
-    DM = 1
-    AM = 1
-    for s in range(N):
-        CM = max(CM, vdof[s] + vnax[s])
-        DM = max(DM, vdof[s])
-        AM = max(AM, vnax[s])
-    wm = np.zeros((CM, CM, L), dtype=np.complex128)
-    wc = np.zeros((CM, CM, L), dtype=np.complex128)
-    wk = np.zeros((CM, CM, L), dtype=np.complex128)
-    wd = np.zeros((DM, DM, L), dtype=np.complex128)
-    wi = np.zeros((DM, DM, L), dtype=np.complex128)
-    ws = np.zeros((AM, DM, L), dtype=np.complex128)
-    we = np.zeros((AM, DM, L), dtype=np.complex128)
-    for b0 in range(0, cl.shape[1], L):
-        _coefficients(theta, b0, vpar, vnp, vdof, vnax, poff, cof, pats, dt, beta, gamma,
-                      cl, wm, wc, wk, wd, wi, ws, we, weight)
-
-
-_complex_coefficients: Any = numba.njit(cache=True)(_complex_coefficients_impl)
 
 
 def coefficient_derivatives(
@@ -74,7 +47,7 @@ def coefficient_derivatives(
     pad = -(-(T * B) // LANES) * LANES
     cl = np.empty((nc, pad), dtype=np.complex128)
     weight = np.empty(pad, dtype=np.complex128)
-    _complex_coefficients(thc.reshape(T * B, -1), vpar, vnp, vdof, vnax, poff, cof, pats,
+    _all_coefficients(thc.reshape(T * B, -1), vpar, vnp, vdof, vnax, poff, cof, pats,
                           float(dt), float(beta), float(gamma), cl, weight)
     return np.ascontiguousarray(
         np.moveaxis(cl.imag[:, : T * B].reshape(nc, T, B), 1, 0)) / COMPLEX_STEP
