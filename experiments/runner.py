@@ -49,11 +49,9 @@ single run.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import importlib
 import json
-import logging
 import math
 import os
 import signal
@@ -71,6 +69,7 @@ import numpy as np
 
 import vehid
 from vehid import Objective, ParameterSpace, add_noise, noise_sigma, optimum_distance
+from vehid._logs import quiet_loggers
 from vehid.model.record_model import RecordModel
 from vehid.problem.parameters import ConvoyLayout
 from vehid.problem.result import IdentificationResult
@@ -679,25 +678,8 @@ def _dask(
     from distributed import Client
     from distributed import wait as dask_wait
 
-    with _quiet_loggers("distributed", "tornado", "asyncio"):
+    with quiet_loggers("distributed", "tornado", "asyncio"):
         yield from _dask_session(Client, dask_wait, tasks, address, worker_timeout, memory_check)
-
-
-@contextlib.contextmanager
-def _quiet_loggers(*names: str) -> Iterator[None]:
-    """Silence (below CRITICAL) the given loggers for the block: distributed logs every lost
-    connection with a traceback on stderr, where the study's own one-line reason belongs."""
-    known = list(logging.root.manager.loggerDict)
-    loggers = [logging.getLogger(n) for n in known if n.split(".")[0] in names]
-    loggers += [logging.getLogger(n) for n in names if n not in known]
-    levels = [lg.level for lg in loggers]
-    for lg in loggers:
-        lg.setLevel(logging.CRITICAL)
-    try:
-        yield
-    finally:
-        for lg, level in zip(loggers, levels, strict=True):
-            lg.setLevel(level)
 
 
 def _dask_session(

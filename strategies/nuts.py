@@ -55,14 +55,13 @@ from __future__ import annotations
 
 import logging
 import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from vehid._logs import quiet_loggers
 from vehid._optional import require
 from vehid._validation import check_int, check_number
 from vehid.model.solver import NonFiniteResponse
@@ -215,20 +214,6 @@ def build_model(density: UnconstrainedDensity) -> Any:
     return model
 
 
-@contextmanager
-def _quiet(names: tuple[str, ...] = ("pymc", "pytensor", "arviz")) -> Iterator[None]:
-    """Raise the named loggers to WARNING for the duration, then restore their levels."""
-    loggers = [logging.getLogger(n) for n in names]
-    levels = [lg.level for lg in loggers]
-    for lg in loggers:
-        lg.setLevel(logging.WARNING)
-    try:
-        yield
-    finally:
-        for lg, level in zip(loggers, levels, strict=True):
-            lg.setLevel(level)
-
-
 @dataclass(frozen=True, kw_only=True)
 class NUTS(Strategy):
     """Posterior sampling with PyMC's No-U-Turn Sampler, gradients from exact sensitivities.
@@ -331,7 +316,7 @@ class NUTS(Strategy):
         y0, laplace = self._initial_points(objective, density, streams[0])
         seed = int(streams[1].integers(2**31))
         model = build_model(density)
-        with model, _quiet():
+        with model, quiet_loggers("pymc", "pytensor", "arviz", level=logging.WARNING):
             kwargs: dict[str, Any] = {}
             if laplace is not None:
                 kwargs["potential"] = _laplace_potential(density, *laplace)
