@@ -691,11 +691,15 @@ def _generation_impl(
     p_crossover: float,
     p_jump: float,
     p_creep: float,
+    best: int,
+    found: Ints,
 ) -> Ints:  # pragma: no cover - compiled
     """Selection fitness, tournaments, uniform crossover, jump and creep mutation of one
     generation on the coded integers, from the random numbers drawn for them (``perms``:
     the tournaments' shuffles, ``u``: crossover's (n_pairs, n_bits), jump's (n, n_bits) and
-    creep's two (n, n_var) uniforms, in that order); elitism is left to the caller."""
+    creep's two (n, n_var) uniforms, in that order). Elitism is left to the caller, with its
+    test: ``found[0]`` is 1 when a child equals ``ints[best]`` (the generation's best), else
+    0 (the caller then draws the slot that receives it)."""
     n, n_var = ints.shape
     n_bits = bit_var.size
     n_pairs = (n + 1) // 2
@@ -738,4 +742,14 @@ def _generation_impl(
                 elif v < 0:
                     v = 1  # -1 -> 1 (top >= 1)
                 children[r, k] = v
+    found[0] = 0
+    for r in range(n):
+        same = True
+        for k in range(n_var):
+            if children[r, k] != ints[best, k]:
+                same = False
+                break
+        if same:
+            found[0] = 1
+            break
     return children

@@ -118,6 +118,7 @@ from vehid.problem.parameters import ParameterSpace
 from vehid.problem.result import IdentificationResult
 from vehid.problem.strategy import Strategy
 
+from . import _ga_stage
 from . import ga_operators as ops
 
 __all__ = [
@@ -168,6 +169,9 @@ def _shuffle_base(n: int) -> NDArray[np.int64]:
     base = np.broadcast_to(np.arange(n, dtype=np.int64), (shuffles, n)).copy()
     base.setflags(write=False)
     return base
+
+
+_NO_COSTS = np.zeros(0)
 
 
 @dataclass
@@ -438,77 +442,11 @@ class MultiStageGA(Strategy):
         f = self.slide_fraction
         return (run.position <= f) | (run.position >= 1.0 - f)
 
-    # ------------------------------------------------------------------ one generation
+    # ------------------------------------------------------------------ one stage
     # A stage keeps its population as the coded integers, shape (N_pop, n_params), int64: bit
     # by bit, uniform crossover and jump mutation are XORs with integer masks, so the bit
-    # strings are never materialised after the initial population.
-    @staticmethod
-    def _keys(ints: NDArray[np.int64]) -> list[bytes]:
-        """One hashable key per individual (the bytes of its integers), in one call."""
-        rows = np.ascontiguousarray(ints, dtype=np.int64)
-        return rows.view(np.dtype((np.void, rows.shape[1] * 8))).ravel().tolist()
-
-    def _evaluate(
-        self,
-        objective: Objective,
-        x: NDArray[np.float64],
-        keys: list[bytes],
-        cache: dict[bytes, float],
-    ) -> tuple[NDArray[np.float64], int]:
-        """Costs of a population, shape (N_pop,): one batched call for the individuals not
-        yet in the stage's cache, in order of first appearance."""
-        new: dict[bytes, int] = {}
-        for i, key in enumerate(keys):
-            if key not in cache and key not in new:
-                new[key] = i
-        if new:
-            idx = np.fromiter(new.values(), dtype=np.int64, count=len(new))
-            cache.update(zip(new, objective.cost_batch(x[idx]).tolist(), strict=True))
-        cost = np.fromiter(map(cache.__getitem__, keys), dtype=np.float64, count=len(keys))
-        return cost, len(keys) - len(new)
-
-    def _breed(
-        self,
-        ints: NDArray[np.int64],
-        cost: NDArray[np.float64],
-        elite: NDArray[np.int64],
-        elite_key: bytes,
-        tables: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
-        rng: np.random.Generator,
-    ) -> tuple[NDArray[np.int64], list[bytes]]:
-        """The next generation: eq. (32) fitness, scaling and sharing (see the module
-        notes), then tournaments, uniform crossover, jump and creep mutation and elitism,
-        i.e. the operators of :mod:`.ga_operators` (``raw_fitness``, ``linear_scaling``,
-        ``share_fitness``, ``tournament_selection``, ``uniform_crossover``,
-        ``jump_mutation``, ``creep_mutation``, ``apply_elitism``) applied one after the
-        other, on the coded integers and with the same random draws in the same order.
-
-        The draws are made here (one ``permuted`` for the shuffles, one ``random`` for the
-        rest: a Generator fills an array element by element, so one call draws what the
-        operators' four calls draw); the arithmetic is one compiled call
-        (``ga_operators._generation_impl``). Returns the children, shape (N_pop, n_params),
-        and their keys.
-        """
-        n, n_var = ints.shape
-        bit_var, bit_weight, top = tables
-        n_bits = bit_var.size
-        n_pairs = -(-n // 2)
-        perms = rng.permuted(_shuffle_base(n), axis=1)
-        u = rng.random((n_pairs + n) * n_bits + 2 * n * n_var)
-        p_jump = 1.0 / n if self.p_jump is None else float(self.p_jump)
-        children = ops._generation_impl(
-            cost, ints, top, self.scaling, float(self.c_mult), self.niching,
-            self.sharing_radius(n_var), perms, u, bit_var, bit_weight,
-            float(self.p_crossover), p_jump, float(self.p_creep),
-        )
-        keys = self._keys(children)
-        if elite_key not in keys:
-            slot = int(rng.integers(n))
-            children[slot] = elite
-            keys[slot] = elite_key
-        return children, keys
-
-    # ------------------------------------------------------------------ one stage
+    # strings are never materialised after the initial population. The bookkeeping between
+    # two objective calls is compiled (:mod:`._ga_stage`); the random draws are made here.
     def _run_stage(
         self,
         objective: Objective,
@@ -517,47 +455,70 @@ class MultiStageGA(Strategy):
         max_gen: int,
         rng: np.random.Generator,
     ) -> _Stage:
+        n, n_var = self.population_size, domain.n_params
         _, bit_var, shift, top = ops._coding_tables(lengths)
-        tables = (bit_var.astype(np.int64), np.int64(1) << shift, top)
-        pop = ops.random_population(self.population_size, sum(lengths), rng)
-        ints = ops._decode_integers(pop, lengths)
-        keys = self._keys(ints)
-        cache: dict[bytes, float] = {}
-        best_cost = np.inf
-        best_x = np.zeros(domain.n_params)
-        best_int = np.zeros(domain.n_params, dtype=np.int64)
-        since = 0
-        stop = "max_generations"
-        hist_x: list[NDArray[np.float64]] = []
-        hist_c: list[float] = []
-        cached = 0
+        bit_var = bit_var.astype(np.int64)
+        bit_weight = np.int64(1) << shift
+        n_bits = bit_var.size
+        n_draws = (-(-n // 2) + n) * n_bits + 2 * n * n_var
+        base = _shuffle_base(n)
+        perms = np.empty_like(base)
+        u = np.empty(n_draws)
+        scaling, c_mult, niching = self.scaling, float(self.c_mult), self.niching
+        sigma = self.sharing_radius(n_var)
+        p_cross, p_creep = float(self.p_crossover), float(self.p_creep)
+        p_jump = 1.0 / n if self.p_jump is None else float(self.p_jump)
+        stagnation = -1 if self.stagnation_generations is None else self.stagnation_generations
         lower, upper = domain.lower, domain.upper
         width = upper - lower
-        for gen in range(1, max_gen + 1):
-            x = np.where(ints == top, upper, lower + width * (ints / top))  # ops._decode
-            cost, hits = self._evaluate(objective, x, keys, cache)
-            cached += hits
-            i = int(cost.argmin())
-            if cost[i] < best_cost:
-                best_cost, best_x, best_int, since = float(cost[i]), x[i].copy(), ints[i], 0
-            else:
-                since += 1
-            hist_x.append(x[i].copy())
-            hist_c.append(float(cost[i]))
-            if self.stagnation_generations is not None and since >= self.stagnation_generations:
+        cache = _ga_stage.StageCache(n_var, min(max_gen * n, 1 << 16))
+        counts = cache.counts
+        best = np.array([np.inf])
+        best_int = np.zeros(n_var, dtype=np.int64)
+        best_x = np.zeros((1, n_var))
+        hist_x = np.empty((max_gen, n_var))
+        hist_c = np.empty(max_gen)
+        cost = np.empty(n)
+        index = np.empty(n, dtype=np.int64)
+        x_new = np.empty((n, n_var))
+        found = np.zeros(1, dtype=np.int64)
+        cost_of = objective._cost_inside
+        ints = ops._decode_integers(ops.random_population(n, sum(lengths), rng), lengths)
+        elite, e = ints, -1
+        slot = -1
+        stop = "max_generations"
+        gen = 0
+        while True:
+            cache.reserve(n)
+            n_new = _ga_stage.lookup(ints, slot, elite, e, cache.table, cache.rows, counts,
+                                     lower, width, upper, top, index, x_new)
+            new_costs = cost_of(x_new[:n_new]) if n_new else _NO_COSTS
+            since = _ga_stage.record(new_costs, gen, ints, index, cache.costs, counts, best,
+                                     best_x, best_int, lower, width, upper, top, cost, hist_x,
+                                     hist_c)
+            gen += 1
+            if 0 <= stagnation <= since:
                 stop = "stagnation"
                 break
             if gen == max_gen:
                 break
-            ints, keys = self._breed(ints, cost, ints[i].copy(), keys[i], tables, rng)
+            rng.permuted(base, axis=1, out=perms)
+            rng.random(out=u)
+            e = int(counts[_ga_stage.BEST])
+            children = ops._generation_impl(cost, ints, top, scaling, c_mult, niching, sigma,
+                                            perms, u, bit_var, bit_weight, p_cross, p_jump,
+                                            p_creep, e, found)
+            elite = ints
+            slot = -1 if found[0] else int(rng.integers(n))
+            ints = children
         return _Stage(
-            x=best_x,
-            cost=best_cost,
-            generations=len(hist_c),
+            x=best_x[0],
+            cost=float(best[0]),
+            generations=gen,
             stop=stop,
-            best_x=np.array(hist_x),
-            best_cost=np.array(hist_c),
-            cached=cached,
+            best_x=hist_x[:gen].copy(),
+            best_cost=hist_c[:gen].copy(),
+            cached=int(counts[_ga_stage.CACHED]),
             position=best_int / top,
         )
 

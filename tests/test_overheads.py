@@ -26,8 +26,9 @@ import vehid
 from vehid.interfaces import cli, cli_road
 from vehid.model import road
 from vehid.problem import objective as objective_module
+from vehid.strategies import _ga_stage
 from vehid.strategies import ga_operators as ops
-from vehid.strategies.multistage_ga import MultiStageGA
+from vehid.strategies.multistage_ga import MultiStageGA, _shuffle_base
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -111,17 +112,19 @@ def test_breeding_on_integers_equals_the_operators_one_after_the_other(n_pop, se
     # One generation of the GA's compiled breeding against the public operators on bit
     # strings, in the order of Carroll's driver: raw fitness, scaling, sharing, tournaments,
     # uniform crossover, jump, creep, elitism. Bit for bit, and the same random numbers used.
+    # The GA's draws, as its stage loop makes them: one permuted (the shuffles), one random
+    # (crossover, jump, creep), then the elite's slot only if no child equals it.
     lengths = (7, 8, 8, 8, 3, 12)
     ga = MultiStageGA(**settings)
     _, bit_var, shift, top = ops._coding_tables(lengths)
-    tables = (bit_var.astype(np.int64), np.int64(1) << shift, top)
+    n_var, n_bits = len(lengths), sum(lengths)
+    base = _shuffle_base(n_pop)
     for seed in range(5):
         g = np.random.default_rng(seed)
         pop = ops.random_population(n_pop, sum(lengths), g)
         ints = ops.decode_integers(pop, lengths)
         cost = g.random(n_pop) * 10.0 ** g.uniform(-2, 2)
         cost[:3] = cost[3]  # ties
-        elite = g.integers(0, 2, size=sum(lengths)).astype(np.uint8)  # mostly not a child
         rng_a, rng_b = np.random.default_rng(100 + seed), np.random.default_rng(100 + seed)
         fit = ops.raw_fitness(-cost)
         if ga.scaling:
@@ -136,11 +139,22 @@ def test_breeding_on_integers_equals_the_operators_one_after_the_other(n_pop, se
         kids = ops.jump_mutation(kids, p_jump, rng_a)
         kids = ops.encode_integers(ops.creep_mutation(ops.decode_integers(kids, lengths),
                                                       lengths, ga.p_creep, rng_a), lengths)
-        want = ops.decode_integers(ops.apply_elitism(kids, elite, rng_a)[0], lengths)
-        e_int = ops.decode_integers(elite[None], lengths)[0]
-        got, keys = ga._breed(ints, cost, e_int, ga._keys(e_int[None])[0], tables, rng_b)
+        best = int(np.argmin(cost))  # the elite: the generation's best
+        want = ops.decode_integers(ops.apply_elitism(kids, pop[best], rng_a)[0], lengths)
+        found = np.zeros(1, dtype=np.int64)
+        perms = rng_b.permuted(base, axis=1)
+        u = rng_b.random((n_pairs + n_pop) * n_bits + 2 * n_pop * n_var)
+        got = ops._generation_impl(cost, ints, top, ga.scaling, ga.c_mult, ga.niching,
+                                   ga.sharing_radius(n_var), perms, u, bit_var.astype(np.int64),
+                                   np.int64(1) << shift, 0.5, p_jump, ga.p_creep, best, found)
+        elite_in = bool((got == ints[best]).all(axis=1).any())
+        assert found[0] == elite_in
+        slot = -1 if elite_in else int(rng_b.integers(n_pop))
+        cache = _ga_stage.StageCache(n_var, n_pop)
+        lo, hi = np.zeros(n_var), np.ones(n_var)
+        _ga_stage.lookup(got, slot, ints, best, cache.table, cache.rows, cache.counts, lo, hi,
+                         hi, top, np.empty(n_pop, dtype=np.int64), np.empty((n_pop, n_var)))
         np.testing.assert_array_equal(got, want)
-        assert keys == ga._keys(want)
         assert rng_a.random() == rng_b.random()
 
 
@@ -187,6 +201,27 @@ def test_validated_once_but_a_subclass_predict_batch_is_still_the_hook(case1_noi
     obj.cost_batch(np.stack([theta, 1.1 * theta]))
     obj.residual(theta)
     assert calls == [(1, 4), (2, 4), (1, 4)]
+
+
+def test_strategy_path_skips_the_checks_but_is_counted_and_recorded(case1_noisy):
+    # _cost_inside (the GA's path for its in-bounds points) gives cost_batch's costs bit for
+    # bit, counted as one call of m evaluations with its best cost on the trace
+    theta = vehid.paper_case(1).scenario.theta()
+    arr = np.ascontiguousarray(theta * np.array([[1.0], [0.9], [1.05]]))
+    a = vehid.Objective(case1_noisy.scenario, case1_noisy.measured)
+    b = vehid.Objective(case1_noisy.scenario, case1_noisy.measured)
+    np.testing.assert_array_equal(a._cost_inside(arr), b.cost_batch(arr))
+    assert (a.nfev, a.ncalls) == (b.nfev, b.ncalls) == (3, 1)
+    np.testing.assert_array_equal(a.trace, b.trace)
+    sse = vehid.Objective(case1_noisy.scenario, case1_noisy.measured, cost_form="sse")
+    np.testing.assert_array_equal(sse._cost_inside(arr), b.cost_batch(arr, form="sse"))
+
+    class Halved(vehid.Objective):  # a subclass's cost_batch is called
+        def cost_batch(self, thetas, form=None):
+            return 0.5 * super().cost_batch(thetas, form)
+
+    h = Halved(case1_noisy.scenario, case1_noisy.measured)
+    np.testing.assert_array_equal(h._cost_inside(arr), 0.5 * b.cost_batch(arr))
 
 
 @pytest.mark.parametrize(

@@ -183,14 +183,17 @@ class Objective:
         return self._counted(arr, None)
 
     def _counted(
-        self, arr: NDArray[np.float64], measured: NDArray[np.float64] | None
+        self, arr: NDArray[np.float64], measured: NDArray[np.float64] | None,
+        inside: bool = False,
     ) -> NDArray[np.float64]:
         """The one counted call of the model for a validated array (m, n_params): the
         prediction (m, Q, K), or with ``measured`` (the plain Scenario model only) the
-        kernel's fused per-station Σ (prediction − measured)², shape (m, Q)."""
-        phys = self.space._physical(arr)
-        if not self.space.layout.all_free:
-            phys = self.space.layout.expand(phys)
+        kernel's fused per-station Σ (prediction − measured)², shape (m, Q). ``inside``: the
+        array lies inside the bounds (:meth:`_cost_inside`), so no sign check."""
+        space = self.space
+        phys = np.maximum(arr, space._floors) if inside else space._physical(arr)
+        if not space.layout.all_free:
+            phys = space.layout.expand(phys)
         t0 = time.perf_counter()
         if self.record_model is None:
             out = _run_batch(self.scenario, phys, measured=measured)
@@ -237,12 +240,19 @@ class Objective:
         return res
 
     def _cost(self, arr: NDArray[np.float64], form: CostForm) -> NDArray[np.float64]:
+        return self._cost_of(arr, form, False)
+
+    def _cost_of(
+        self, arr: NDArray[np.float64], form: CostForm, inside: bool
+    ) -> NDArray[np.float64]:
+        """:meth:`_cost`; ``inside`` as for :meth:`_counted`."""
         if self.record_model is None and type(self)._predict_checked is _PREDICT_CHECKED and (
             type(self).predict_batch is Objective.predict_batch
         ):
             # the kernel's fused misfit: per-station Σ residual², no prediction stored
-            ssq = self._counted(arr, self.measured)
-            cost = ssq.sum(axis=1) if form == "sse" else np.sqrt(ssq).sum(axis=1)
+            # (np.add.reduce is ndarray.sum without its Python wrapper, the same arithmetic)
+            ssq = self._counted(arr, self.measured, inside)
+            cost = np.add.reduce(ssq if form == "sse" else np.sqrt(ssq), axis=1)
         else:
             pred = self._predict_checked(arr)
             res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
@@ -250,6 +260,20 @@ class Objective:
         if form == self.cost_form:
             self._record(cost)
         return cost
+
+    def _cost_inside(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`cost_batch` in :attr:`cost_form` of a strategy's own candidates, without
+        validating them again: the caller guarantees ``arr`` float64, C-contiguous, shape
+        (m, n_params) with m >= 1, finite and inside :attr:`space`'s bounds (as the GA's
+        points, decoded from a grid on a sub-box of them). Counted and recorded as every
+        call. A subclass that replaces :meth:`cost_batch` gets its own method called; one
+        that replaces the model (:meth:`predict_batch`) has it called as by :meth:`cost_batch`."""
+        cls = type(self)
+        if cls.cost_batch is not Objective.cost_batch:
+            return self.cost_batch(arr)
+        if cls._cost is not Objective._cost:
+            return self._cost(arr, self.cost_form)
+        return self._cost_of(arr, self.cost_form, True)
 
     def log_likelihood_batch(self, thetas: Any, sigma: Any) -> NDArray[np.float64]:
         """Gaussian log-likelihood of i.i.d. noise with standard deviation ``sigma`` (m/s²).
@@ -395,7 +419,7 @@ class Objective:
 
     def _record(self, cost: NDArray[np.float64]) -> None:
         if cost.size:
-            best = float(cost[0] if cost.size == 1 else cost.min())
+            best = float(np.minimum.reduce(cost))  # cost.min() without its wrapper
             if best < self._best:
                 self._best = best
         self._trace.append((self.nfev, self._best))
