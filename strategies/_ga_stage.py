@@ -110,9 +110,12 @@ def lookup(
     ``index[i]`` is row i's index into ``rows``; a row not yet there is appended to ``rows``
     (once, however often it occurs) and its decoded parameters to ``x_new``. Returns the
     number of rows appended (also ``counts[NEW]``); ``counts[CACHED]`` grows by the others.
-    The caller guarantees room for N_pop more rows (:meth:`StageCache.reserve`).
+    Returns -1, having changed nothing, when ``rows`` has no room for N_pop more rows
+    (:meth:`StageCache.reserve` makes it).
     """
     n = ints.shape[0]
+    if counts[ROWS] + n > rows.shape[0]:
+        return -1  # no room: StageCache.reserve, then again
     if slot >= 0:
         for k in range(ints.shape[1]):
             ints[slot, k] = elite[e, k]

@@ -654,22 +654,28 @@ def _fitness_impl(
         for i in range(n):
             f[i] = a * f[i] + b
     if niching:
-        pos = np.empty((n, n_var))
+        # Row i of the sharing matrix in loops over all j (padded to a multiple of 8 so that
+        # they run in SIMD lanes without a scalar tail): per pair the same operations in the
+        # same order as one pair at a time (squares summed over k = 0, 1, ..., sqrt, / n_var,
+        # / s), so the same bits; (u_i - u_j)^2 = (u_j - u_i)^2 exactly, and d_ii = 0 gives 1.
+        pad = -(-n // 8) * 8
+        pos = np.zeros((n_var, pad))
+        for k in range(n_var):
+            for i in range(n):
+                pos[k, i] = ints[i, k] / top[k]
+        sh = np.empty((n, pad))
         for i in range(n):
+            row = sh[i]
+            for j in range(pad):
+                row[j] = 0.0
             for k in range(n_var):
-                pos[i, k] = ints[i, k] / top[k]
-        sh = np.empty((n, n))
-        for i in range(n):
-            sh[i, i] = 1.0  # d = 0
-            for j in range(i + 1, n):
-                acc = 0.0
-                for k in range(n_var):
-                    dk = pos[i, k] - pos[j, k]
-                    acc += dk * dk
-                d = math.sqrt(acc) / n_var / s
-                v = max(1.0 - d, 0.0)
-                sh[i, j] = v
-                sh[j, i] = v
+                pk = pos[k]
+                pik = pk[i]
+                for j in range(pad):
+                    dk = pik - pk[j]
+                    row[j] += dk * dk
+            for j in range(pad):
+                row[j] = max(1.0 - np.sqrt(row[j]) / n_var / s, 0.0)
         for i in range(n):
             f[i] = f[i] / _pairwise_sum(sh[i], 0, n)
     return f
@@ -718,9 +724,8 @@ def _generation_impl(
     for p in range(n_pairs):
         a_row, b_row = mates[2 * p], mates[2 * p + 1]
         swap[:] = 0
-        for bit in range(n_bits):
-            if u[p * n_bits + bit] < p_crossover:
-                swap[bit_var[bit]] |= bit_weight[bit]
+        for bit in range(n_bits):  # without a branch: each bit swaps with probability 1/2
+            swap[bit_var[bit]] |= bit_weight[bit] * (u[p * n_bits + bit] < p_crossover)
         for k in range(n_var):
             d = (ints[a_row, k] ^ ints[b_row, k]) & swap[k]
             children[2 * p, k] = ints[a_row, k] ^ d

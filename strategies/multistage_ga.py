@@ -462,7 +462,6 @@ class MultiStageGA(Strategy):
         n_bits = bit_var.size
         n_draws = (-(-n // 2) + n) * n_bits + 2 * n * n_var
         base = _shuffle_base(n)
-        perms = np.empty_like(base)
         u = np.empty(n_draws)
         scaling, c_mult, niching = self.scaling, float(self.c_mult), self.niching
         sigma = self.sharing_radius(n_var)
@@ -489,9 +488,12 @@ class MultiStageGA(Strategy):
         stop = "max_generations"
         gen = 0
         while True:
-            cache.reserve(n)
             n_new = _ga_stage.lookup(ints, slot, elite, e, cache.table, cache.rows, counts,
                                      lower, width, upper, top, index, x_new)
+            if n_new < 0:  # the cache is full: grow it
+                cache.reserve(n)
+                n_new = _ga_stage.lookup(ints, slot, elite, e, cache.table, cache.rows, counts,
+                                         lower, width, upper, top, index, x_new)
             new_costs = cost_of(x_new[:n_new]) if n_new else _NO_COSTS
             since = _ga_stage.record(new_costs, gen, ints, index, cache.costs, counts, best,
                                      best_x, best_int, lower, width, upper, top, cost, hist_x,
@@ -502,7 +504,7 @@ class MultiStageGA(Strategy):
                 break
             if gen == max_gen:
                 break
-            rng.permuted(base, axis=1, out=perms)
+            perms = rng.permuted(base, axis=1)
             rng.random(out=u)
             e = int(counts[_ga_stage.BEST])
             children = ops._generation_impl(cost, ints, top, scaling, c_mult, niching, sigma,

@@ -32,9 +32,15 @@ def _lookup(cache: st.StageCache, ints: np.ndarray) -> tuple[int, np.ndarray, np
     n = ints.shape[0]
     index = np.empty(n, dtype=np.int64)
     x_new = np.empty((n, len(LENGTHS)))
-    cache.reserve(n)
-    n_new = st.lookup(ints, -1, ints, 0, cache.table, cache.rows, cache.counts, LOWER,
-                      UPPER - LOWER, UPPER, TOP, index, x_new)
+    args = (cache.counts, LOWER, UPPER - LOWER, UPPER, TOP, index, x_new)
+    n_new = st.lookup(ints, -1, ints, 0, cache.table, cache.rows, *args)
+    if n_new < 0:
+        rows, counts = cache.rows.copy(), cache.counts.copy()
+        cache.reserve(n)
+        assert cache.rows.shape[0] >= counts[st.ROWS] + n > rows.shape[0]
+        np.testing.assert_array_equal(cache.counts, counts)  # nothing changed before
+        np.testing.assert_array_equal(cache.rows[: counts[st.ROWS]], rows[: counts[st.ROWS]])
+        n_new = st.lookup(ints, -1, ints, 0, cache.table, cache.rows, *args)
     return n_new, index, x_new[:n_new]
 
 

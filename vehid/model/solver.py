@@ -637,7 +637,7 @@ def _run_batch(
                              _initial_states(scenario, theta),
                              RESPONSE_BOUND_FACTOR * g.accel_scale, measured,
                              looped=path == "looped")
-    if flags.any():
+    if np.count_nonzero(flags):  # flags.any() without its Python wrapper
         redo = np.flatnonzero(flags)
         out[redo] = _finish(_generic_batch(scenario, theta, redo), measured)
     return out

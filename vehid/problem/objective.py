@@ -250,9 +250,13 @@ class Objective:
             type(self).predict_batch is Objective.predict_batch
         ):
             # the kernel's fused misfit: per-station Σ residual², no prediction stored
-            # (np.add.reduce is ndarray.sum without its Python wrapper, the same arithmetic)
+            # (np.add.reduce is ndarray.sum without its Python wrapper, the same arithmetic;
+            # a sum of one term is that term)
             ssq = self._counted(arr, self.measured, inside)
-            cost = np.add.reduce(ssq if form == "sse" else np.sqrt(ssq), axis=1)
+            if ssq.shape[1] == 1:  # one station: the sum over the stations is its term
+                cost = ssq[:, 0] if form == "sse" else np.sqrt(ssq[:, 0])
+            else:
+                cost = np.add.reduce(ssq if form == "sse" else np.sqrt(ssq), axis=1)
         else:
             pred = self._predict_checked(arr)
             res = (pred - self.measured[None]).reshape(pred.shape[0], -1)
