@@ -239,11 +239,102 @@ def single_point(rounds: int) -> None:
 # ---------------------------------------------------------------------- the measurement
 def _run(cls: type[MultiStageGA], objective: Objective, seed: int) -> dict[str, Any]:
     objective.reset_counters()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = cls().identify(objective, rng=seed)
-    wall = time.perf_counter() - t0
-    return {"wall": wall, "model": objective.model_time, "nfev": objective.nfev,
-            "result": (res.x, res.nfev, res.nit, res.success)}
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"wall": wall, "cpu": cpu, "model": objective.model_time, "nfev": objective.nfev,
+            "ncalls": objective.ncalls, "result": (res.x, res.nfev, res.nit, res.success)}
+
+
+class _Replay(Objective):
+    """Serves the costs of a recorded run (``_cost_inside``) without the model: a GA run on
+    it is the GA's own bookkeeping."""
+
+    costs: dict[bytes, NDArray[np.float64]]
+
+    def _cost_inside(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+        self.nfev += arr.shape[0]
+        self.ncalls += 1
+        return self.costs[arr.tobytes()]
+
+
+def breakdown(objective: Objective, rounds: int) -> None:
+    """CPU time of the default GA (seed 0) by layer: the run; the same run on the recorded
+    costs (:class:`_Replay`, the GA alone); its batches replayed through
+    ``Objective._cost_inside``, ``solver._run_batch``, ``lanes.march_lanes`` and the
+    compiled kernel alone. Best of ``rounds``, alternating."""
+    from vehid.model import lanes, solver
+    from vehid.model.lane_source import kernel_for
+
+    batches: list[NDArray[np.float64]] = []
+    costs: dict[bytes, NDArray[np.float64]] = {}
+
+    class Recording(Objective):
+        def _cost_inside(self, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+            c = super()._cost_inside(arr)
+            batches.append(arr.copy())
+            costs[arr.tobytes()] = c.copy()
+            return c
+
+    sc, meas = objective.scenario, objective.measured
+    MultiStageGA().identify(Recording(sc, meas), rng=0)
+    replay = _Replay(sc, meas)
+    replay.costs = costs
+    g = sc.geometry
+    phys = [np.maximum(b, objective.space._floors) for b in batches]
+    bound = solver.RESPONSE_BOUND_FACTOR * g.accel_scale
+    s_in = solver._initial_states(sc, phys[0])
+    plan = lanes._plan(sc.models, g, float(g.gravity))
+    Q = g.station_phi.shape[0]
+    key = (plan.vehicles, g.omega2.size, Q, plan.cdamp.size > 0, min(g.road.shape[0], 2), True,
+           g.k_out > 0)
+    kernel = kernel_for(key)
+    vpar, vnp, vdof, vnax, _, _, poff, cof, pats = plan.layout
+    work = []
+    for p in phys:
+        pad = -(-p.shape[0] // lanes.LANES) * lanes.LANES
+        cl, weight = np.empty((plan.nc, pad)), np.empty(pad)
+        lanes._all_coefficients(p, vpar, vnp, vdof, vnax, poff, cof, pats, float(sc.dt), g.beta,
+                                g.gamma, cl, weight)
+        work.append((cl, weight, np.empty((p.shape[0], Q)), np.empty(p.shape[0], np.int64)))
+
+    def run_kernel() -> None:
+        for cl, weight, ssq, flags in work:
+            kernel(cl, weight, g.h, g.beta, g.gamma, g.omega2, plan.cdamp, g.dg, g.packed,
+                   g.station_phi, bound, g.road, g.k_out, s_in, meas, lanes._NO_OUT, ssq, flags)
+
+    steps = {
+        "GA run": lambda: MultiStageGA().identify(objective, rng=0),
+        "GA on recorded costs": lambda: MultiStageGA().identify(replay, rng=0),
+        "Objective._cost_inside": lambda: [objective._cost_inside(b) for b in batches],
+        "solver._run_batch": lambda: [_run_batch(sc, p, measured=meas) for p in phys],
+        "lanes.march_lanes": lambda: [lanes.march_lanes(sc.models, p, g, sc.dt, s_in, bound,
+                                                        meas) for p in phys],
+        "kernel": run_kernel,
+    }
+    best = dict.fromkeys(steps, np.inf)
+    for _ in range(rounds):
+        for label, fn in steps.items():
+            c0 = time.process_time()
+            fn()
+            best[label] = min(best[label], time.process_time() - c0)
+    n, calls = sum(b.shape[0] for b in batches), len(batches)
+    parts = {
+        "GA bookkeeping (GA on recorded costs)": best["GA on recorded costs"],
+        "Objective (_cost_inside - _run_batch)": best["Objective._cost_inside"]
+        - best["solver._run_batch"],
+        "solver (_run_batch - march_lanes)": best["solver._run_batch"]
+        - best["lanes.march_lanes"],
+        "lanes (march_lanes - kernel)": best["lanes.march_lanes"] - best["kernel"],
+        "kernel (batches replayed)": best["kernel"],
+    }
+    parts["rest (run - the above: caches, GC)"] = best["GA run"] - sum(parts.values())
+    parts["GA run, all in"] = best["GA run"]
+    print(f"Case 1, MultiStageGA defaults, seed 0: CPU time by layer, best of {rounds} "
+          f"(nfev {n}, {calls} calls, mean batch {n / calls:.2f})")
+    print(f"{'':40s} {'us/eval':>8s} {'us/gen':>8s}")
+    for label, t in parts.items():
+        print(f"{label:40s} {t / n * 1e6:8.3f} {t / calls * 1e6:8.2f}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -269,30 +360,36 @@ def main(argv: list[str] | None = None) -> None:
                 key = (label, seed)
                 if key not in best or r["wall"] < best[key]["wall"]:
                     best[key] = r
+    fields = ("wall", "cpu", "model", "nfev", "ncalls")
     tot = {
-        label: {f: sum(best[label, s][f] for s in args.seeds) for f in ("wall", "model", "nfev")}
-        for label in labels
+        label: {f: sum(best[label, s][f] for s in args.seeds) for f in fields} for label in labels
     }
     same = all(
         np.array_equal(best["reference", s]["result"][0], best["new", s]["result"][0])
         and best["reference", s]["result"][1:] == best["new", s]["result"][1:]
         for s in args.seeds
     )
-    print(f"Case 1, MultiStageGA defaults, seeds {args.seeds}, best of {args.rounds} rounds")
-    print(f"{'':10s} {'us/eval all-in':>15s} {'model us/eval':>14s} {'outside model':>14s}")
+    print(f"Case 1, MultiStageGA defaults, seeds {args.seeds}, best of {args.rounds} rounds "
+          f"(mean batch {tot['new']['nfev'] / tot['new']['ncalls']:.2f})")
+    print(f"{'':10s} {'us/eval all-in':>15s} {'CPU us/eval':>12s} {'model us/eval':>14s} "
+          f"{'outside model':>14s}")
     per: dict[str, tuple[float, float]] = {}
     for label, r in tot.items():
         allin, model = r["wall"] / r["nfev"], r["model"] / r["nfev"]
         per[label] = (allin, allin - model)
-        print(f"{label:10s} {allin * 1e6:15.2f} {model * 1e6:14.2f} "
-              f"{1.0 - r['model'] / r['wall']:14.1%}")
+        print(f"{label:10s} {allin * 1e6:15.2f} {r['cpu'] / r['nfev'] * 1e6:12.2f} "
+              f"{model * 1e6:14.2f} {1.0 - r['model'] / r['wall']:14.1%}")
     print(f"same estimates, nfev and generations for every seed: {same}")
-    print(f"ratio all-in, reference / new: {per['reference'][0] / per['new'][0]:.2f}")
+    cpu = {label: r["cpu"] / r["nfev"] for label, r in tot.items()}
+    print(f"ratio all-in, reference / new: {per['reference'][0] / per['new'][0]:.2f} (wall), "
+          f"{cpu['reference'] / cpu['new']:.2f} (CPU)")
     print(f"ratio outside the model per evaluation, reference / new: "
           f"{per['reference'][1] / per['new'][1]:.2f}")
     model_new = tot["new"]["model"] / tot["new"]["nfev"]
     print(f"outside the model per evaluation / the model's own time per evaluation: reference "
           f"{per['reference'][1] / model_new:.2f}, new {per['new'][1] / model_new:.2f}")
+    print()
+    breakdown(objective, max(args.rounds, 5))
     print()
     single_point(20)
 
