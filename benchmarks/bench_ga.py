@@ -9,10 +9,17 @@ alternately, ``--rounds`` times each, so that drift on a shared machine hits bot
     python benchmarks/bench_ga.py [--seeds 0 1 2] [--rounds 3] [--single]
 
 Per implementation it prints the best of the rounds: wall time ÷ ``objective.nfev`` (µs per
-evaluation, all in), the forward model's time per evaluation (``objective.model_time`` ÷
-nfev), the share of the wall time outside the model, and whether the two give the same
-estimate, nfev and generations for every seed. Then the ratios (reference ÷ new): all-in, and
-the time outside the model.
+evaluation, all in), the same in CPU time (``time.process_time``: on a shared machine the wall
+time also holds other processes' time slices), the forward model's time per evaluation
+(``objective.model_time`` ÷ nfev, wall), the share of the wall time outside the model, and
+whether the two give the same estimate, nfev and generations for every seed. Then the ratios
+(reference ÷ new): all-in, and the time outside the model.
+
+Then the new GA's CPU time by layer (seed 0, best of rounds, alternating): the GA on the
+costs recorded from a real run (its own bookkeeping, no model), and the run's batches replayed
+through ``Objective._cost_inside``, ``solver._run_batch``, ``lanes.march_lanes`` and the
+compiled kernel; each layer is the difference of two, and "rest" is what the run costs beyond
+their sum (caches: the replays run the model back to back, the GA run interleaves it).
 
 Last, the single-point path (``--single`` alone): ``Objective.cost(theta)`` of one vector,
 new and ``ReferenceObjective`` (the path before issue 14), beside the bare kernel call

@@ -82,8 +82,11 @@ there.
 Evaluations
 -----------
 Within a stage the genotype fixes the phenotype, so costs are cached per stage: each generation
-sends only the not-yet-seen individuals, in one ``objective.cost_batch`` call (none if all are
-known). The objective counts them; the strategy never counts itself.
+sends only the not-yet-seen individuals, in one batched objective call (none if all are
+known). The objective counts them; the strategy never counts itself. The call is the
+Objective's trusted path for a strategy's own points (``Objective._cost_inside``: decoded
+from the grid, they are finite and inside the bounds, so they are not validated again; a
+subclass's ``cost_batch`` or model is still called).
 
 Bookkeeping
 -----------
@@ -91,11 +94,13 @@ A stage holds its population as the coded integers (N_pop, n_params); uniform cr
 jump mutation are XORs with integer masks of the swapped and flipped bits. Per generation:
 one ``rng.permuted`` call draws the tournaments' shuffles, one ``rng.random`` call the
 uniforms of crossover, jump and creep (the draws, and their order, of the operators in
-:mod:`.ga_operators` called one after the other), one compiled call
-(``ga_operators._generation_impl``) does fitness, scaling, sharing, tournaments, crossover and
-mutation, and the individuals' keys for the cache and elitism are one bytes view of the
-integers. Runs are bit for bit those of the operator-by-operator loop (kept as the reference
-in ``benchmarks/bench_ga.py``; ``tests/test_overheads.py``): NumPy's summation order is
+:mod:`.ga_operators` called one after the other), and ``rng.integers`` the elite's slot when
+no child equals it. Three compiled calls do the rest: ``ga_operators._generation_impl``
+(fitness, scaling, sharing, tournaments, crossover, mutation and elitism's test),
+``_ga_stage.lookup`` (the stage's cost cache, a hash table on the integers, and the decoding
+of the unseen individuals) and ``_ga_stage.record`` (costs, best, stagnation count, history).
+Runs are bit for bit those of the operator-by-operator loop (kept as the reference in
+``benchmarks/bench_ga.py``; ``tests/test_overheads.py``): NumPy's summation order is
 reproduced in the compiled sums, and the niche counts' squared distances are summed over the
 variables in index order (an ``einsum`` summed them in its SIMD order before; for the seeds
 and settings tested, no run changed).
