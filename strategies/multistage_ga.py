@@ -460,6 +460,9 @@ class MultiStageGA(Strategy):
         max_gen: int,
         rng: np.random.Generator,
     ) -> _Stage:
+        """One GA stage on ``domain``: per generation, the cache lookup and one objective
+        call for the unseen individuals, the record of costs and best, the stop tests, the
+        draws and the next generation (see the module notes, Bookkeeping)."""
         n, n_var = self.population_size, domain.n_params
         _, bit_var, shift, top = ops._coding_tables(lengths)
         bit_var = bit_var.astype(np.int64)
