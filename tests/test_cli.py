@@ -561,6 +561,31 @@ def test_keyboard_interrupt_in_a_command_is_one_line(
     assert capsys.readouterr().err == "vehid: interrupted\n"
 
 
+def test_ctrl_c_while_the_command_line_loads_is_one_line_and_exit_130(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The console script (vehid.interfaces.entry) imports the command line inside its main:
+    a Ctrl-C during that import is one line and 130, not a traceback."""
+    import importlib.abc
+
+    from vehid.interfaces import entry
+
+    class Interrupting(importlib.abc.MetaPathFinder):
+        def find_spec(self, name: str, path: Any, target: Any = None) -> Any:
+            if name == "vehid.interfaces.cli":
+                raise KeyboardInterrupt
+            return None
+
+    monkeypatch.delitem(sys.modules, "vehid.interfaces.cli")
+    monkeypatch.setattr(sys, "meta_path", [Interrupting(), *sys.meta_path])
+    assert entry.main(["strategies"]) == 130
+    out, err = capsys.readouterr()
+    assert err == "vehid: interrupted\n" and out == ""
+    monkeypatch.undo()
+    assert entry.main(["strategies"]) == 0  # and the command line itself, once it loads
+    assert "least_squares" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("delay", [0.25, 0.6, 1.0, 1.6, 2.4])
 def test_ctrl_c_early_is_one_line_and_exit_130(tmp_path: Path, delay: float) -> None:
     """SIGINT while vehid starts: imports, parser, numba's first compile (empty cache)."""
