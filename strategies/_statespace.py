@@ -69,8 +69,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int, check_number
-from vehid.model.kernel import step_states, vehicle_coefficients
+from vehid.model.kernel import Coefficients, coefficient_layout, step_states, vehicle_coefficients
 from vehid.model.scenario import Scenario
+from vehid.model.sensitivity import _coefficients_checked
 from vehid.model.solver import RESPONSE_BOUND_FACTOR, Geometry, _initial_states
 from vehid.model.vehicle import TWO_DOF, VehicleModel
 from vehid.problem.parameters import ConvoyLayout
@@ -78,6 +79,10 @@ from vehid.problem.parameters import ConvoyLayout
 __all__ = ["CoupledStateSpace"]
 
 Array = NDArray[np.float64]
+
+#: Complex-step size of :meth:`CoupledStateSpace.step_jacobian` (absolute, in the coefficients'
+#: own units: the perturbation is ``1j * COMPLEX_STEP * ∂coef/∂log θ``, far below rounding).
+COMPLEX_STEP = 1e-30
 
 
 @dataclass(frozen=True, eq=False)
@@ -425,7 +430,8 @@ class CoupledStateSpace:
         if g is None:
             buf = np.repeat(self.geometry.road[:1], B, axis=0)
             g = replace(self.geometry, road=buf)
-            self._buffers.clear()  # one batch size at a time (the filters use one)
+            if len(self._buffers) >= 4:  # a filter uses one or two batch sizes
+                self._buffers.clear()
             self._buffers[B] = g
         A = self.road_inputs.shape[2]
         g.road[:, k] = (s[:, self.road] @ self._inputs_by_step[k]).reshape(B, A, 3)
@@ -460,6 +466,87 @@ class CoupledStateSpace:
         out[:, : self.n_dynamic] = step_states(s[:, : self.n_dynamic], k, coef, g)
         out[:, self.n_dynamic :] = s[:, self.n_dynamic :]
         return out
+
+    def step_jacobian(self, state: Any, k: int) -> tuple[Array, Array]:
+        r"""One step of a state and its Jacobian, exact to rounding.
+
+        The transition of the extended Kalman filter: :math:`f_k(s)` and
+        :math:`F = \partial f_k/\partial s` at one state.
+
+        * Columns of the dynamic states and of the road coefficients: for fixed θ the step is
+          affine in them, so the differences of unit perturbations (one batched
+          :meth:`step`) are exact but for rounding.
+        * Columns of the log parameters: the complex step through the step coefficients and
+          the step. The coefficients' derivatives :math:`\partial c/\partial\theta` are
+          exact (:func:`vehid.model.sensitivity.coefficient_tangents`, complex step); the step
+          is then marched in complex arithmetic with the coefficients
+          :math:`c + \mathrm i h\,\theta_p\,\partial c/\partial\theta_p`, one row per
+          free parameter (:func:`vehid.model.kernel.step_states`, the same operations as the
+          real step), and :math:`\partial f/\partial\log\theta_p =
+          \mathrm{Im}\,f / h` with :data:`COMPLEX_STEP` h: no subtraction, so no truncation
+          or cancellation error beyond rounding.
+
+        Parameters
+        ----------
+        state : array_like, shape (n_state,)
+            Newmark state at :math:`t_{k-1}` with the log parameters (and road coefficients).
+        k : int
+            Index of the target time point, ``0 <= k < n_times``.
+
+        Returns
+        -------
+        fx : ndarray, shape (n_state,)
+            ``step(state, k)`` (to rounding on an unknown road, whose road input is a matrix
+            product over the batch).
+        F : ndarray, shape (n_state, n_state)
+            :math:`\partial f_k/\partial s` (the parameter and road rows: the identity in
+            their own columns). Non-finite parameters give non-finite columns, not an error.
+        """
+        arr, single = self._check_states(state)
+        if not single:
+            raise ValueError(f"state must have shape ({self.n_state},), got {arr.shape}")
+        k = self._check_k(k)
+        x = arr[0]
+        n, nd = self.n_state, self.n_dynamic
+        affine = self._affine_columns
+        X = np.tile(x, (1 + affine.size, 1))
+        X[1 + np.arange(affine.size), affine] += 1.0
+        Y = self._step(X, k)
+        F = np.zeros((n, n))
+        F[:nd, affine] = (Y[1:, :nd] - Y[0, :nd]).T
+        F[:nd, self.params] = self._parameter_tangent(x, k)
+        F[nd:, nd:] = np.eye(n - nd)  # parameters and road coefficients are carried over
+        return Y[0], F
+
+    @cached_property
+    def _affine_columns(self) -> NDArray[np.int64]:
+        """The state's columns the step is affine in: the dynamic ones and the road's."""
+        return np.concatenate([np.arange(self.n_dynamic),
+                               np.arange(self.road.start, self.road.stop)]).astype(np.int64)
+
+    @cached_property
+    def _free_columns(self) -> NDArray[np.int64]:
+        return np.flatnonzero(self._layout.free).astype(np.int64)
+
+    def _parameter_tangent(self, x: Array, k: int) -> Array:
+        """∂(dynamic part of step(x, k))/∂(log parameters), shape (n_dynamic, p), by the
+        complex step (:meth:`step_jacobian`)."""
+        nd, p = self.n_dynamic, self.n_params
+        with np.errstate(over="ignore", invalid="ignore"):
+            theta = np.exp(x[self.params])
+            full = np.ascontiguousarray(self.full_theta(theta)[None, :])
+        if not (np.all(np.isfinite(full)) and np.all(np.isfinite(x))):
+            return np.full((nd, p), np.nan)
+        g = self.geometry if self.road_inputs is None else self._road_geometry(x[None], k)
+        # full is finite and C-contiguous, the columns distinct and in range: the checked path
+        coef, dcoef, weight = _coefficients_checked(
+            self._models, full, self._dt, g.beta, g.gamma, g.gravity, self._free_columns
+        )
+        # C order: numba compiles another specialisation of the kernel for another layout
+        cz = np.ascontiguousarray(coef[0][None, :] + (1j * COMPLEX_STEP) * (dcoef[0] * theta).T)
+        c = Coefficients(cz, *coefficient_layout(self._models), np.repeat(weight, p))
+        out = step_states(np.broadcast_to(x[:nd], (p, nd)), k, c, g)
+        return np.ascontiguousarray(out.imag.T) / COMPLEX_STEP
 
     def state_problem(self, state: Any) -> str:
         """Why a filter state is not a response of the model ('' when it is plausible).

@@ -123,6 +123,8 @@ __all__ = [
 
 Array = NDArray[np.float64]
 PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
+#: The EKF's transition Jacobians (:class:`ExtendedKalmanFilter` ``transition``).
+TRANSITIONS: tuple[str, ...] = ("exact", "finite_difference")
 #: The message notes an estimate this many bound standard deviations (or more) from the
 #: record's least-squares optimum (:func:`vehid.optimum_distance`).
 STALL_DISTANCE = 1.0
@@ -689,10 +691,16 @@ class ExtendedKalmanFilter(KalmanIdentifier):
 
     Options are those of :class:`KalmanIdentifier` plus
 
+    transition : {"exact", "finite_difference"}
+        How the transition Jacobian is linearised: ``"exact"`` (default) the one-step
+        tangent of :meth:`CoupledStateSpace.step_jacobian` (exact to rounding),
+        ``"finite_difference"`` forward differences of ``fd_step`` in the log parameters.
     fd_step : float
-        Forward-difference step of the log parameters for the transition Jacobian (> 0).
+        Forward-difference step of the log parameters for ``transition="finite_difference"``
+        (> 0, < 0.1).
     """
 
+    transition: str = "exact"
     fd_step: float = 1e-6
 
     name: ClassVar[str] = "ekf"
@@ -700,6 +708,10 @@ class ExtendedKalmanFilter(KalmanIdentifier):
 
     def _validate(self) -> None:
         super()._validate()
+        if self.transition not in TRANSITIONS:
+            raise ValueError(
+                f"transition must be one of {TRANSITIONS}, got {self.transition!r}"
+            )
         h = check_number("fd_step", self.fd_step, positive=True)
         if h >= 0.1:
             raise ValueError(f"fd_step must be < 0.1 (log units), got {h!r}")
@@ -708,9 +720,12 @@ class ExtendedKalmanFilter(KalmanIdentifier):
         return EKF(ss.n_state, ss.n_stations)
 
     def _filter_step(self, filt: Any, ss: CoupledStateSpace, k: int, z: Array) -> int:
-        steps = np.ones(ss.n_state)  # the dynamic part of the step is affine: exact columns
-        steps[ss.params] = self.fd_step
-        fx, F = finite_difference_jacobian(lambda X: ss.step(X, k), filt.x, steps)
+        if self.transition == "exact":
+            fx, F = ss.step_jacobian(filt.x, k)
+        else:
+            steps = np.ones(ss.n_state)  # the step is affine in the dynamic part: exact columns
+            steps[ss.params] = self.fd_step
+            fx, F = finite_difference_jacobian(lambda X: ss.step(X, k), filt.x, steps)
         filt.predict(fx=lambda _x: fx, F=F)
         _check_prediction(filt, ss)
         if z is not None:

@@ -25,6 +25,22 @@ def case1():
     return sc, sc.theta(), clean, noisy
 
 
+@pytest.fixture(scope="module")
+def five_percent(case1):
+    """Identifications of Case 1's 5 % noise record from truth * START, run once per options."""
+    sc, truth, _, noisy = case1
+    done = {}
+
+    def run(cls, **options):
+        key = (cls, tuple(sorted(options.items())))
+        if key not in done:
+            obj = vehid.Objective(sc, noisy)
+            done[key] = cls(x0=tuple(truth * START), **options).identify(obj, rng=0)
+        return done[key]
+
+    return run
+
+
 def _jacobian_log(sc, theta, h=1e-6):
     X = np.tile(theta, (theta.size + 1, 1))
     X[1 + np.arange(theta.size), np.arange(theta.size)] *= np.exp(h)
@@ -86,10 +102,9 @@ def test_ekf_from_the_centre_of_the_bounds(case1):
 
 
 @pytest.mark.parametrize("cls", [ExtendedKalmanFilter, UnscentedKalmanFilter])
-def test_five_percent_noise_reports_a_consistent_covariance(case1, cls):
+def test_five_percent_noise_reports_a_consistent_covariance(case1, five_percent, cls):
     sc, truth, _, noisy = case1
-    obj = vehid.Objective(sc, noisy)
-    res = cls(x0=tuple(truth * START)).identify(obj, rng=0)
+    res = five_percent(cls)
     assert res.success, res.message
     cov = res.covariance
     assert np.all(np.isfinite(cov)) and np.all(np.linalg.eigvalsh(cov) > 0)
@@ -102,6 +117,40 @@ def test_five_percent_noise_reports_a_consistent_covariance(case1, cls):
     assert np.all(np.abs(np.log(res.x / mle)) < std_log)
     assert np.all(np.abs(np.log(res.x / truth)) < 3 * std_log)
     assert 0.5 < res.extras["mean_nis"] < 1.5  # measured 0.87-0.89
+
+
+def test_exact_transitions_differ_from_finite_differences_by_their_error_only(five_percent):
+    # the EKF linearised by the exact one-step tangent (the default) against forward
+    # differences of fd_step 1e-6 (the former default) and 1e-5: the estimates move with
+    # fd_step, linearly (the differences' first-order error). Measured: 1.5e-7, 7.2e-8,
+    # 2.2e-7, 6.0e-8 in log x for 1e-6 (M1, M2, c, k; 3.6e-5 of the standard errors at
+    # most), ten times that for 1e-5 (ratio 9.96-10.14), ten times again for 1e-4.
+    exact = five_percent(ExtendedKalmanFilter)
+    runs = [five_percent(ExtendedKalmanFilter, transition="finite_difference", fd_step=h)
+            for h in (1e-6, 1e-5)]
+    assert exact.success and all(r.success for r in runs)
+    moved = [np.abs(np.log(r.x / exact.x)) for r in runs]
+    assert np.all(moved[0] < 1e-6) and np.all(moved[0] > 0.0)
+    np.testing.assert_allclose(moved[1] / moved[0], 10.0, rtol=0.05)
+    np.testing.assert_allclose(runs[0].extras["covariance_log"], exact.extras["covariance_log"],
+                               rtol=1e-4)
+
+
+def test_the_ukf_and_the_finite_difference_ekf_do_not_use_the_tangent(case1, monkeypatch):
+    from vehid.strategies._statespace import CoupledStateSpace
+
+    sc = case1[0].replace(n_steps=60)
+    objective = vehid.Objective(sc, vehid.simulate(sc).acceleration)
+
+    def refuse(self, state, k):
+        raise AssertionError("step_jacobian called")
+
+    monkeypatch.setattr(CoupledStateSpace, "step_jacobian", refuse)
+    for strategy in (UnscentedKalmanFilter(n_passes=2),
+                     ExtendedKalmanFilter(n_passes=2, transition="finite_difference")):
+        assert strategy.identify(objective).nit == 2
+    with pytest.raises(AssertionError, match="step_jacobian called"):
+        ExtendedKalmanFilter(n_passes=2).identify(objective)
 
 
 @pytest.mark.parametrize("cls", [ExtendedKalmanFilter, UnscentedKalmanFilter])
@@ -175,6 +224,7 @@ def test_explicit_sigma_and_determinism(case1):
         ("ekf", "noise_level", 0.0),
         ("ekf", "sigma", -1.0),
         ("ekf", "fd_step", 0.5),
+        ("ekf", "transition", "central"),
         ("ukf", "alpha", 0.0),
         ("ukf", "beta", -1.0),
         ("ukf", "init_std", -0.1),
@@ -201,6 +251,7 @@ def test_registry_names_and_options():
     opts = UnscentedKalmanFilter.options()
     assert opts["n_passes"] == 8 and opts["alpha"] == 0.1 and opts["beta"] == 0.0
     assert ExtendedKalmanFilter.options()["fd_step"] == 1e-6
+    assert ExtendedKalmanFilter.options()["transition"] == "exact"
 
 
 @pytest.mark.parametrize("layout", [0, 1], ids=["2 stations", "6 stations"])

@@ -102,6 +102,7 @@ Coefficient layout: ``coef[b, voff[s] + σ·size_s + ...]`` holds, for vehicle s
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -112,7 +113,7 @@ from numpy.typing import NDArray
 
 from .vehicle import VehicleModel
 
-__all__ = ["Coefficients", "step_states", "vehicle_coefficients"]
+__all__ = ["Coefficients", "coefficient_layout", "step_states", "vehicle_coefficients"]
 
 Array = NDArray[np.float64]
 
@@ -165,6 +166,31 @@ class Coefficients:
     weight: Array
 
 
+def coefficient_layout(
+    models: Sequence[VehicleModel],
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+           NDArray[np.int64]]:
+    """Per vehicle of the convoy (N): coefficient offset, DOFs d, axles A, first axle and
+    first DOF (:class:`Coefficients`' ``voff, vdof, vnax, aoff, zoff``), int64 arrays of
+    shape (N,), cached per convoy: not to be written to (writeable, because numba compiles
+    read-only arrays as another type)."""
+    return _coefficient_layout(tuple(models))
+
+
+@functools.lru_cache(maxsize=64)
+def _coefficient_layout(
+    models: tuple[VehicleModel, ...],
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+           NDArray[np.int64]]:
+    vdof = np.array([m.n_dofs for m in models], dtype=np.int64)
+    vnax = np.array([m.n_axles for m in models], dtype=np.int64)
+    sizes = np.array([2 * _block_size(int(d), int(a)) for d, a in zip(vdof, vnax, strict=True)])
+    voff = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    aoff = np.concatenate([[0], np.cumsum(vnax)[:-1]]).astype(np.int64)
+    zoff = np.concatenate([[0], np.cumsum(vdof)[:-1]]).astype(np.int64)
+    return voff, vdof, vnax, aoff, zoff
+
+
 def vehicle_coefficients(
     models: Sequence[VehicleModel],
     theta: Array,
@@ -201,12 +227,8 @@ def vehicle_coefficients(
     Vehicles of the same model are processed together (one batch of B × N_model rows).
     """
     B = theta.shape[0]
-    vdof = np.array([m.n_dofs for m in models], dtype=np.int64)
-    vnax = np.array([m.n_axles for m in models], dtype=np.int64)
+    voff, vdof, vnax, aoff, zoff = coefficient_layout(models)
     sizes = np.array([2 * _block_size(int(d), int(a)) for d, a in zip(vdof, vnax, strict=True)])
-    voff = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    aoff = np.concatenate([[0], np.cumsum(vnax)[:-1]]).astype(np.int64)
-    zoff = np.concatenate([[0], np.cumsum(vdof)[:-1]]).astype(np.int64)
     cols = np.concatenate([[0], np.cumsum([m.n_params for m in models])]).astype(np.int64)
     coef = np.empty((B, int(sizes.sum())))
     weight = np.zeros(B)
@@ -283,25 +305,26 @@ def _march_generic_impl(
     n_road = road.shape[0]
     has_road = n_road > 0
     rho = 0
-    u = np.zeros(n)
-    v = np.zeros(n)
-    acc = np.zeros(n)
-    ut = np.zeros(n)
-    vt = np.zeros(n)
-    rhs = np.zeros(n)
-    z = np.zeros(ND)
-    zd = np.zeros(ND)
-    zdd = np.zeros(ND)
-    bz = np.zeros(ND)
-    wt = np.zeros(NA)
-    wdt = np.zeros(NA)
-    ht = np.zeros(NA)
-    om = np.zeros(NA)
-    ps = np.zeros(NA)
-    alpha = np.zeros(NA)
-    zz = np.zeros(NA)
-    pvec = np.zeros((NA, n))
-    cap = np.zeros((NA, NA))
+    dt_ = coef.dtype  # float64, or complex128 for the complex step (step_jacobian)
+    u = np.zeros(n, dtype=dt_)
+    v = np.zeros(n, dtype=dt_)
+    acc = np.zeros(n, dtype=dt_)
+    ut = np.zeros(n, dtype=dt_)
+    vt = np.zeros(n, dtype=dt_)
+    rhs = np.zeros(n, dtype=dt_)
+    z = np.zeros(ND, dtype=dt_)
+    zd = np.zeros(ND, dtype=dt_)
+    zdd = np.zeros(ND, dtype=dt_)
+    bz = np.zeros(ND, dtype=dt_)
+    wt = np.zeros(NA, dtype=dt_)
+    wdt = np.zeros(NA, dtype=dt_)
+    ht = np.zeros(NA, dtype=dt_)
+    om = np.zeros(NA, dtype=dt_)
+    ps = np.zeros(NA, dtype=dt_)
+    alpha = np.zeros(NA, dtype=dt_)
+    zz = np.zeros(NA, dtype=dt_)
+    pvec = np.zeros((NA, n), dtype=dt_)
+    cap = np.zeros((NA, NA), dtype=dt_)
     onidx = np.zeros(NA, dtype=np.int64)
     for b in range(B):
         limit = bound * weight[b]
@@ -577,9 +600,13 @@ def damping_arg(cdamp: Array) -> Array:
 
 _NO_STATES = np.zeros((0, 0))
 _NO_OUT = np.zeros((0, 0, 0))
+_NO_STATES_C = np.zeros((0, 0), dtype=np.complex128)
+_NO_OUT_C = np.zeros((0, 0, 0), dtype=np.complex128)
 
 
-def step_states(states: Array, k: int, c: Coefficients, geometry: Any) -> Array:
+def step_states(
+    states: Array, k: int, c: Coefficients, geometry: Any
+) -> Array | NDArray[np.complex128]:
     """Advance every row of ``states`` (B, 3n + 3D: η, η̇, η̈, z, ż, z̈) from t_{k-1} to t_k
     with its own coefficients ``c.coef[b]`` (the one step of :func:`_march_generic`).
 
@@ -590,16 +617,22 @@ def step_states(states: Array, k: int, c: Coefficients, geometry: Any) -> Array:
         Target time index.
     c : Coefficients
         From :func:`vehicle_coefficients` for the rows' parameters (at least step class
-        ``0 if k == 0 else 1``).
+        ``0 if k == 0 else 1``). Complex coefficients (``coef`` complex128) march in complex
+        arithmetic, the same operations: the complex step of the step through its
+        coefficients (:meth:`vehid.strategies._statespace.CoupledStateSpace.step_jacobian`).
     geometry : vehid.model.solver.Geometry
 
     Returns
     -------
     ndarray, shape (B, 3 n + 3 D)
-        NaN propagates (no sanity bound).
+        float64, or complex128 for complex coefficients. NaN propagates (no sanity bound).
     """
     g = geometry
-    s_in = np.ascontiguousarray(states, dtype=np.float64)
+    cplx = np.iscomplexobj(c.coef)
+    s_in: Array | NDArray[np.complex128] = (
+        np.ascontiguousarray(states, dtype=np.complex128) if cplx
+        else np.ascontiguousarray(states, dtype=np.float64)
+    )
     if s_in.ndim != 2 or c.coef.shape[0] != s_in.shape[0]:
         # the kernel indexes states by the coefficients' rows: a mismatch would write out of
         # bounds (no bounds checks in compiled code)
@@ -608,10 +641,13 @@ def step_states(states: Array, k: int, c: Coefficients, geometry: Any) -> Array:
             f"row of the coefficients, got {s_in.shape}"
         )
     s_out = np.empty_like(s_in)
+    no_out, no_rec = (_NO_OUT_C, _NO_STATES_C) if cplx else (_NO_OUT, _NO_STATES)
+    # C order whatever the geometry's (numba compiles one specialisation per layout)
+    on = g.on if g.on.flags.c_contiguous else np.ascontiguousarray(g.on)
     _march_generic(
-        c.coef, c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, g.h, g.beta, g.gamma,
-        g.omega2, damping_arg(g.cdamp), g.dg, g.packed, g.on, g.station_phi, np.inf, _NO_OUT,
-        False, _NO_OUT,
-        _NO_OUT, _NO_STATES, int(k), int(k) + 1, s_in, s_out, g.road, 0,
+        np.ascontiguousarray(c.coef), c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, g.h,
+        g.beta, g.gamma, g.omega2, damping_arg(g.cdamp), g.dg, g.packed, on, g.station_phi,
+        np.inf, no_out,
+        False, no_out, no_out, no_rec, int(k), int(k) + 1, s_in, s_out, g.road, 0,
     )
     return s_out
