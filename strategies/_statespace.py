@@ -57,6 +57,17 @@ there is no third copy of the equations, and the station accelerations agree wit
 :func:`vehid.simulate_batch` to rounding. The bridge's damping (``Scenario.damping``, known, not
 a state) is part of the geometry (``Geometry.cdamp`` and ``dg``), so the step carries it too
 (tested to 1e-9 against :func:`vehid.simulate_batch` with modal and Rayleigh damping).
+
+The EKF's transition Jacobian (:meth:`CoupledStateSpace.step_jacobian`) is exact to rounding.
+In the dynamic states and road coefficients the step is affine, so unit perturbations give
+exact columns. In the log parameters the step is nonlinear only through its coefficients
+c(θ): their derivatives are exact (the complex step of
+:func:`vehid.model.sensitivity.coefficient_tangents`), and the same step marched in complex
+arithmetic with :math:`c + \mathrm i h\,\partial c/\partial\log\theta_p` gives
+:math:`\partial f/\partial\log\theta_p = \mathrm{Im} f/h`. That is the tangent-linear
+step of :mod:`vehid.model.sensitivity` for one step from a given state, obtained from the one
+kernel, with no second derivation of the equations (``tests/test_step_jacobian.py`` holds it
+to Richardson-extrapolated differences for every vehicle model, roads and damping).
 """
 
 from __future__ import annotations
@@ -507,22 +518,26 @@ class CoupledStateSpace:
             raise ValueError(f"state must have shape ({self.n_state},), got {arr.shape}")
         k = self._check_k(k)
         x = arr[0]
-        n, nd = self.n_state, self.n_dynamic
-        affine = self._affine_columns
-        X = np.tile(x, (1 + affine.size, 1))
-        X[1 + np.arange(affine.size), affine] += 1.0
+        n, nd, J = self.n_state, self.n_dynamic, self.n_road
+        rows, cols = self._affine_unit
+        X = np.tile(x, (1 + nd + J, 1))
+        X[rows, cols] += 1.0
         Y = self._step(X, k)
         F = np.zeros((n, n))
-        F[:nd, affine] = (Y[1:, :nd] - Y[0, :nd]).T
+        D = (Y[1:, :nd] - Y[0, :nd]).T
+        F[:nd, :nd] = D[:, :nd]
+        F[:nd, self.road] = D[:, nd:]
         F[:nd, self.params] = self._parameter_tangent(x, k)
         F[nd:, nd:] = np.eye(n - nd)  # parameters and road coefficients are carried over
         return Y[0], F
 
     @cached_property
-    def _affine_columns(self) -> NDArray[np.int64]:
-        """The state's columns the step is affine in: the dynamic ones and the road's."""
-        return np.concatenate([np.arange(self.n_dynamic),
+    def _affine_unit(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """(row, column) of the unit perturbations of :meth:`step_jacobian`'s batch: one per
+        state the step is affine in, the dynamic ones and the road's, after the state."""
+        cols = np.concatenate([np.arange(self.n_dynamic),
                                np.arange(self.road.start, self.road.stop)]).astype(np.int64)
+        return 1 + np.arange(cols.size), cols
 
     @cached_property
     def _free_columns(self) -> NDArray[np.int64]:
@@ -535,7 +550,7 @@ class CoupledStateSpace:
         with np.errstate(over="ignore", invalid="ignore"):
             theta = np.exp(x[self.params])
             full = np.ascontiguousarray(self.full_theta(theta)[None, :])
-        if not (np.all(np.isfinite(full)) and np.all(np.isfinite(x))):
+        if not np.isfinite(full).all():  # (a non-finite dynamic state propagates NaN)
             return np.full((nd, p), np.nan)
         g = self.geometry if self.road_inputs is None else self._road_geometry(x[None], k)
         # full is finite and C-contiguous, the columns distinct and in range: the checked path
@@ -546,7 +561,7 @@ class CoupledStateSpace:
         cz = np.ascontiguousarray(coef[0][None, :] + (1j * COMPLEX_STEP) * (dcoef[0] * theta).T)
         c = Coefficients(cz, *coefficient_layout(self._models), np.repeat(weight, p))
         out = step_states(np.broadcast_to(x[:nd], (p, nd)), k, c, g)
-        return np.ascontiguousarray(out.imag.T) / COMPLEX_STEP
+        return out.imag.T / COMPLEX_STEP
 
     def state_problem(self, state: Any) -> str:
         """Why a filter state is not a response of the model ('' when it is plausible).
@@ -574,12 +589,8 @@ class CoupledStateSpace:
             return "non-finite state estimate"
         with np.errstate(over="ignore", invalid="ignore"):
             theta = self.full_theta(np.exp(s[self.params]))
-            weight, start = 0.0, 0
-            for model in self._models:  # the convoy's static loads, N
-                part = theta[start : start + model.n_params]
-                weight += float(np.sum(model.static_loads(part[None, :], self.geometry.gravity)))
-                start += model.n_params
-        if not np.all(np.isfinite(theta)) or not np.isfinite(weight):
+            weight = float(theta @ self._unit_weight)  # the convoy's static loads, N
+        if not np.isfinite(theta).all() or not np.isfinite(weight):
             return "vehicle parameters of the state overflow"
         limit = RESPONSE_BOUND_FACTOR * self.geometry.accel_scale * weight
         peak = float(np.max(np.abs(self.H @ s), initial=0.0))
@@ -589,6 +600,13 @@ class CoupledStateSpace:
                 f"{limit:.3g} m/s² ({RESPONSE_BOUND_FACTOR:g} × its load scale)"
             )
         return ""
+
+    @cached_property
+    def _unit_weight(self) -> Array:
+        """Σ static axle loads per unit of each of the convoy's P parameters, N per unit (the
+        models' loads are linear in θ: :meth:`VehicleModel.load_pattern`)."""
+        g = self.geometry.gravity
+        return np.concatenate([m.load_pattern(g).sum(axis=1) for m in self._models])
 
     @property
     def _dt(self) -> float:

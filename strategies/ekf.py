@@ -84,13 +84,19 @@ estimate, the posterior mean of c = the ridge MAP of c given θ. The extras hold
 road estimate (:func:`_road_extras`). The road's level must be the class's
 (``level="estimated"`` is refused, naming the option): the filter's prior of c is fixed when
 the pass starts. Cost: the state grows by J (282 for Case 1's window at 0.011-1 cycle/m), the
-EKF's finite differences by J states per step and the UKF's sigma points by 2 J.
+EKF's linearisation by J states per step and the UKF's sigma points by 2 J.
 
 Cost accounting: each filter step evaluates the one-step model for a batch of states; the
 strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF
-linearises by forward differences on the batched step, ``n_state + 1`` states per step (the
-dynamic part of the step is affine, so its columns are exact; the log-parameter columns use
-the step ``fd_step``); the UKF uses ``2 n_state + 1`` sigma points per step.
+linearises the step exactly (``transition="exact"``, the default:
+:meth:`vehid.strategies._statespace.CoupledStateSpace.step_jacobian`), ``n_state + 1``
+states per step: the state and one unit perturbation per dynamic state and
+road coefficient (the step is affine in them, so these columns are exact) in one batch, and
+one complex-step state per log parameter (the complex step through the step coefficients
+and the step: exact to rounding). With ``transition="finite_difference"`` the log-parameter
+columns are forward differences of ``fd_step`` instead (the same count; their error, first
+order in ``fd_step``, is all that separates the two: ``tests/test_kalman_strategies.py``).
+The UKF uses ``2 n_state + 1`` sigma points per step.
 """
 
 from __future__ import annotations

@@ -94,7 +94,9 @@ A moving force (d = 0, zero matrices) gives :math:`\alpha = F`, p = 0; a moving 
 One march (:func:`_march_generic`) over a range of steps from given states: the whole grid
 from rest for simulations (station accelerations, optional records), or one step of a batch
 of arbitrary states (:func:`step_states`, the Kalman filters' state space,
-:mod:`vehid.strategies._statespace`), so the equations exist once.
+:mod:`vehid.strategies._statespace`), so the equations exist once. The march's work arrays
+take the coefficients' dtype: with complex coefficients it is the complex step of the step
+(the EKF's exact transition Jacobian), the same operations in complex arithmetic.
 
 Coefficient layout: ``coef[b, voff[s] + σ·size_s + ...]`` holds, for vehicle s and step class
 σ (0: h = 0, 1: h = dt), the blocks in the order of :data:`_BLOCKS`, each row-major.
