@@ -10,12 +10,23 @@ one process (A, B, A, B, ...) so that drift on a shared machine hits both alike;
 Prints per case: the best CPU seconds per identification of each transition, their ratio, and
 the largest relative difference of the two estimates (they differ by the finite differences'
 error only).
+
+``--ab`` times the default EKF only (and runs the UKF once), for A/B runs of two checkouts
+(one without the ``transition`` option), alternately, as ``benchmarks/bench_ab.py``::
+
+    for i in 1 2 3; do PYTHONPATH=/tmp/old taskset -c 1 python benchmarks/bench_ekf.py --ab; \
+                       taskset -c 1 python benchmarks/bench_ekf.py --ab; done
+
+One line per run: the checkout's folder, then per case the EKF's best CPU seconds and the
+first digits of the SHA-1 of the EKF's and the UKF's estimates (equal digits: the same bits).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -39,7 +50,11 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--cases", type=int, nargs="+", default=[1, 5])
+    ap.add_argument("--ab", action="store_true", help="the default EKF only, for A/B runs")
     args = ap.parse_args(argv)
+    if args.ab:
+        _ab(args.cases, args.rounds)
+        return
     for case in args.cases:
         obj = _objective(case)
         strategies = {t: vehid.get_strategy("ekf", transition=t) for t in TRANSITIONS}
@@ -57,6 +72,26 @@ def main(argv: list[str] | None = None) -> None:
               f"{args.rounds}), ratio {best['exact'] / best['finite_difference']:.3f}; "
               f"estimates differ by {diff:.2e} (relative, max); success {ex.success} / "
               f"{fd.success}")
+
+
+def _digest(x: np.ndarray) -> str:
+    return hashlib.sha1(np.ascontiguousarray(x, dtype=np.float64).tobytes()).hexdigest()[:10]
+
+
+def _ab(cases: list[int], rounds: int) -> None:
+    out = [Path(vehid.__file__).resolve().parents[1].name]
+    for case in cases:
+        obj = _objective(case)
+        ekf = vehid.get_strategy("ekf")
+        res = ekf.identify(obj, rng=0)  # compile / load
+        best = np.inf
+        for _ in range(rounds):
+            t0 = time.process_time()
+            res = ekf.identify(obj, rng=0)
+            best = min(best, time.process_time() - t0)
+        ukf = vehid.get_strategy("ukf").identify(obj, rng=0)
+        out.append(f"case {case}: ekf {best:.3f} s, x {_digest(res.x)}, ukf x {_digest(ukf.x)}")
+    print(" | ".join(out), flush=True)
 
 
 if __name__ == "__main__":

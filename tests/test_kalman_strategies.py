@@ -123,7 +123,7 @@ def test_exact_transitions_differ_from_finite_differences_by_their_error_only(fi
     # the EKF linearised by the exact one-step tangent (the default) against forward
     # differences of fd_step 1e-6 (the former default) and 1e-5: the estimates move with
     # fd_step, linearly (the differences' first-order error). Measured: 1.5e-7, 7.2e-8,
-    # 2.2e-7, 6.0e-8 in log x for 1e-6 (M1, M2, c, k; 3.6e-5 of the standard errors at
+    # 2.2e-7, 6.0e-8 in log x for 1e-6 (M1, M2, c, k; 1.1e-5 of the standard errors at
     # most), ten times that for 1e-5 (ratio 9.96-10.14), ten times again for 1e-4.
     exact = five_percent(ExtendedKalmanFilter)
     runs = [five_percent(ExtendedKalmanFilter, transition="finite_difference", fd_step=h)
