@@ -57,6 +57,17 @@ there is no third copy of the equations, and the station accelerations agree wit
 :func:`vehid.simulate_batch` to rounding. The bridge's damping (``Scenario.damping``, known, not
 a state) is part of the geometry (``Geometry.cdamp`` and ``dg``), so the step carries it too
 (tested to 1e-9 against :func:`vehid.simulate_batch` with modal and Rayleigh damping).
+
+The EKF's transition Jacobian (:meth:`CoupledStateSpace.step_jacobian`) is exact to rounding.
+In the dynamic states and road coefficients the step is affine, so unit perturbations give
+exact columns. In the log parameters the step is nonlinear only through its coefficients
+c(θ): their derivatives are exact (the complex step of
+:func:`vehid.model.sensitivity.coefficient_tangents`), and the same step marched in complex
+arithmetic with :math:`c + \mathrm i h\,\partial c/\partial\log\theta_p` gives
+:math:`\partial f/\partial\log\theta_p = \mathrm{Im} f/h`. That is the tangent-linear
+step of :mod:`vehid.model.sensitivity` for one step from a given state, obtained from the one
+kernel, with no second derivation of the equations (``tests/test_step_jacobian.py`` holds it
+to Richardson-extrapolated differences for every vehicle model, roads and damping).
 """
 
 from __future__ import annotations
@@ -69,8 +80,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehid._validation import as_finite_array, check_int, check_number
-from vehid.model.kernel import step_states, vehicle_coefficients
+from vehid.model.kernel import Coefficients, coefficient_layout, step_states, vehicle_coefficients
 from vehid.model.scenario import Scenario
+from vehid.model.sensitivity import _coefficients_checked
 from vehid.model.solver import RESPONSE_BOUND_FACTOR, Geometry, _initial_states
 from vehid.model.vehicle import TWO_DOF, VehicleModel
 from vehid.problem.parameters import ConvoyLayout
@@ -78,6 +90,10 @@ from vehid.problem.parameters import ConvoyLayout
 __all__ = ["CoupledStateSpace"]
 
 Array = NDArray[np.float64]
+
+#: Complex-step size of :meth:`CoupledStateSpace.step_jacobian` (absolute, in the coefficients'
+#: own units: the perturbation is ``1j * COMPLEX_STEP * ∂coef/∂log θ``, far below rounding).
+COMPLEX_STEP = 1e-30
 
 
 @dataclass(frozen=True, eq=False)
@@ -425,7 +441,8 @@ class CoupledStateSpace:
         if g is None:
             buf = np.repeat(self.geometry.road[:1], B, axis=0)
             g = replace(self.geometry, road=buf)
-            self._buffers.clear()  # one batch size at a time (the filters use one)
+            if len(self._buffers) >= 4:  # a filter uses one or two batch sizes
+                self._buffers.clear()
             self._buffers[B] = g
         A = self.road_inputs.shape[2]
         g.road[:, k] = (s[:, self.road] @ self._inputs_by_step[k]).reshape(B, A, 3)
@@ -461,6 +478,91 @@ class CoupledStateSpace:
         out[:, self.n_dynamic :] = s[:, self.n_dynamic :]
         return out
 
+    def step_jacobian(self, state: Any, k: int) -> tuple[Array, Array]:
+        r"""One step of a state and its Jacobian, exact to rounding.
+
+        The transition of the extended Kalman filter: :math:`f_k(s)` and
+        :math:`F = \partial f_k/\partial s` at one state.
+
+        * Columns of the dynamic states and of the road coefficients: for fixed θ the step is
+          affine in them, so the differences of unit perturbations (one batched
+          :meth:`step`) are exact but for rounding.
+        * Columns of the log parameters: the complex step through the step coefficients and
+          the step. The coefficients' derivatives :math:`\partial c/\partial\theta` are
+          exact (:func:`vehid.model.sensitivity.coefficient_tangents`, complex step); the step
+          is then marched in complex arithmetic with the coefficients
+          :math:`c + \mathrm i h\,\theta_p\,\partial c/\partial\theta_p`, one row per
+          free parameter (:func:`vehid.model.kernel.step_states`, the same operations as the
+          real step), and :math:`\partial f/\partial\log\theta_p =
+          \mathrm{Im}\,f / h` with :data:`COMPLEX_STEP` h: no subtraction, so no truncation
+          or cancellation error beyond rounding.
+
+        Parameters
+        ----------
+        state : array_like, shape (n_state,)
+            Newmark state at :math:`t_{k-1}` with the log parameters (and road coefficients).
+        k : int
+            Index of the target time point, ``0 <= k < n_times``.
+
+        Returns
+        -------
+        fx : ndarray, shape (n_state,)
+            ``step(state, k)`` (to rounding on an unknown road, whose road input is a matrix
+            product over the batch).
+        F : ndarray, shape (n_state, n_state)
+            :math:`\partial f_k/\partial s` (the parameter and road rows: the identity in
+            their own columns). Non-finite parameters give non-finite columns, not an error.
+        """
+        arr, single = self._check_states(state)
+        if not single:
+            raise ValueError(f"state must have shape ({self.n_state},), got {arr.shape}")
+        k = self._check_k(k)
+        x = arr[0]
+        n, nd, J = self.n_state, self.n_dynamic, self.n_road
+        rows, cols = self._affine_unit
+        X = np.tile(x, (1 + nd + J, 1))
+        X[rows, cols] += 1.0
+        Y = self._step(X, k)
+        F = np.zeros((n, n))
+        D = (Y[1:, :nd] - Y[0, :nd]).T
+        F[:nd, :nd] = D[:, :nd]
+        F[:nd, self.road] = D[:, nd:]
+        F[:nd, self.params] = self._parameter_tangent(x, k)
+        F[nd:, nd:] = np.eye(n - nd)  # parameters and road coefficients are carried over
+        return Y[0], F
+
+    @cached_property
+    def _affine_unit(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """(row, column) of the unit perturbations of :meth:`step_jacobian`'s batch: one per
+        state the step is affine in, the dynamic ones and the road's, after the state."""
+        cols = np.concatenate([np.arange(self.n_dynamic),
+                               np.arange(self.road.start, self.road.stop)]).astype(np.int64)
+        return 1 + np.arange(cols.size), cols
+
+    @cached_property
+    def _free_columns(self) -> NDArray[np.int64]:
+        return np.flatnonzero(self._layout.free).astype(np.int64)
+
+    def _parameter_tangent(self, x: Array, k: int) -> Array:
+        """∂(dynamic part of step(x, k))/∂(log parameters), shape (n_dynamic, p), by the
+        complex step (:meth:`step_jacobian`)."""
+        nd, p = self.n_dynamic, self.n_params
+        with np.errstate(over="ignore", invalid="ignore"):
+            theta = np.exp(x[self.params])
+            full = np.ascontiguousarray(self.full_theta(theta)[None, :])
+        if not np.isfinite(full).all():  # (a non-finite dynamic state propagates NaN)
+            return np.full((nd, p), np.nan)
+        g = self.geometry if self.road_inputs is None else self._road_geometry(x[None], k)
+        # full is finite and C-contiguous, the columns distinct and in range: the checked path
+        coef, dcoef, weight = _coefficients_checked(
+            self._models, full, self._dt, g.beta, g.gamma, g.gravity, self._free_columns
+        )
+        # C order: numba compiles another specialisation of the kernel for another layout
+        cz = np.ascontiguousarray(coef[0][None, :] + (1j * COMPLEX_STEP) * (dcoef[0] * theta).T)
+        c = Coefficients(cz, *coefficient_layout(self._models), np.repeat(weight, p))
+        out = step_states(np.broadcast_to(x[:nd], (p, nd)), k, c, g)
+        return out.imag.T / COMPLEX_STEP
+
     def state_problem(self, state: Any) -> str:
         """Why a filter state is not a response of the model ('' when it is plausible).
 
@@ -487,12 +589,8 @@ class CoupledStateSpace:
             return "non-finite state estimate"
         with np.errstate(over="ignore", invalid="ignore"):
             theta = self.full_theta(np.exp(s[self.params]))
-            weight, start = 0.0, 0
-            for model in self._models:  # the convoy's static loads, N
-                part = theta[start : start + model.n_params]
-                weight += float(np.sum(model.static_loads(part[None, :], self.geometry.gravity)))
-                start += model.n_params
-        if not np.all(np.isfinite(theta)) or not np.isfinite(weight):
+            weight = float(theta @ self._unit_weight)  # the convoy's static loads, N
+        if not np.isfinite(theta).all() or not np.isfinite(weight):
             return "vehicle parameters of the state overflow"
         limit = RESPONSE_BOUND_FACTOR * self.geometry.accel_scale * weight
         peak = float(np.max(np.abs(self.H @ s), initial=0.0))
@@ -502,6 +600,13 @@ class CoupledStateSpace:
                 f"{limit:.3g} m/s² ({RESPONSE_BOUND_FACTOR:g} × its load scale)"
             )
         return ""
+
+    @cached_property
+    def _unit_weight(self) -> Array:
+        """Σ static axle loads per unit of each of the convoy's P parameters, N per unit (the
+        models' loads are linear in θ: :meth:`VehicleModel.load_pattern`)."""
+        g = self.geometry.gravity
+        return np.concatenate([m.load_pattern(g).sum(axis=1) for m in self._models])
 
     @property
     def _dt(self) -> float:

@@ -84,13 +84,19 @@ estimate, the posterior mean of c = the ridge MAP of c given θ. The extras hold
 road estimate (:func:`_road_extras`). The road's level must be the class's
 (``level="estimated"`` is refused, naming the option): the filter's prior of c is fixed when
 the pass starts. Cost: the state grows by J (282 for Case 1's window at 0.011-1 cycle/m), the
-EKF's finite differences by J states per step and the UKF's sigma points by 2 J.
+EKF's linearisation by J states per step and the UKF's sigma points by 2 J.
 
 Cost accounting: each filter step evaluates the one-step model for a batch of states; the
 strategy charges ``ceil(step evaluations / (n_steps + 1))`` to the Objective. The EKF
-linearises by forward differences on the batched step, ``n_state + 1`` states per step (the
-dynamic part of the step is affine, so its columns are exact; the log-parameter columns use
-the step ``fd_step``); the UKF uses ``2 n_state + 1`` sigma points per step.
+linearises the step exactly (``transition="exact"``, the default:
+:meth:`vehid.strategies._statespace.CoupledStateSpace.step_jacobian`), ``n_state + 1``
+states per step: the state and one unit perturbation per dynamic state and
+road coefficient (the step is affine in them, so these columns are exact) in one batch, and
+one complex-step state per log parameter (the complex step through the step coefficients
+and the step: exact to rounding). With ``transition="finite_difference"`` the log-parameter
+columns are forward differences of ``fd_step`` instead (the same count; their error, first
+order in ``fd_step``, is all that separates the two: ``tests/test_kalman_strategies.py``).
+The UKF uses ``2 n_state + 1`` sigma points per step.
 """
 
 from __future__ import annotations
@@ -123,6 +129,8 @@ __all__ = [
 
 Array = NDArray[np.float64]
 PASS_PRIORS: tuple[str, ...] = ("cooled", "keep")
+#: The EKF's transition Jacobians (:class:`ExtendedKalmanFilter` ``transition``).
+TRANSITIONS: tuple[str, ...] = ("exact", "finite_difference")
 #: The message notes an estimate this many bound standard deviations (or more) from the
 #: record's least-squares optimum (:func:`vehid.optimum_distance`).
 STALL_DISTANCE = 1.0
@@ -689,10 +697,16 @@ class ExtendedKalmanFilter(KalmanIdentifier):
 
     Options are those of :class:`KalmanIdentifier` plus
 
+    transition : {"exact", "finite_difference"}
+        How the transition Jacobian is linearised: ``"exact"`` (default) the one-step
+        tangent of :meth:`CoupledStateSpace.step_jacobian` (exact to rounding),
+        ``"finite_difference"`` forward differences of ``fd_step`` in the log parameters.
     fd_step : float
-        Forward-difference step of the log parameters for the transition Jacobian (> 0).
+        Forward-difference step of the log parameters for ``transition="finite_difference"``
+        (> 0, < 0.1).
     """
 
+    transition: str = "exact"
     fd_step: float = 1e-6
 
     name: ClassVar[str] = "ekf"
@@ -700,6 +714,10 @@ class ExtendedKalmanFilter(KalmanIdentifier):
 
     def _validate(self) -> None:
         super()._validate()
+        if self.transition not in TRANSITIONS:
+            raise ValueError(
+                f"transition must be one of {TRANSITIONS}, got {self.transition!r}"
+            )
         h = check_number("fd_step", self.fd_step, positive=True)
         if h >= 0.1:
             raise ValueError(f"fd_step must be < 0.1 (log units), got {h!r}")
@@ -708,9 +726,12 @@ class ExtendedKalmanFilter(KalmanIdentifier):
         return EKF(ss.n_state, ss.n_stations)
 
     def _filter_step(self, filt: Any, ss: CoupledStateSpace, k: int, z: Array) -> int:
-        steps = np.ones(ss.n_state)  # the dynamic part of the step is affine: exact columns
-        steps[ss.params] = self.fd_step
-        fx, F = finite_difference_jacobian(lambda X: ss.step(X, k), filt.x, steps)
+        if self.transition == "exact":
+            fx, F = ss.step_jacobian(filt.x, k)
+        else:
+            steps = np.ones(ss.n_state)  # the step is affine in the dynamic part: exact columns
+            steps[ss.params] = self.fd_step
+            fx, F = finite_difference_jacobian(lambda X: ss.step(X, k), filt.x, steps)
         filt.predict(fx=lambda _x: fx, F=F)
         _check_prediction(filt, ss)
         if z is not None:
