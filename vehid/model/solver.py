@@ -220,7 +220,8 @@ def build_geometry(scenario: Scenario) -> Geometry:
     h[0] = 0.0
     v = scenario.velocities(t)
     a = scenario.acceleration
-    x = scenario.axle_positions(t).T  # (K+1, A)
+    # (K+1, A), C order: the kernels take it (and `on`) in one layout, compiled once
+    x = np.ascontiguousarray(scenario.axle_positions(t).T)
     L = scenario.bridge.length
     on = (x >= 0.0) & (x <= L)
     flat = x.ravel()
