@@ -68,6 +68,35 @@ def _select(df: Any, scenario: str, noise: float | None, stations: int | None) -
 MERGED: dict[str, str] = {"ga60": "ga"}
 
 
+#: How the shipped spec's strategy labels are shown (a budget suffix "@N" is kept as " @N").
+NAMES: dict[str, str] = {
+    "ga": "multistage_ga (paper; pop 30 / 60)",
+    "ls": "least_squares (trf, 2-point Jacobian)",
+    "ls_lm": "least_squares, Levenberg–Marquardt",
+    "ls_exact": "least_squares, exact Jacobian",
+    "cma": "cma_es (BIPOP)",
+    "de": "differential_evolution",
+    "direct_l": "nlopt_direct_l",
+    "crs2_lm": "nlopt_crs2_lm",
+    "isres": "nlopt_isres",
+    "esch": "nlopt_esch",
+    "mlsl": "nlopt_mlsl",
+    "mcmc": "mcmc_emcee (posterior median)",
+    "nuts": "nuts (posterior mean, 2 × 400 draws)",
+    "pygad": "pygad_ga",
+}
+
+
+def display_name(label: str) -> str:
+    """``label`` as the README shows it: :data:`NAMES`, with a budget ``@2000`` as ``@2 000``;
+    a label not in :data:`NAMES` as it is."""
+    base, at, budget = label.partition("@")
+    name = NAMES.get(base, base)
+    if not at:
+        return name
+    return f"{name} @{int(budget):,}".replace(",", " ") if budget.isdigit() else f"{name} @{budget}"
+
+
 def method_table(runs: Any, accuracy: Any | None = None) -> list[list[str]]:
     """The table's rows (strategy label first, then one cell per :data:`COLUMNS`).
 
@@ -82,7 +111,8 @@ def method_table(runs: Any, accuracy: Any | None = None) -> list[list[str]]:
     Returns
     -------
     list of list of str
-        One row per strategy, in the order of the runs.
+        One row per strategy, in the order of the runs; the first cell is the label
+        (:func:`display_name` gives the README's name).
     """
     runs = runs.assign(strategy=runs["strategy"].replace(MERGED))
     summary = summary_table(runs)
@@ -113,7 +143,7 @@ def to_markdown(rows: Sequence[Sequence[str]]) -> str:
     head = ["method", *(c[0] for c in COLUMNS)]
     lines = ["| " + " | ".join(head) + " |",
              "|---|" + "---:|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines += ["| " + " | ".join([display_name(r[0]), *r[1:]]) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 

@@ -70,6 +70,16 @@ def test_markdown_has_one_line_per_strategy_and_the_column_titles():
     lines = text.strip().splitlines()
     assert lines[0].startswith("| method | C1 err |") and len(lines) == 2 + 3
     assert all(line.count("|") == len(COLUMNS) + 2 for line in lines)
+    assert lines[2].startswith("| least_squares (trf") and lines[4].startswith("| slow |")
+
+
+@pytest.mark.parametrize("label, name", [("cma@20000", "cma_es (BIPOP) @20 000"),
+                                         ("ga", "multistage_ga (paper; pop 30 / 60)"),
+                                         ("mine@2000", "mine @2 000"), ("odd@x", "odd @x")])
+def test_display_names(label, name):
+    from vehid.experiments.method_table import display_name
+
+    assert display_name(label) == name
 
 
 def test_cli_bad_database_is_one_line_and_exit_2(tmp_path):
