@@ -6,8 +6,10 @@ Run: python benchmarks/bench_forward.py [--repeat R] [--no-scaling] [--no-record
 [--least-squares]
 
 Absolute times drift on shared machines, so every figure is also a ratio to a reference timed
-in the same run, interleaved. The one-off numba compile cost is measured in a fresh process
-with an empty cache directory, and the warm start (cache hit) in a second fresh process.
+in the same run, interleaved; the kernel tables time CPU time (``time.process_time``), which
+other processes on the core do not inflate (pin the run to one core: ``taskset -c 0``). The
+one-off numba compile cost is measured in a fresh process with an empty cache directory, and
+the warm start (cache hit) in a second fresh process.
 
 The first table times the lane kernel (vehid.model.lanes) for the paper's Cases 1 and 5: its
 prediction (``lanes``) and its fused misfit, the cost path of ``Objective.cost_batch``
@@ -84,20 +86,21 @@ def _per_eval_us(scenario: vehid.Scenario, batch: int, repeat: int) -> float:
     n_calls = max(1, int(3000 / batch))
     best = np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(n_calls):
             vehid.simulate_batch(scenario, theta)
-        best = min(best, (time.perf_counter() - t0) / (n_calls * batch))
+        best = min(best, (time.process_time() - t0) / (n_calls * batch))
     return best * 1e6
 
 
 def _timed(fn: Any, batch: int) -> float:
-    """Seconds per candidate of one timing round of ``fn`` (about 3000 candidates)."""
+    """CPU seconds per candidate of one timing round of ``fn`` (about 3000 candidates): the
+    process's CPU time, which other processes sharing the core do not inflate."""
     n_calls = max(1, int(3000 / batch))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(n_calls):
         fn()
-    return (time.perf_counter() - t0) / (n_calls * batch)
+    return (time.process_time() - t0) / (n_calls * batch)
 
 
 def kernels_table(repeat: int) -> None:
@@ -182,9 +185,9 @@ def _reference_us(scenario: vehid.Scenario, repeat: int) -> float:
     theta = scenario.theta()
     best = np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         reference_simulate(scenario, theta)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best * 1e6
 
 
