@@ -70,16 +70,36 @@ def test_lane_kernels_match_the_plain_reference(kind, road, damping):
         assert _rel(_run_batch(sc, thetas, path), ref) < 1e-12, path
 
 
-@pytest.mark.parametrize("batch", [1, 31, 32, 33, 70])
-def test_every_block_size_and_remainder(batch):
-    # blocks of lane_source.BLOCK candidates; a partial block runs the vector loop's remainder
-    sc = vehid.paper_case(5).scenario
+@pytest.mark.parametrize(("case", "batch"), [(5, 1), (5, 31), (5, 32), (5, 33), (5, 70),
+                                            (1, 63), (1, 64), (1, 65), (1, 130)])
+def test_every_block_size_and_remainder(case, batch):
+    # blocks of lane_source.BLOCK candidates (Case 5), WIDE_BLOCK where the work array is
+    # small (Case 1); a partial block runs the vector loop's remainder
+    sc = vehid.paper_case(case).scenario
+    key = lane_source.structure_key(tuple((m.n_dofs, m.n_axles) for m in sc.models),
+                                    sc.n_modes, sc.n_stations, False, 0, False)
+    block = lane_source.StepWriter(key, []).block
+    assert block == (lane_source.WIDE_BLOCK if case == 1 else lane_source.BLOCK)
     rng = np.random.default_rng(batch)
     th = np.ascontiguousarray(sc.theta() * rng.uniform(0.6, 1.4, size=(batch, sc.n_params)))
     generic = _run_batch(sc, th, "generic")
     assert _run_batch(sc, th).shape == generic.shape
     assert _rel(_run_batch(sc, th), generic) < 1e-13
     assert _rel(_run_batch(sc, th, "looped"), generic) < 1e-13
+
+
+def test_balanced_sums_add_and_subtract_every_term_once():
+    rng = np.random.default_rng(0)
+    for n in range(1, 9):
+        signs = rng.choice(["", "-"], size=n)
+        names = [f"t{i}" for i in range(n)]
+        text = lane_source.tree([s + t for s, t in zip(signs, names, strict=True)])
+        values = dict(zip(names, rng.uniform(1.0, 2.0, size=n), strict=True))
+        want = sum(-v if s else v for s, v in zip(signs, values.values(), strict=True))
+        assert eval(text, {}, values) == pytest.approx(want, rel=1e-14)
+        assert all(text.count(t) == 1 for t in names)
+        assert text.count("(") <= n  # one pair per inner node (n - 1), or the whole negated
+    assert lane_source.tree([]) == "0.0"
 
 
 @pytest.mark.parametrize("path", ["auto", "looped", "generic"])

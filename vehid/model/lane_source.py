@@ -8,6 +8,12 @@ the θ-independent geometry of the step loaded once into scalars. Axles off the 
 branch: their geometry vectors are exactly zero, so they add exact zeros (their capacitance
 row is the identity's).
 
+A time step of a lane is one long chain of dependent operations, so the source is written for
+a short chain: every sum of products is a balanced tree (:func:`tree`) and the kernels let a
+product fuse with the sum it feeds into one FMA (numba's ``fastmath={'contract'}``, no other
+fast-math liberty; :data:`JIT`). A structure whose work array is small marches blocks of
+``WIDE_BLOCK`` candidates, halving the step's per-block set-up per candidate.
+
 The source is keyed by the structure (:func:`structure_key`), written atomically to a cache
 directory (``$VEHID_CACHE_DIR``, else ``$XDG_CACHE_HOME/vehid`` or ``~/.cache/vehid``, else the
 temporary directory) and imported from there, so numba's on-disk cache applies to it like to
@@ -39,7 +45,13 @@ MAX_DOFS = 12
 MAX_STATIONS = 16
 #: Candidates per block of the straight-line kernels.
 BLOCK = 32
-_VERSION = 11
+#: Candidates per block of a lane kernel whose work array fits this many bytes (the step's
+#: set-up, per candidate, halved); :data:`BLOCK` otherwise and in the tangent kernels.
+WIDE_BLOCK, WIDE_BYTES = 64, 32768
+_VERSION = 12
+#: The generated kernels' decorator: 'contract' lets a product and the sum it feeds fuse into
+#: one FMA (one rounding instead of two), the only fast-math liberty taken.
+JIT = "@numba.njit(cache=True, error_model='numpy', fastmath={'contract'})"
 
 
 def structure_key(
@@ -71,7 +83,7 @@ class StepWriter:
     coefficients, roads, outputs); a kernel may append rows of its own from :attr:`ROWS` on.
     """
 
-    def __init__(self, key: tuple[Any, ...], lines: list[str]) -> None:
+    def __init__(self, key: tuple[Any, ...], lines: list[str], block: int | None = None) -> None:
         vehicles, n, Q, damped, road, fused, _ = key
         self.vehicles, self.n, self.Q = vehicles, n, Q
         self.damped, self.road, self.fused = damped, road, fused
@@ -85,6 +97,10 @@ class StepWriter:
         self.R_ROAD = self.R_COEF + self.NC  # road == 2: (r, ṙ, r̈) under every axle per lane
         self.R_OUT = self.R_ROAD + (3 * self.NA if road == 2 else 0)  # station accelerations
         self.ROWS = self.R_OUT + Q
+        if block is None:
+            block = WIDE_BLOCK if self.ROWS * WIDE_BLOCK * 8 <= WIDE_BYTES else BLOCK
+        #: candidates per block
+        self.block = block
         #: per vehicle (first coefficient, first axle, first DOF)
         self.offs = []
         at = a_at = z_at = 0
@@ -95,16 +111,15 @@ class StepWriter:
             z_at += d
         self.w = lines.append
 
-    @staticmethod
-    def S(row: int) -> str:
+    def S(self, row: int) -> str:
         """Row ``row`` of the current lane."""
-        return f"st[{row * BLOCK} + ln]"
+        return f"st[{row * self.block} + ln]"
 
     def c(self, s: int, off: int) -> str:
         """Coefficient ``off`` of vehicle ``s``'s block in the step's class."""
         d, A = self.vehicles[s]
         half = _block_size(d, A)
-        return f"st[(co_{half} + {self.R_COEF + self.offs[s][0] + off}) * {BLOCK} + ln]"
+        return f"st[(co_{half} + {self.R_COEF + self.offs[s][0] + off}) * {self.block} + ln]"
 
     def constants(self) -> None:
         """The kernel's θ-independent scalars: ω², the damping, the station shapes."""
@@ -119,7 +134,7 @@ class StepWriter:
 
     def init_lanes(self) -> None:
         """Load a block's lanes: limits, flags, roads, initial states, coefficients."""
-        w, S, B_ = self.w, self.S, BLOCK
+        w, S, B_ = self.w, self.S, self.block
         w("        for ln in range(nl):")
         w("            bb = b0 + ln")
         w("            lim = bound * weight[bb]")
@@ -205,29 +220,28 @@ class StepWriter:
             w(f"{q}a_ = {S(2 * n + j)}")
             w(f"{q}ut{j} = {S(j)} + hk * {S(n + j)} + c1 * a_")
             w(f"{q}vt{j} = {S(n + j)} + c2 * a_")
-            rhs = f"aw{j} * ut{j}"  # the beam's right-hand side, already divided by dg
-            if damped:
-                rhs += f" + ac_{j} * vt{j}"
-            w(f"{q}x{j} = {rhs}")
         for i in range(ND):
             w(f"{q}zt{i} = {S(3 * n + i)} + hk * {S(3 * n + ND + i)} "
               f"+ c1 * {S(3 * n + 2 * ND + i)}")
             w(f"{q}zdt{i} = {S(3 * n + ND + i)} + c2 * {S(3 * n + 2 * ND + i)}")
         for a in range(NA):
-            w0 = " + ".join(f"g{a}_0_{j} * ut{j}" for j in J)
-            w1 = " + ".join(f"g{a}_0_{j} * vt{j} + g{a}_5_{j} * ut{j}" for j in J)
-            w2 = " + ".join(f"g{a}_2_{j} * vt{j} + g{a}_3_{j} * ut{j}" for j in J)
+            w0 = [f"g{a}_0_{j} * ut{j}" for j in J]
+            w1 = [t for j in J for t in (f"g{a}_0_{j} * vt{j}", f"g{a}_5_{j} * ut{j}")]
+            w2 = [t for j in J for t in (f"g{a}_2_{j} * vt{j}", f"g{a}_3_{j} * ut{j}")]
             if road == 1:
-                w0 += f" + r{a}_0"
-                w1 += f" + r{a}_1"
-                w2 += f" + r{a}_2"
+                w0.append(f"r{a}_0")
+                w1.append(f"r{a}_1")
+                w2.append(f"r{a}_2")
             elif road == 2:
-                w0 += f" + {S(R_ROAD + 3 * a)}"
-                w1 += f" + {S(R_ROAD + 3 * a + 1)}"
-                w2 += f" + {S(R_ROAD + 3 * a + 2)}"
-            w(f"{q}wt{a} = {w0}")
-            w(f"{q}wdt{a} = {w1}")
-            w(f"{q}ht{a} = {w2}")
+                w0.append(S(R_ROAD + 3 * a))
+                w1.append(S(R_ROAD + 3 * a + 1))
+                w2.append(S(R_ROAD + 3 * a + 2))
+            w(f"{q}wt{a} = {tree(w0)}")
+            w(f"{q}wdt{a} = {tree(w1)}")
+            w(f"{q}ht{a} = {tree(w2)}")
+        # the beam's right-hand side (divided by dg), less every axle's force
+        xs: list[list[str]] = [[f"aw{j} * ut{j}"] + ([f"ac_{j} * vt{j}"] if damped else [])
+                               for j in J]
         for s, (d, A) in enumerate(vehicles):
             _, a0, z0 = offs[s]
             off = block_offsets(d, A)
@@ -240,42 +254,50 @@ class StepWriter:
                 return self.c(s, off)
 
             for i in range(d):
-                terms = [f"{c(o_cii + i * d + jd)} * zdt{z0 + jd} + "
-                         f"{c(o_kii + i * d + jd)} * zt{z0 + jd}" for jd in range(d)]
-                terms += [f"{c(o_cic + i * A + ia)} * wdt{a0 + ia} + "
-                          f"{c(o_kic + i * A + ia)} * wt{a0 + ia}" for ia in range(A)]
-                w(f"{q}bz{z0 + i} = -({' + '.join(terms)})")
+                terms = [t for jd in range(d) for t in (
+                    f"{c(o_cii + i * d + jd)} * zdt{z0 + jd}",
+                    f"{c(o_kii + i * d + jd)} * zt{z0 + jd}")]
+                terms += [t for ia in range(A) for t in (
+                    f"{c(o_cic + i * A + ia)} * wdt{a0 + ia}",
+                    f"{c(o_kic + i * A + ia)} * wt{a0 + ia}")]
+                w(f"{q}bz{z0 + i} = -{tree(terms)}")
             for ia in range(A):
                 a = a0 + ia
                 terms = [c(o_load + ia)]
-                terms += [f"{c(o_mcc + ia * A + ib)} * ht{a0 + ib} + "
-                          f"{c(o_chat + ia * A + ib)} * wdt{a0 + ib} + "
-                          f"{c(o_ka + ia * A + ib)} * wt{a0 + ib}" for ib in range(A)]
-                terms += [f"{c(o_cz + ia * d + jd)} * zdt{z0 + jd} + "
-                          f"{c(o_kz + ia * d + jd)} * zt{z0 + jd}" for jd in range(d)]
-                w(f"{q}al{a} = {' + '.join(terms)}")
+                terms += [t for ib in range(A) for t in (
+                    f"{c(o_mcc + ia * A + ib)} * ht{a0 + ib}",
+                    f"{c(o_chat + ia * A + ib)} * wdt{a0 + ib}",
+                    f"{c(o_ka + ia * A + ib)} * wt{a0 + ib}")]
+                terms += [t for jd in range(d) for t in (
+                    f"{c(o_cz + ia * d + jd)} * zdt{z0 + jd}",
+                    f"{c(o_kz + ia * d + jd)} * zt{z0 + jd}")]
+                w(f"{q}al{a} = {tree(terms)}")
                 for ib in range(A):
                     w(f"{q}m{a}_{ib} = {c(o_mcc + ia * A + ib)}")
                     w(f"{q}h{a}_{ib} = {c(o_chat + ia * A + ib)}")
                     w(f"{q}k{a}_{ib} = {c(o_khat + ia * A + ib)}")
                 for j in J:
-                    terms = [f"m{a}_{ib} * g{a0 + ib}_1_{j} + h{a}_{ib} * g{a0 + ib}_4_{j} + "
-                             f"k{a}_{ib} * g{a0 + ib}_0_{j}" for ib in range(A)]
-                    w(f"{q}p{a}_{j} = {' + '.join(terms)}")
+                    terms = [t for ib in range(A) for t in (
+                        f"m{a}_{ib} * g{a0 + ib}_1_{j}", f"h{a}_{ib} * g{a0 + ib}_4_{j}",
+                        f"k{a}_{ib} * g{a0 + ib}_0_{j}")]
+                    w(f"{q}p{a}_{j} = {tree(terms)}")
                 for j in J:
-                    w(f"{q}x{j} -= gd{a}_{j} * al{a}")
+                    xs[j].append(f"-gd{a}_{j} * al{a}")
             for i in range(d):
                 for jd in range(d):
                     w(f"{q}di{z0 + i}_{jd} = {c(i * d + jd)}")
                 for ia in range(A):
                     w(f"{q}xc{z0 + i}_{ia} = {c(o_xc + i * A + ia)}")
                     w(f"{q}xk{z0 + i}_{ia} = {c(o_xk + i * A + ia)}")
-        # Woodbury over every axle (an axle off the bridge has an identity row)
+        for j in J:
+            w(f"{q}x{j} = {tree(xs[j])}")
+        # Woodbury over every axle (an axle off the bridge has an identity row); one axle's
+        # p·x from the beam's own side, the force's share subtracted last (shorter chain)
         for r in range(NA):
-            w(f"{q}zz{r} = {' + '.join(f'p{r}_{j} * x{j}' for j in J)}")
+            w(f"{q}zz{r} = {tree([f'p{r}_{j} * x{j}' for j in J])}")
             for cc in range(NA):
                 one = "1.0 + " if r == cc else ""
-                w(f"{q}cap{r}_{cc} = {one}{' + '.join(f'p{r}_{j} * g{cc}_6_{j}' for j in J)}")
+                w(f"{q}cap{r}_{cc} = {one}{tree([f'p{r}_{j} * g{cc}_6_{j}' for j in J])}")
         w(f"{q}mp = {S(R_PIV)}")
         for i in range(NA):
             w(f"{q}mp = min(mp, abs(cap{i}_{i}))")
@@ -287,25 +309,25 @@ class StepWriter:
                 w(f"{q}zz{r} -= f_ * zz{i}")
         w(f"{q}{S(R_PIV)} = mp")
         for i in range(NA - 1, -1, -1):
-            rest = "".join(f" - cap{i}_{cc} * zz{cc}" for cc in range(i + 1, NA))
-            w(f"{q}zz{i} = (zz{i}{rest}) * iv{i}")
+            rest = [f"-cap{i}_{cc} * zz{cc}" for cc in range(i + 1, NA)]
+            w(f"{q}zz{i} = {tree([f'zz{i}', *rest])} * iv{i}")
         for j in J:
-            corr = " - ".join(f"g{r}_6_{j} * zz{r}" for r in range(NA))
-            w(f"{q}ac{j} = x{j} - {corr}")
+            corr = [f"-g{r}_6_{j} * zz{r}" for r in range(NA)]
+            w(f"{q}ac{j} = {tree([f'x{j}', *corr])}")
             w(f"{q}{S(j)} = ut{j} + hb * ac{j}")
             w(f"{q}{S(n + j)} = vt{j} + hg * ac{j}")
             w(f"{q}{S(2 * n + j)} = ac{j}")
         if ND:
             for a in range(NA):
-                w(f"{q}om{a} = {' + '.join(f'g{a}_4_{j} * ac{j}' for j in J)}")
-                w(f"{q}ps{a} = {' + '.join(f'g{a}_0_{j} * ac{j}' for j in J)}")
+                w(f"{q}om{a} = {tree([f'g{a}_4_{j} * ac{j}' for j in J])}")
+                w(f"{q}ps{a} = {tree([f'g{a}_0_{j} * ac{j}' for j in J])}")
         for s, (d, A) in enumerate(vehicles):
             _, a0, z0 = offs[s]
             for i in range(d):
-                plus = " + ".join(f"di{z0 + i}_{jd} * bz{z0 + jd}" for jd in range(d))
-                minus = "".join(f" - xc{z0 + i}_{ia} * om{a0 + ia} - xk{z0 + i}_{ia} * ps{a0 + ia}"
-                                for ia in range(A))
-                w(f"{q}zdd_ = {plus}{minus}")
+                terms = [f"di{z0 + i}_{jd} * bz{z0 + jd}" for jd in range(d)]
+                terms += [t for ia in range(A) for t in (
+                    f"-xc{z0 + i}_{ia} * om{a0 + ia}", f"-xk{z0 + i}_{ia} * ps{a0 + ia}")]
+                w(f"{q}zdd_ = {tree(terms)}")
                 w(f"{q}{S(3 * n + z0 + i)} = zt{z0 + i} + hb * zdd_")
                 w(f"{q}{S(3 * n + ND + z0 + i)} = zdt{z0 + i} + hg * zdd_")
                 w(f"{q}{S(3 * n + 2 * ND + z0 + i)} = zdd_")
@@ -315,7 +337,7 @@ class StepWriter:
             w(f"{q}lim = {S(R_LIM)}")
             w(f"{q}bd = {S(R_BAD)}")
             for qq in range(Q):
-                w(f"{q}y_ = {' + '.join(f'sp{qq}_{j} * ac{j}' for j in J)}")
+                w(f"{q}y_ = {tree([f'sp{qq}_{j} * ac{j}' for j in J])}")
                 w(f"{q}m_ = abs(y_)")
                 w(f"{q}bd += 0.0 if (m_ <= lim) & (m_ < np.inf) else 1.0")
                 if fused:
@@ -327,7 +349,7 @@ class StepWriter:
             if not fused:  # from the work array (the lane loop writes nothing else) to out
                 w(f"{p}for qq in range({Q}):")
                 w(f"{p}    for ln in range(nl):")
-                w(f"{p}        out[b0 + ln, qq, ko] = st[({R_OUT} + qq) * {BLOCK} + ln]")
+                w(f"{p}        out[b0 + ln, qq, ko] = st[({R_OUT} + qq) * {self.block} + ln]")
         if outer is not None:
             outer(p)
 
@@ -344,15 +366,15 @@ def source(key: tuple[Any, ...]) -> str:
     w("import numpy as np")
     w("")
     w("")
-    w("@numba.njit(cache=True, error_model='numpy')")
+    w(JIT)
     w("def march(cl, weight, h, beta, gamma, omega2, cdamp, dg, vec, station_phi, bound, road,")
     w("          k_out, s_in, measured, out, ssq, flags):")
-    w(f"    L = {BLOCK}")
+    w(f"    L = {sw.block}")
     w("    B = flags.shape[0]")
     w("    K1 = h.shape[0]")
     sw.constants()
     # every row of a lane is written before it is read (lanes past the batch are never read)
-    w(f"    st = np.empty({ROWS * BLOCK})")
+    w(f"    st = np.empty({ROWS * sw.block})")
     w("    rho = np.zeros(L, dtype=np.int64)")
     w("    n_road = road.shape[0]")
     w("    for b0 in range(0, B, L):")
@@ -367,13 +389,38 @@ def source(key: tuple[Any, ...]) -> str:
     sw.flag_lanes()
     if fused:
         w(f"            for qq in range({Q}):")
-        w(f"                ssq[b, qq] = st[({R_SACC} + qq) * {BLOCK} + ln]")
+        w(f"                ssq[b, qq] = st[({R_SACC} + qq) * {sw.block} + ln]")
 
     w("    return 0")
     return "\n".join(lines) + "\n"
 
 
 _PIVOT_FLOOR = 1e-3
+
+
+def tree(terms: list[str]) -> str:
+    """The sum of ``terms`` as a balanced tree, ``((t0 + t1) + (t2 + t3))``: its dependency
+    chain grows with log2 of the count, not the count (a time step is latency-bound). A term
+    may start with ``-`` (it is subtracted)."""
+    if not terms:
+        return "0.0"
+
+    def build(ts: list[str]) -> tuple[str, bool]:  # (text, negated)
+        if len(ts) == 1:
+            t = ts[0]
+            return (t[1:].lstrip(), True) if t.startswith("-") else (t, False)
+        h = (len(ts) + 1) // 2
+        (a, na), (b, nb) = build(ts[:h]), build(ts[h:])
+        if na and nb:
+            return f"({a} + {b})", True
+        if na:
+            return f"({b} - {a})", False
+        if nb:
+            return f"({a} - {b})", False
+        return f"({a} + {b})", False
+
+    text, neg = build(terms)
+    return f"-{text}" if neg else text
 
 
 def _cache_dir() -> Path:

@@ -34,13 +34,13 @@ import functools
 from typing import Any
 
 from .kernel import block_offsets
-from .lane_source import BLOCK, StepWriter, load_kernel, supported
+from .lane_source import BLOCK, JIT, StepWriter, load_kernel, supported
 
 __all__ = ["MAX_DIRECTIONS", "kernel_for", "source", "tangent_key"]
 
 #: Most tangent directions given a straight-line kernel (beyond: the per-candidate march).
 MAX_DIRECTIONS = 24
-_VERSION = 2
+_VERSION = 3
 
 
 def tangent_key(
@@ -63,7 +63,7 @@ def source(key: tuple[Any, ...]) -> str:
     """Python source (numba) of the tangent kernel ``march`` of structure ``key``."""
     base, dirs = key
     lines: list[str] = []
-    sw = StepWriter(base, lines)
+    sw = StepWriter(base, lines, BLOCK)  # its own rows are laid out per BLOCK
     w, S, step = sw.w, sw.S, sw.step
     n, Q, NA, ND, NS = sw.n, sw.Q, sw.NA, sw.ND, sw.NS
     T = len(dirs)
@@ -254,7 +254,7 @@ def source(key: tuple[Any, ...]) -> str:
     w("import numpy as np")
     w("")
     w("")
-    w("@numba.njit(cache=True, error_model='numpy')")
+    w(JIT)
     w("def march(cl, dcl, weight, h, beta, gamma, omega2, cdamp, dg, vec, station_phi, bound,")
     w("          road, k_out, s_in, ds_in, out, jac, flags):")
     w(f"    L = {BLOCK}")
