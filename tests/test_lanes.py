@@ -70,16 +70,10 @@ def test_lane_kernels_match_the_plain_reference(kind, road, damping):
         assert _rel(_run_batch(sc, thetas, path), ref) < 1e-12, path
 
 
-@pytest.mark.parametrize(("case", "batch"), [(5, 1), (5, 31), (5, 32), (5, 33), (5, 70),
-                                            (1, 63), (1, 64), (1, 65), (1, 130)])
-def test_every_block_size_and_remainder(case, batch):
-    # blocks of lane_source.BLOCK candidates (Case 5), WIDE_BLOCK where the work array is
-    # small (Case 1); a partial block runs the vector loop's remainder
-    sc = vehid.paper_case(case).scenario
-    key = lane_source.structure_key(tuple((m.n_dofs, m.n_axles) for m in sc.models),
-                                    sc.n_modes, sc.n_stations, False, 0, False)
-    block = lane_source.StepWriter(key, []).block
-    assert block == (lane_source.WIDE_BLOCK if case == 1 else lane_source.BLOCK)
+@pytest.mark.parametrize("batch", [1, 31, 32, 33, 70])
+def test_every_block_size_and_remainder(batch):
+    # blocks of lane_source.BLOCK candidates; a partial block runs the vector loop's remainder
+    sc = vehid.paper_case(5).scenario
     rng = np.random.default_rng(batch)
     th = np.ascontiguousarray(sc.theta() * rng.uniform(0.6, 1.4, size=(batch, sc.n_params)))
     generic = _run_batch(sc, th, "generic")

@@ -11,8 +11,7 @@ row is the identity's).
 A time step of a lane is one long chain of dependent operations, so the source is written for
 a short chain: every sum of products is a balanced tree (:func:`tree`) and the kernels let a
 product fuse with the sum it feeds into one FMA (numba's ``fastmath={'contract'}``, no other
-fast-math liberty; :data:`JIT`). A structure whose work array is small marches blocks of
-``WIDE_BLOCK`` candidates, halving the step's per-block set-up per candidate.
+fast-math liberty; :data:`JIT`).
 
 The source is keyed by the structure (:func:`structure_key`), written atomically to a cache
 directory (``$VEHID_CACHE_DIR``, else ``$XDG_CACHE_HOME/vehid`` or ``~/.cache/vehid``, else the
@@ -45,9 +44,6 @@ MAX_DOFS = 12
 MAX_STATIONS = 16
 #: Candidates per block of the straight-line kernels.
 BLOCK = 32
-#: Candidates per block of a lane kernel whose work array fits this many bytes (the step's
-#: set-up, per candidate, halved); :data:`BLOCK` otherwise and in the tangent kernels.
-WIDE_BLOCK, WIDE_BYTES = 64, 32768
 _VERSION = 12
 #: The generated kernels' decorator: 'contract' lets a product and the sum it feeds fuse into
 #: one FMA (one rounding instead of two), the only fast-math liberty taken.
@@ -83,7 +79,7 @@ class StepWriter:
     coefficients, roads, outputs); a kernel may append rows of its own from :attr:`ROWS` on.
     """
 
-    def __init__(self, key: tuple[Any, ...], lines: list[str], block: int | None = None) -> None:
+    def __init__(self, key: tuple[Any, ...], lines: list[str]) -> None:
         vehicles, n, Q, damped, road, fused, _ = key
         self.vehicles, self.n, self.Q = vehicles, n, Q
         self.damped, self.road, self.fused = damped, road, fused
@@ -97,10 +93,6 @@ class StepWriter:
         self.R_ROAD = self.R_COEF + self.NC  # road == 2: (r, ṙ, r̈) under every axle per lane
         self.R_OUT = self.R_ROAD + (3 * self.NA if road == 2 else 0)  # station accelerations
         self.ROWS = self.R_OUT + Q
-        if block is None:
-            block = WIDE_BLOCK if self.ROWS * WIDE_BLOCK * 8 <= WIDE_BYTES else BLOCK
-        #: candidates per block
-        self.block = block
         #: per vehicle (first coefficient, first axle, first DOF)
         self.offs = []
         at = a_at = z_at = 0
@@ -111,15 +103,16 @@ class StepWriter:
             z_at += d
         self.w = lines.append
 
-    def S(self, row: int) -> str:
+    @staticmethod
+    def S(row: int) -> str:
         """Row ``row`` of the current lane."""
-        return f"st[{row * self.block} + ln]"
+        return f"st[{row * BLOCK} + ln]"
 
     def c(self, s: int, off: int) -> str:
         """Coefficient ``off`` of vehicle ``s``'s block in the step's class."""
         d, A = self.vehicles[s]
         half = _block_size(d, A)
-        return f"st[(co_{half} + {self.R_COEF + self.offs[s][0] + off}) * {self.block} + ln]"
+        return f"st[(co_{half} + {self.R_COEF + self.offs[s][0] + off}) * {BLOCK} + ln]"
 
     def constants(self) -> None:
         """The kernel's θ-independent scalars: ω², the damping, the station shapes."""
@@ -134,7 +127,7 @@ class StepWriter:
 
     def init_lanes(self) -> None:
         """Load a block's lanes: limits, flags, roads, initial states, coefficients."""
-        w, S, B_ = self.w, self.S, self.block
+        w, S, B_ = self.w, self.S, BLOCK
         w("        for ln in range(nl):")
         w("            bb = b0 + ln")
         w("            lim = bound * weight[bb]")
@@ -349,7 +342,7 @@ class StepWriter:
             if not fused:  # from the work array (the lane loop writes nothing else) to out
                 w(f"{p}for qq in range({Q}):")
                 w(f"{p}    for ln in range(nl):")
-                w(f"{p}        out[b0 + ln, qq, ko] = st[({R_OUT} + qq) * {self.block} + ln]")
+                w(f"{p}        out[b0 + ln, qq, ko] = st[({R_OUT} + qq) * {BLOCK} + ln]")
         if outer is not None:
             outer(p)
 
@@ -369,12 +362,12 @@ def source(key: tuple[Any, ...]) -> str:
     w(JIT)
     w("def march(cl, weight, h, beta, gamma, omega2, cdamp, dg, vec, station_phi, bound, road,")
     w("          k_out, s_in, measured, out, ssq, flags):")
-    w(f"    L = {sw.block}")
+    w(f"    L = {BLOCK}")
     w("    B = flags.shape[0]")
     w("    K1 = h.shape[0]")
     sw.constants()
     # every row of a lane is written before it is read (lanes past the batch are never read)
-    w(f"    st = np.empty({ROWS * sw.block})")
+    w(f"    st = np.empty({ROWS * BLOCK})")
     w("    rho = np.zeros(L, dtype=np.int64)")
     w("    n_road = road.shape[0]")
     w("    for b0 in range(0, B, L):")
@@ -389,7 +382,7 @@ def source(key: tuple[Any, ...]) -> str:
     sw.flag_lanes()
     if fused:
         w(f"            for qq in range({Q}):")
-        w(f"                ssq[b, qq] = st[({R_SACC} + qq) * {sw.block} + ln]")
+        w(f"                ssq[b, qq] = st[({R_SACC} + qq) * {BLOCK} + ln]")
 
     w("    return 0")
     return "\n".join(lines) + "\n"

@@ -42,9 +42,8 @@ __all__ = ["LANES", "PIVOT_FLOOR", "lane_layout", "march_lanes"]
 
 Array = NDArray[np.float64]
 
-#: Candidates per block (4 AVX-512 registers of float64, 8 of AVX2) of the looped kernel and
-#: of the coefficients' padding; the straight-line kernels take their own block
-#: (:data:`vehid.model.lane_source.BLOCK`, or ``WIDE_BLOCK`` for a small work array).
+#: Candidates per block (4 AVX-512 registers of float64, 8 of AVX2); as the straight-line
+#: kernels' block (:data:`vehid.model.lane_source.BLOCK`).
 LANES = 32
 #: Smallest capacitance pivot accepted without pivoting (the matrix is I + O(axle mass ratio)).
 PIVOT_FLOOR = 1e-3

@@ -63,7 +63,7 @@ def source(key: tuple[Any, ...]) -> str:
     """Python source (numba) of the tangent kernel ``march`` of structure ``key``."""
     base, dirs = key
     lines: list[str] = []
-    sw = StepWriter(base, lines, BLOCK)  # its own rows are laid out per BLOCK
+    sw = StepWriter(base, lines)
     w, S, step = sw.w, sw.S, sw.step
     n, Q, NA, ND, NS = sw.n, sw.Q, sw.NA, sw.ND, sw.NS
     T = len(dirs)
