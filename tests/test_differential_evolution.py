@@ -37,8 +37,11 @@ def test_noise_free_within_budget_in_paper_domain() -> None:
 
 
 def test_converges_by_tolerance_without_budget() -> None:
+    # noise-free data: the minimum is exactly 0, where scipy's relative criterion (spread <=
+    # tol x mean cost) holds only on rounding-level plateaus (seeds 0-7: 5 of 8 with the
+    # kernels before FMA contraction, 3 of 8 after); the absolute one is met by every seed
     obj = _objective(NARROW_SPACE)
-    res = DifferentialEvolution(tol=0.01).identify(obj, rng=1)
+    res = DifferentialEvolution(tol=0.01, atol=1e-12).identify(obj, rng=1)
     assert res.success
     assert np.max(res.errors(TRUTH)) < 0.5
     assert res.nfev == obj.nfev
