@@ -82,6 +82,20 @@ def test_every_block_size_and_remainder(batch):
     assert _rel(_run_batch(sc, th, "looped"), generic) < 1e-13
 
 
+def test_balanced_sums_add_and_subtract_every_term_once():
+    rng = np.random.default_rng(0)
+    for n in range(1, 9):
+        signs = rng.choice(["", "-"], size=n)
+        names = [f"t{i}" for i in range(n)]
+        text = lane_source.tree([s + t for s, t in zip(signs, names, strict=True)])
+        values = dict(zip(names, rng.uniform(1.0, 2.0, size=n), strict=True))
+        want = sum(-v if s else v for s, v in zip(signs, values.values(), strict=True))
+        assert eval(text, {}, values) == pytest.approx(want, rel=1e-14)
+        assert all(text.count(t) == 1 for t in names)
+        assert text.count("(") <= n  # one pair per inner node (n - 1), or the whole negated
+    assert lane_source.tree([]) == "0.0"
+
+
 @pytest.mark.parametrize("path", ["auto", "looped", "generic"])
 def test_fused_misfit_is_the_sum_of_squared_residuals(path):
     sc = vehid.paper_case(5).scenario
