@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import functools
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numba
@@ -634,6 +634,8 @@ class LanePlan:
     #: the structure with the smooth/one/many road slot and fusion left to the call
     vehicles: tuple[tuple[int, int], ...]
     nc: int
+    #: the straight-line kernel (None: the looped one) per (road slot, fused), found once
+    kernels: dict[tuple[int, bool], Any] = field(default_factory=dict)
 
 
 _PLANS: weakref.WeakKeyDictionary[Any, dict[tuple[Any, ...], LanePlan]] = (
@@ -661,6 +663,17 @@ def _make_plan(models: tuple[VehicleModel, ...], geometry: Any, gravity: float) 
         vehicles=tuple((m.n_dofs, m.n_axles) for m in models),
         nc=int(sum(2 * _block_size(m.n_dofs, m.n_axles) for m in models)),
     )
+
+
+def _straight_line(plan: LanePlan, g: Any, Q: int, slot: tuple[int, bool]) -> Any:
+    """The straight-line kernel of ``plan`` on geometry ``g`` for ``slot`` (road slot, fused),
+    or None where the structure is too large for one; looked up once per plan and slot."""
+    try:
+        return plan.kernels[slot]
+    except KeyError:
+        key = (plan.vehicles, g.omega2.size, Q, plan.cdamp.size > 0, *slot, g.k_out > 0)
+        kernel = plan.kernels[slot] = kernel_for(key) if supported(key) else None
+        return kernel
 
 
 def march_lanes(
@@ -728,11 +741,10 @@ def march_lanes(
     else:
         vals = np.empty((pad, Q, g.t.size - g.k_out))
         meas, out, ssq = _NO_MEAS, vals, _NO_SSQ
-    key = (plan.vehicles, g.omega2.size, Q, plan.cdamp.size > 0, min(rd.shape[0], 2), fused,
-           g.k_out > 0)
-    if not looped and supported(key):
-        kernel_for(key)(cl, weight, g.h, g.beta, g.gamma, g.omega2, plan.cdamp, g.dg, g.packed,
-                        g.station_phi, bound, rd, g.k_out, s_in, meas, out, ssq, flags)
+    kernel = None if looped else _straight_line(plan, g, Q, (min(rd.shape[0], 2), fused))
+    if kernel is not None:
+        kernel(cl, weight, g.h, g.beta, g.gamma, g.omega2, plan.cdamp, g.dg, g.packed,
+               g.station_phi, bound, rd, g.k_out, s_in, meas, out, ssq, flags)
     else:
         _march(cl, weight, vdof, vnax, aoff, zoff, cof, g.h, g.beta, g.gamma, g.omega2,
                plan.cdamp, g.dg, g.packed, g.on, g.station_phi, bound, rd, g.k_out, s_in, meas,

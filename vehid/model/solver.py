@@ -634,7 +634,8 @@ def _run_batch(
     g = scenario.geometry
     if path == "generic":
         return _finish(_generic_batch(scenario, theta, None), measured)
-    out, flags = march_lanes(scenario.models, theta, g, scenario.dt,
+    # g.h is dt but at step 0: dt without the Scenario's chain of properties
+    out, flags = march_lanes(scenario.models, theta, g, float(g.h[-1]),
                              _initial_states(scenario, theta),
                              RESPONSE_BOUND_FACTOR * g.accel_scale, measured,
                              looped=path == "looped")
