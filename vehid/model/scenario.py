@@ -307,7 +307,7 @@ class Scenario:
         """Last time of the grid, s: ``t_end``, or the crossing time T when it is not given."""
         return self.duration if self.t_end is None else float(self.t_end)
 
-    @property
+    @cached_property
     def dt(self) -> float:
         """Time step (end_time - t_start) / n_steps, s."""
         return (self.end_time - self.t_start) / self.n_steps

@@ -170,7 +170,7 @@ class Geometry:
     h: NDArray[np.float64]  # (K+1,) step used to reach t_k (0 at k = 0), s
     speed: NDArray[np.float64]  # (K+1,) m/s
     x: NDArray[np.float64]  # (K+1, A) axle positions, m
-    on: NDArray[np.bool_]  # (K+1, A)
+    on: NDArray[np.bool_]  # (K+1, A), C order (the kernels compile one layout)
     omega2: NDArray[np.float64]  # (n,) rad²/s²
     #: (n,) 2 ζ_j ω_j, 1/s, the bridge damping in η (:class:`~vehid.BridgeDamping`); zeros
     #: if undamped
@@ -634,8 +634,7 @@ def _run_batch(
     g = scenario.geometry
     if path == "generic":
         return _finish(_generic_batch(scenario, theta, None), measured)
-    # g.h is dt but at step 0: dt without the Scenario's chain of properties
-    out, flags = march_lanes(scenario.models, theta, g, float(g.h[-1]),
+    out, flags = march_lanes(scenario.models, theta, g, scenario.dt,
                              _initial_states(scenario, theta),
                              RESPONSE_BOUND_FACTOR * g.accel_scale, measured,
                              looped=path == "looped")
