@@ -644,11 +644,9 @@ def step_states(
         )
     s_out = np.empty_like(s_in)
     no_out, no_rec = (_NO_OUT_C, _NO_STATES_C) if cplx else (_NO_OUT, _NO_STATES)
-    # C order whatever the geometry's (numba compiles one specialisation per layout)
-    on = g.on if g.on.flags.c_contiguous else np.ascontiguousarray(g.on)
     _march_generic(
         np.ascontiguousarray(c.coef), c.voff, c.vdof, c.vnax, c.aoff, c.zoff, c.weight, g.h,
-        g.beta, g.gamma, g.omega2, damping_arg(g.cdamp), g.dg, g.packed, on, g.station_phi,
+        g.beta, g.gamma, g.omega2, damping_arg(g.cdamp), g.dg, g.packed, g.on, g.station_phi,
         np.inf, no_out,
         False, no_out, no_out, no_rec, int(k), int(k) + 1, s_in, s_out, g.road, 0,
     )
