@@ -63,14 +63,13 @@ from .cli_records import (
 )
 from .cli_road import road_args, road_run
 from .cli_select import select_args, select_run
+from .entry import EXIT_INTERRUPTED
 from .explore.command import explore_args, explore_run
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main", "parse_option"]
 
 PROG = "vehid"
 EXIT_ERROR = 2
-#: Exit code after Ctrl-C: 128 + SIGINT.
-EXIT_INTERRUPTED = 130
 #: Exit code when stdout's reader has gone: 128 + SIGPIPE.
 EXIT_BROKEN_PIPE = 141
 #: ``vehid.problem.objective.COST_FORMS``, spelled out: building the parser (``vehid --help``)

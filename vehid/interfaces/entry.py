@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 __all__ = ["main"]
 
-#: Exit status after Ctrl-C: 128 + SIGINT (as :data:`vehid.interfaces.cli.EXIT_INTERRUPTED`).
+#: Exit status after Ctrl-C: 128 + SIGINT (the command line's too).
 EXIT_INTERRUPTED = 130
 
 
