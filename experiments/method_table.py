@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .report import AT_OPTIMUM, accuracy_table, fisher_crlb, load_runs, summary_table
+from .report import AT_OPTIMUM, _cell, accuracy_table, fisher_crlb, load_runs, summary_table
 
 #: (column title, scenario, noise or None for all, stations or None for all, value)
 COLUMNS: tuple[tuple[str, str, float | None, int | None, str], ...] = (
@@ -43,16 +43,13 @@ COLUMNS: tuple[tuple[str, str, float | None, int | None, str], ...] = (
 
 
 def _number(value: float) -> str:
-    """Three significant digits; scientific below 1e-3; an en dash for NaN."""
-    if not math.isfinite(value):
-        return "–"
-    if value == 0.0:
-        return "0"
-    if abs(value) < 1e-3:
+    """The report's cell (three significant digits, an en dash for NaN), with one significant
+    digit below 1e-3 and thousands apart by a space from 1 000 on, as the README writes them."""
+    if math.isfinite(value) and value != 0.0 and abs(value) < 1e-3:
         return f"{value:.0e}"
-    if abs(value) >= 1000:
+    if math.isfinite(value) and abs(value) >= 1000:
         return f"{value:,.0f}".replace(",", " ")
-    return f"{value:.3g}"
+    return _cell(value)
 
 
 def _select(df: Any, scenario: str, noise: float | None, stations: int | None) -> Any:
